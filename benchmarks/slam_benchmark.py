@@ -51,7 +51,7 @@ def main() -> None:
         r = run_slam(bag, cfg, laser_offset=bag.info.laser_offset or (0.0, 0.0, 0.0))
         wall = time.perf_counter() - t0
         e = metrics.relations_error(r.trajectory, read_relations(Path(args.data) / rel_path))
-        duration = float(r.trajectory.timestamps[-1] - r.trajectory.timestamps[0])
+        duration = r.trajectory.duration
         print(
             f"| {name} | {e['trans_abs_mean']:.4f} ± {e['trans_abs_std']:.4f} | {e['rot_abs_mean']:.3f} ± {e['rot_abs_std']:.3f} "
             f"| {goal[0]} / {goal[1]} | {carto[0]} / {carto[1]} | {gm[0]} / {gm[1]} | {wall:.1f} | {duration / wall:.0f}x "

@@ -69,7 +69,7 @@ def write_outputs(
     max_range = config.slam.max_range if result.matcher == "slam" else float("inf")
     probs, origin = build_map(traj.poses, scans, config.map, laser_offset=laser_offset, max_range=max_range)
     timing = metrics.timing_stats(result.seconds_per_scan[1:] if len(scans) > 1 else result.seconds_per_scan)
-    duration = float(traj.timestamps[-1] - traj.timestamps[0]) if len(traj) > 1 else 0.0
+    duration = traj.duration
     m: dict[str, Any] = {
         "matcher": result.matcher,
         "scans": len(traj),
@@ -90,7 +90,7 @@ def write_outputs(
         m["slam"] = result.stats
     if extra:
         m.update(extra)
-    write_tum(out / "trajectory.tum", traj)
+    write_tum(out / "trajectory.tum", traj.in_time_order())
     if result.graph_g2o is not None:
         with atomic_write(out / "graph.g2o") as f:
             f.write(result.graph_g2o)

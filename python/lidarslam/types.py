@@ -15,7 +15,8 @@ class Scan:
     counter-clockwise, 0 = the laser's forward axis). A reading that is not finite,
     below ``range_min`` or at/above ``range_max`` is "no return".
     ``odometry`` is the robot's odometry pose (x, y, theta) if the log has one;
-    the SLAM pipeline ignores it unless asked to use it.
+    the SLAM pipeline ignores it unless asked to use it. ``seq`` is the sensor's
+    message sequence number where the log has one (ROS1 ``header.seq``).
     """
 
     timestamp: float
@@ -25,6 +26,7 @@ class Scan:
     range_min: float = 0.0
     range_max: float = float("inf")
     odometry: tuple[float, float, float] | None = None
+    seq: int | None = None
 
     @property
     def angles(self) -> np.ndarray:
@@ -59,3 +61,15 @@ class Trajectory:
 
     def __len__(self) -> int:
         return len(self.timestamps)
+
+    def in_time_order(self) -> Trajectory:
+        """The same poses sorted by timestamp (stable: equal stamps keep their order).
+        A trajectory is in the order its scans were tracked, which is the sensor's
+        order; a log's timestamps need not increase along it."""
+        order = np.argsort(self.timestamps, kind="stable")
+        return Trajectory(self.timestamps[order], self.poses[order])
+
+    @property
+    def duration(self) -> float:
+        """Seconds between the earliest and the latest timestamp (0 if empty)."""
+        return float(np.ptp(self.timestamps)) if len(self.timestamps) else 0.0

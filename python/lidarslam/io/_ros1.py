@@ -87,6 +87,7 @@ def _string(buf: bytes | memoryview, off: int) -> tuple[str, int]:
 class LaserScanMsg:
     """The fields of a LaserScan that a 2D scan needs (``ranges`` as float64)."""
 
+    seq: int
     sec: int
     nsec: int
     frame_id: str
@@ -106,7 +107,7 @@ def decode_laserscan(buf: bytes | memoryview) -> LaserScanMsg:
     (each array: a u32 length, then the values). Intensities are not read.
     """
     try:
-        _seq, sec, nsec = _STAMP.unpack_from(buf, 0)
+        seq, sec, nsec = _STAMP.unpack_from(buf, 0)
         frame_id, off = _string(buf, 12)
         a_min, _a_max, a_inc, _t_inc, _scan_time, r_min, r_max = _SCAN_FIELDS.unpack_from(buf, off)
         off += _SCAN_FIELDS.size
@@ -117,7 +118,7 @@ def decode_laserscan(buf: bytes | memoryview) -> LaserScanMsg:
         ranges = np.frombuffer(buf, dtype="<f4", count=n, offset=off).astype(np.float64)
     except struct.error as e:
         raise BagFormatError(f"LaserScan message is truncated ({e})") from None
-    return LaserScanMsg(sec, nsec, frame_id, a_min, a_inc, r_min, r_max, ranges)
+    return LaserScanMsg(seq, sec, nsec, frame_id, a_min, a_inc, r_min, r_max, ranges)
 
 
 @dataclass

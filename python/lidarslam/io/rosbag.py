@@ -13,6 +13,13 @@ own message definitions, so types that rosbags' built-in ROS1 store lacks (such 
   hospital bag mixes 181 beams from -90 deg with 180 beams from -89.75 deg).
   ``Scan.timestamp`` is ``header.stamp``. A reading at or beyond ``range_max`` is
   no return (:meth:`Scan.valid` drops it).
+- Order: scans come in the order the sensor produced them. Bags are stored in
+  time order, and a recorder that stamped messages out of acquisition order
+  shuffles them: the Intel bag's stamps (the log's bursty IPC times) put 674 scans
+  up to 14 places from where ``header.seq`` says they were taken, and tracking them
+  in stamp order sends the robot back and forth. ROS1 scans are therefore put back
+  in ``header.seq`` order through a bounded buffer (:data:`REORDER_WINDOW` scans;
+  streaming is kept). Timestamps are not changed, so they need not increase.
 - Odometry: with a ``nav_msgs/msg/Odometry`` topic, each scan gets the pose
   ``(x, y, yaw)`` of the latest odometry message stamped at or before it (the
   robot base in the odometry frame; None if there is none yet). The SLAM ignores
@@ -37,9 +44,10 @@ which reader was used). Every failure on the user's data raises
 from __future__ import annotations
 
 import bisect
+import heapq
 import math
 from collections import Counter, defaultdict, deque
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -64,6 +72,7 @@ ODOMETRY_TYPE = "nav_msgs/msg/Odometry"
 TF_TYPE = "tf2_msgs/msg/TFMessage"
 TF_STATIC_TOPIC = "/tf_static"
 BASE_FRAMES = ("base_link", "base_footprint")
+REORDER_WINDOW = 64  # scans: the farthest a scan may sit from its sequence position and be put back
 MAX_PENDING = 1000  # scans held back at most while waiting for the odometry that follows them
 
 _SQLITE_MAGIC = b"SQLite format 3\0"
@@ -400,6 +409,7 @@ def _scan_decoder(b: _Backend, topic: str) -> Callable[[Any], tuple[int, str, Sc
                 angle_increment=m.angle_increment,
                 range_min=m.range_min,
                 range_max=m.range_max,
+                seq=m.seq,
             )
             return m.sec * 1_000_000_000 + m.nsec, m.frame_id, scan
 
@@ -415,6 +425,7 @@ def _scan_decoder(b: _Backend, topic: str) -> Callable[[Any], tuple[int, str, Sc
             angle_increment=float(m.angle_increment),
             range_min=float(m.range_min),
             range_max=float(m.range_max),
+            seq=getattr(m.header, "seq", None),  # ROS2 headers have none
         )
         return st.sec * 1_000_000_000 + st.nanosec, m.header.frame_id, scan
 
@@ -665,7 +676,39 @@ class _OdometryMatcher:
         return self._release(force=True)
 
 
+def _in_sequence(scans: Iterable[Scan], window: int = REORDER_WINDOW) -> Iterator[Scan]:
+    """``scans`` in the order of their sequence numbers, through a buffer of ``window``.
+
+    A scan is held until ``window`` later ones have arrived, then the lowest held
+    sequence number goes first (ties: arrival order). Scans without one (ROS2) pass
+    straight through, and a sequence number more than ``window`` below the highest
+    seen (a restarted publisher) releases everything held first, so only local
+    disorder is undone and nothing is ever dropped.
+    """
+    held: list[tuple[int, int, Scan]] = []
+    highest = -1
+    for k, scan in enumerate(scans):
+        if scan.seq is None or scan.seq < highest - window:
+            while held:
+                yield heapq.heappop(held)[2]
+            highest = -1
+            if scan.seq is None:
+                yield scan
+                continue
+        highest = max(highest, scan.seq)
+        heapq.heappush(held, (scan.seq, k, scan))
+        if len(held) > window:
+            yield heapq.heappop(held)[2]
+    while held:
+        yield heapq.heappop(held)[2]
+
+
 def _stream(b: _Backend, info: BagInfo) -> Iterator[Scan]:
+    return _in_sequence(_stream_stamped(b, info))
+
+
+def _stream_stamped(b: _Backend, info: BagInfo) -> Iterator[Scan]:
+    """The scans in the bag's (time) order, with their odometry."""
     scan_topic, odom_topic = info.scan_topic, info.odometry_topic
     decode = _scan_decoder(b, scan_topic)
     if odom_topic is None:
