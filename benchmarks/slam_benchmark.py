@@ -1,11 +1,12 @@
 """The accuracy benchmark of Kümmerle et al. 2009 on the real logs, one default config.
 
-Runs `run_slam` with the default configuration (no per-dataset tuning, no odometry)
-on the Intel, Freiburg 079 and Freiburg hospital bags in the shared data folder and
-prints a Markdown table of the relations metric beside the published figures, with
-wall time and real-time factor.
+Runs `run_slam` with the default configuration (no per-dataset tuning) on the Intel,
+Freiburg 079 and Freiburg hospital bags in the shared data folder, without odometry
+and then with it (`lidarslam run --odometry`: the odometry predicts each scan's
+motion), and prints a Markdown table of the relations metric beside the published
+figures, with wall time and real-time factor.
 
-    python benchmarks/slam_benchmark.py [--data ../shared/data] [--only intel]
+    python benchmarks/slam_benchmark.py [--data ../shared/data] [--only intel] [--no-odometry-row]
 """
 
 from __future__ import annotations
@@ -40,20 +41,25 @@ def main() -> None:
     default = os.environ.get("LIDARSLAM_DATA", str(Path(__file__).resolve().parents[2] / "shared" / "data"))
     ap.add_argument("--data", default=default)
     ap.add_argument("--only", choices=list(DATASETS), action="append")
+    ap.add_argument("--no-odometry-row", action="store_true", help="skip the runs with odometry")
     args = ap.parse_args()
     cfg = Config()
-    print("| dataset | ours trans (m) | ours rot (deg) | goal | Cartographer 2016 | Graph Mapping 2009 | wall (s) | real-time factor | closures |")
-    print("|---|---|---|---|---|---|---|---|---|")
-    for key in args.only or list(DATASETS):
+    print(
+        "| dataset | odometry | ours trans (m) | ours rot (deg) | goal | Cartographer 2016 | Graph Mapping 2009 "
+        "| wall (s) | real-time factor | closures |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    runs = [(key, odo) for key in args.only or list(DATASETS) for odo in ((False,) if args.no_odometry_row else (False, True))]
+    for key, odo in runs:
         name, bag_path, rel_path, goal, carto, gm = DATASETS[key]
-        bag = read_bag(Path(args.data) / bag_path, odometry=False)
+        bag = read_bag(Path(args.data) / bag_path, odometry=odo)
         t0 = time.perf_counter()
-        r = run_slam(bag, cfg, laser_offset=bag.info.laser_offset or (0.0, 0.0, 0.0))
+        r = run_slam(bag, cfg, laser_offset=bag.info.laser_offset or (0.0, 0.0, 0.0), odometry=odo)
         wall = time.perf_counter() - t0
         e = metrics.relations_error(r.trajectory, read_relations(Path(args.data) / rel_path))
         duration = r.trajectory.duration
         print(
-            f"| {name} | {e['trans_abs_mean']:.4f} ± {e['trans_abs_std']:.4f} | {e['rot_abs_mean']:.3f} ± {e['rot_abs_std']:.3f} "
+            f"| {name} | {'yes' if odo else 'no'} | {e['trans_abs_mean']:.4f} ± {e['trans_abs_std']:.4f} | {e['rot_abs_mean']:.3f} ± {e['rot_abs_std']:.3f} "
             f"| {goal[0]} / {goal[1]} | {carto[0]} / {carto[1]} | {gm[0]} / {gm[1]} | {wall:.1f} | {duration / wall:.0f}x "
             f"| {r.stats['loop_closures']} |",
             flush=True,

@@ -76,3 +76,29 @@ def test_bad_options_and_points_are_value_errors():
         s.add_scan(0.0, np.zeros((3, 3)))
     with pytest.raises(ValueError):
         s.add_scan(float("nan"), np.zeros((1, 2)))
+
+
+def test_odometry_prediction_carries_jumps_that_constant_velocity_misses(office):
+    """Every 4th scan only: steps beyond the search window. With odometry (ground truth
+    plus seeded noise) as the prediction the tracking holds; the scans alone need not."""
+    cfg, sim = office
+    scans = sim.scans[:800:4]
+    rng = np.random.default_rng(5)
+    gt = sim.ground_truth.poses[:800:4]
+    noisy = gt + rng.normal(0.0, [0.005, 0.005, np.radians(0.2)], gt.shape)
+    with_odometry = [dataclasses.replace(s, odometry=tuple(p)) for s, p in zip(scans, noisy)]
+    off = dataclasses.replace(cfg, slam=dataclasses.replace(cfg.slam, loop_closure=False))
+    plain = run_slam(with_odometry, off)
+    odo = run_slam(with_odometry, off, odometry=True)
+    truth = dataclasses.replace(sim.ground_truth, timestamps=sim.ground_truth.timestamps[:800:4], poses=gt)
+    e_plain = metrics.evaluate(plain.trajectory, truth)["ate_rmse"]
+    e_odo = metrics.evaluate(odo.trajectory, truth)["ate_rmse"]
+    print(f"\nATE without odometry {e_plain:.3f} m, with {e_odo:.3f} m")
+    assert e_odo < 0.02
+    assert e_odo < e_plain
+
+
+def test_bad_odometry_is_a_value_error():
+    s = _core.Slam()
+    with pytest.raises(ValueError, match="odometry"):
+        s.add_scan(0.0, np.zeros((1, 2)), (float("nan"), 0.0, 0.0))

@@ -167,8 +167,9 @@ def _parse_offset(text: str | None) -> tuple[float, float, float] | None:
     return (x, y, yaw)
 
 
-def _load_input(path: Path, topic: str | None = None, laser_offset: str | None = None) -> _Input:
-    """The scans of INPUT, its ground truth (or None), and the laser's mounting offset."""
+def _load_input(path: Path, topic: str | None = None, laser_offset: str | None = None, odometry: bool = False) -> _Input:
+    """The scans of INPUT, its ground truth (or None), and the laser's mounting offset.
+    With ``odometry`` the scans carry the log's odometry (an error if it has none)."""
     from lidarslam.io import read_bag, read_carmen, read_tum
 
     if not path.exists():
@@ -176,7 +177,9 @@ def _load_input(path: Path, topic: str | None = None, laser_offset: str | None =
     offset = _parse_offset(laser_offset)
     is_ros2 = path.is_dir() and (path / "metadata.yaml").exists()
     if path.suffix.lower() in (".bag", ".db3", ".mcap") or is_ros2:
-        bag = read_bag(path, topic=topic)
+        bag = read_bag(path, topic=topic, odometry=odometry)
+        if odometry and bag.info.odometry_topic is None:
+            raise InputError("--odometry: the bag has no nav_msgs/Odometry topic", path)
         if offset is None:
             offset = bag.info.laser_offset or (0.0, 0.0, 0.0)
         return _Input(bag, None, str(path), offset, len(bag))
@@ -189,6 +192,8 @@ def _load_input(path: Path, topic: str | None = None, laser_offset: str | None =
             gt = read_tum(path / "ground_truth.tum")
         path = log
     scans = list(read_carmen(path))
+    if odometry and not any(s.odometry is not None for s in scans):
+        raise InputError("--odometry: the log has no odometry", path)
     return _Input(scans, gt, str(path), offset or (0.0, 0.0, 0.0), len(scans))
 
 
@@ -203,7 +208,7 @@ def _check_slam_options(cfg: Config, source: Path | None) -> None:
         raise InputError(f"[slam] {str(e).replace('ValueError: ', '')}", source) from None
 
 
-def _run_matcher(inp: _Input, matcher: str, cfg: Config, label: str):
+def _run_matcher(inp: _Input, matcher: str, cfg: Config, label: str, odometry: bool = False):
     from lidarslam.pipeline import MATCHERS, run_slam, track
 
     if matcher not in MATCHERS:
@@ -212,7 +217,9 @@ def _run_matcher(inp: _Input, matcher: str, cfg: Config, label: str):
         task = progress.add_task(label, total=inp.count)
         update = lambda k: progress.update(task, completed=k)  # noqa: E731
         if matcher == "slam":
-            return run_slam(inp.scans, cfg, laser_offset=inp.laser_offset, progress=update)
+            return run_slam(inp.scans, cfg, laser_offset=inp.laser_offset, progress=update, odometry=odometry)
+        if odometry:
+            raise InputError("--odometry works with the slam matcher only")
         return track(list(inp.scans), matcher, cfg, progress=update)
 
 
@@ -223,6 +230,7 @@ def run(
     matcher: Annotated[Optional[str], typer.Option(help="slam (default: full SLAM), pattern or study-icp.")] = None,
     topic: Annotated[Optional[str], typer.Option(help="LaserScan topic of a bag (default: the only one).")] = None,
     laser_offset: Annotated[Optional[str], typer.Option(help="Laser pose on the robot, x,y,yaw (default: the bag's tf_static, else 0,0,0).")] = None,
+    odometry: Annotated[bool, typer.Option("--odometry", help="Predict each scan's motion from the log's odometry (default: ignored).")] = False,
     config: ConfigOpt = None,
 ) -> None:
     """Run SLAM on a log: writes trajectory.tum, map.pgm/.yaml/.png, graph.g2o (slam) and metrics.json into OUT."""
@@ -231,8 +239,8 @@ def run(
     cfg = load_config(config)
     _check_slam_options(cfg, config)
     matcher = matcher or cfg.run.matcher
-    inp = _load_input(input, topic, laser_offset)
-    result = _run_matcher(inp, matcher, cfg, matcher)
+    inp = _load_input(input, topic, laser_offset, odometry)
+    result = _run_matcher(inp, matcher, cfg, matcher, odometry)
     with err_console.status("writing the map"):
         m = write_outputs(
             out, result, inp.scans, cfg, ground_truth=inp.ground_truth, extra={"input": inp.source}, laser_offset=inp.laser_offset

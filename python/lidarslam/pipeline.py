@@ -77,8 +77,11 @@ def run_slam(
     *,
     laser_offset: tuple[float, float, float] = (0.0, 0.0, 0.0),
     progress: Callable[[int], None] | None = None,
+    odometry: bool = False,
 ) -> RunResult:
-    """The full SLAM pipeline over ``scans`` (streamed); one pose per scan, of the robot base."""
+    """The full SLAM pipeline over ``scans`` (streamed); one pose per scan, of the robot base.
+    With ``odometry`` each scan's ``Scan.odometry`` (where present) predicts its motion
+    instead of the constant-velocity model."""
     slam = _core.Slam(**slam_options(config))
     seconds: list[float] = []
     empty = 0
@@ -87,7 +90,7 @@ def run_slam(
         pts = base_points(scan, laser_offset, config.slam.max_range)
         empty += len(pts) == 0
         t0 = time.perf_counter()
-        slam.add_scan(float(scan.timestamp), pts)
+        slam.add_scan(float(scan.timestamp), pts, scan.odometry if odometry else None)
         seconds.append(time.perf_counter() - t0)
         if progress is not None:
             progress(k + 1)

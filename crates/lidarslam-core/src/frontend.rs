@@ -2,7 +2,8 @@
 //!
 //! For each scan:
 //! 1. Predict its pose by constant velocity (no odometry): the last scan-to-scan
-//!    motion repeated. Per scan, not per second, by default: lidars scan at a fixed
+//!    motion repeated. When the caller gives odometry (asked for explicitly), the
+//!    prediction is the odometry's motion since the previous scan instead. Per scan, not per second, by default: lidars scan at a fixed
 //!    rate, while log timestamps can be bursty (the Intel log has thousands of
 //!    consecutive scans stamped 1 ms apart), which would turn a time-scaled velocity
 //!    into wild predictions. `Prediction::PerSecond` scales by the time gap instead.
@@ -112,6 +113,8 @@ pub struct Frontend {
     /// Last motion (x, y, theta in the robot frame), per scan or per second.
     velocity: [f64; 3],
     last_node_stamp: f64,
+    /// Odometry of the previous scan, when the caller gives odometry.
+    last_odometry: Option<Pose2>,
     /// Scans that needed the correlative search.
     pub correlative_runs: usize,
 }
@@ -134,6 +137,7 @@ impl Frontend {
             last: None,
             velocity: [0.0; 3],
             last_node_stamp: f64::NEG_INFINITY,
+            last_odometry: None,
             correlative_runs: 0,
         })
     }
@@ -171,7 +175,7 @@ impl Frontend {
             points.iter().copied().filter(|p| p[0].hypot(p[1]) <= o.search_range).collect();
         let search_points = if near_points.len() >= 20 { &near_points[..] } else { points };
         let coarse = search.match_scan(grid, search_points, &initial)?;
-        let refined = icp.match_scan(submap.icp_target()?, points, &coarse.pose)?;
+        let refined = icp.match_with_prior(submap.icp_target()?, points, &coarse.pose, &initial)?;
         // The refinement may not leave the cell and angular step the search resolved.
         let cell = 2.0 * o.submap.resolution;
         let best = if near(&refined.pose, &coarse.pose, cell, 2f64.to_radians()) {
@@ -184,9 +188,12 @@ impl Frontend {
         Ok((anchor.compose(&pose), score))
     }
 
-    /// The pose predicted for a scan at `stamp`.
-    fn predict(&self, stamp: f64) -> Option<Pose2> {
+    /// The pose predicted for a scan at `stamp` (with its odometry pose, if given).
+    fn predict(&self, stamp: f64, odometry: Option<&Pose2>) -> Option<Pose2> {
         let (t, p) = self.last?;
+        if let (Some(now), Some(before)) = (odometry, self.last_odometry.as_ref()) {
+            return Some(p.compose(&before.between(now)));
+        }
         let factor = match self.options.prediction {
             Prediction::PerScan => 1.0,
             Prediction::PerSecond => (stamp - t).max(0.0),
@@ -194,9 +201,17 @@ impl Frontend {
         Some(p.compose(&scale(self.velocity, factor)))
     }
 
-    /// Tracks one scan (`points` in the robot frame, already filtered).
-    pub fn add(&mut self, stamp: f64, points: &[[f64; 2]]) -> Result<Tracked> {
-        let (local, score) = match self.predict(stamp) {
+    /// Tracks one scan (`points` in the robot frame, already filtered); `odometry` is
+    /// the robot's odometry pose at the scan, if it is to be used for the prediction.
+    pub fn add(&mut self, stamp: f64, points: &[[f64; 2]], odometry: Option<&Pose2>) -> Result<Tracked> {
+        if odometry.is_some_and(|o| !o.is_finite()) {
+            return Err(crate::Error::NonFinite { what: "odometry pose" });
+        }
+        let predicted = self.predict(stamp, odometry);
+        if odometry.is_some() {
+            self.last_odometry = odometry.copied();
+        }
+        let (local, score) = match predicted {
             None => (Pose2::IDENTITY, 1.0),
             Some(predicted) if points.is_empty() => (predicted, 0.0),
             Some(predicted) => self.track(points, &predicted)?,

@@ -31,8 +31,13 @@ pub struct LoopClosureOptions {
     pub max_distance: f64,
     /// Search window around the current estimate.
     pub window: SearchWindow,
-    /// The wider window used when the frontend's score says tracking is weak.
+    /// The widest window: used when the frontend's score says tracking is weak, and the
+    /// limit of the window's growth with the distance travelled without a closure.
     pub wide_window: SearchWindow,
+    /// Growth of the window (metres of window per metre travelled since the last
+    /// accepted closure), from `window` up to `wide_window`; the angular window grows
+    /// in proportion. Drift grows with the distance travelled, so must the search.
+    pub window_growth: f64,
     /// Frontend scores below this trigger the wide window.
     pub weak_tracking_score: f64,
     /// Minimum branch-and-bound score (mean probability) of a closure.
@@ -58,6 +63,7 @@ impl Default for LoopClosureOptions {
             max_distance: 12.0,
             window: SearchWindow { linear: 2.0, angular: 30f64.to_radians() },
             wide_window: SearchWindow { linear: 5.0, angular: 45f64.to_radians() },
+            window_growth: 0.0,
             weak_tracking_score: 0.5,
             min_score: 0.65,
             min_icp_score: 0.75,
@@ -71,6 +77,24 @@ impl Default for LoopClosureOptions {
     }
 }
 
+impl LoopClosureOptions {
+    /// The search window after travelling `travelled` metres since the last accepted
+    /// closure, or the widest one if tracking is weak.
+    pub fn window_for(&self, travelled: f64, weak: bool) -> SearchWindow {
+        let (base, wide) = (self.window, self.wide_window);
+        if weak {
+            return wide;
+        }
+        let span = wide.linear - base.linear;
+        if span <= 0.0 {
+            return base;
+        }
+        let grown = (base.linear + self.window_growth * travelled.max(0.0)).min(wide.linear);
+        let f = (grown - base.linear) / span;
+        SearchWindow { linear: grown, angular: base.angular + f * (wide.angular - base.angular).max(0.0) }
+    }
+}
+
 /// A found closure: the pose of the node in the submap (anchor) frame.
 #[derive(Clone, Copy, Debug)]
 pub struct Closure {
@@ -80,19 +104,19 @@ pub struct Closure {
 }
 
 /// Steps 1-3 for one node (`points` in the robot frame) and one finished submap,
-/// given its branch-and-bound target (see [`Submap::bnb_target`]).
+/// given its branch-and-bound target (see [`Submap::bnb_target`]), searching `window`
+/// (see [`LoopClosureOptions::window_for`]) around `initial`.
 pub fn search(
     options: &LoopClosureOptions,
     submap: &Submap,
     target: &BranchAndBoundTarget,
     points: &[[f64; 2]],
     initial: &Pose2,
-    wide: bool,
+    window: SearchWindow,
 ) -> Result<Option<Closure>> {
     let Some(icp_target) = submap.built_icp_target() else {
         return Ok(None);
     };
-    let window = if wide { options.wide_window } else { options.window };
     let bnb = BranchAndBoundMatcher {
         options: BranchAndBoundOptions { window, min_score: options.min_score, prune_below_min_score: true },
     };

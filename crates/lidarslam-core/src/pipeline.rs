@@ -95,11 +95,14 @@ pub struct Slam {
     bnb_cache: Vec<(usize, BranchAndBoundTarget)>,
     pending_closures: usize,
     nodes_since_optimize: usize,
+    /// Path length (metres, between nodes) since the last accepted closure.
+    travelled_since_closure: f64,
     stats: SlamStats,
 }
 
 impl Slam {
     pub fn new(options: SlamOptions) -> Result<Slam> {
+        crate::error::non_negative("loop_window_growth", options.loop_closure.window_growth)?;
         Ok(Slam {
             options,
             frontend: Frontend::new(options.frontend)?,
@@ -110,6 +113,7 @@ impl Slam {
             bnb_cache: Vec::new(),
             pending_closures: 0,
             nodes_since_optimize: 0,
+            travelled_since_closure: 0.0,
             stats: SlamStats::default(),
         })
     }
@@ -129,16 +133,23 @@ impl Slam {
     /// Tracks a scan (`points` in the robot frame; time `stamp` in seconds); returns
     /// its current global pose estimate.
     pub fn add_scan(&mut self, stamp: f64, points: &[[f64; 2]]) -> Result<Pose2> {
+        self.add_scan_with_odometry(stamp, points, None)
+    }
+
+    /// As [`Slam::add_scan`], with the robot's odometry pose at the scan (in any fixed
+    /// odometry frame): its motion since the previous scan becomes the prediction.
+    pub fn add_scan_with_odometry(&mut self, stamp: f64, points: &[[f64; 2]], odometry: Option<Pose2>) -> Result<Pose2> {
         if !stamp.is_finite() {
             return Err(crate::Error::NonFinite { what: "scan timestamp" });
         }
-        let tracked = self.frontend.add(stamp, points)?;
+        let tracked = self.frontend.add(stamp, points, odometry.as_ref())?;
         self.stats.scans += 1;
         if let Some(node) = tracked.node {
             let global = self.to_global(&tracked.local);
             self.graph.add_node(global)?;
             if node > 0 {
                 let z = self.frontend.nodes_local[node - 1].between(&tracked.local);
+                self.travelled_since_closure += z.x.hypot(z.y);
                 self.graph.add_edge(Edge::new(node - 1, node, z, information(self.options.odometry_sigma)))?;
             }
             self.node_points.push(points.to_vec());
@@ -165,8 +176,9 @@ impl Slam {
         let t0 = std::time::Instant::now();
         let lc = self.options.loop_closure;
         let here = self.graph.nodes()[node];
-        let wide = self.node_scores[node] < lc.weak_tracking_score;
-        let reach = lc.max_distance + if wide { lc.wide_window.linear } else { 0.0 };
+        let weak = self.node_scores[node] < lc.weak_tracking_score;
+        let window = lc.window_for(self.travelled_since_closure, weak);
+        let reach = lc.max_distance + (window.linear - lc.window.linear);
         // The nearest finished submaps, at most `max_candidates` of them.
         let mut candidates: Vec<(f64, usize)> = (0..self.frontend.submaps.len())
             .filter_map(|s| {
@@ -188,7 +200,8 @@ impl Slam {
             self.stats.loop_searches += 1;
             let initial = anchor.between(&here);
             let (_, target) = &self.bnb_cache[target];
-            if let Some(c) = loop_closure::search(&lc, submap, target, &self.node_points[node], &initial, wide)? {
+            if let Some(c) = loop_closure::search(&lc, submap, target, &self.node_points[node], &initial, window)? {
+                self.travelled_since_closure = 0.0;
                 let edge = Edge::new(submap.anchor, node, c.pose, information(self.options.closure_sigma))
                     .with_kernel(Robust::Huber(self.options.closure_kernel));
                 self.graph.add_edge(edge)?;
@@ -233,6 +246,12 @@ impl Slam {
 
     /// Final optimization; call once after the last scan.
     pub fn finish(&mut self) -> Result<()> {
+        // The last node closes its loop even off the `every` rhythm: a log often ends
+        // where it began, after a stretch that nothing else corrects.
+        let n = self.graph.nodes().len();
+        if self.options.loop_closure_enabled && n > 0 && (n - 1) % self.options.loop_closure.every.max(1) != 0 {
+            self.close_loops(n - 1)?;
+        }
         if self.stats.loop_closures > 0 {
             self.optimize(self.options.final_iterations)?;
         }

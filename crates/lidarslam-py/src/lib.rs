@@ -245,6 +245,7 @@ fn set_option(o: &mut SlamOptions, name: &str, v: &Bound<'_, PyAny>) -> PyResult
         "loop_wide_linear" => lc.wide_window.linear = f()?,
         "loop_wide_angular_deg" => lc.wide_window.angular = deg()?,
         "weak_tracking_score" => lc.weak_tracking_score = f()?,
+        "loop_window_growth" => lc.window_growth = f()?,
         "loop_min_score" => lc.min_score = f()?,
         "loop_min_icp_score" => lc.min_icp_score = f()?,
         "loop_every" => lc.every = n()?,
@@ -288,10 +289,19 @@ impl Slam {
     }
 
     /// Tracks a scan (points (N, 2) in the robot frame); returns its pose estimate.
-    fn add_scan(&mut self, py: Python<'_>, stamp: f64, points: PyReadonlyArray2<'_, f64>) -> PyResult<(f64, f64, f64)> {
+    /// `odometry` (x, y, theta), if given, predicts the motion since the previous scan.
+    #[pyo3(signature = (stamp, points, odometry=None))]
+    fn add_scan(
+        &mut self,
+        py: Python<'_>,
+        stamp: f64,
+        points: PyReadonlyArray2<'_, f64>,
+        odometry: Option<(f64, f64, f64)>,
+    ) -> PyResult<(f64, f64, f64)> {
         let pts = rows::<2>("points", &points)?;
+        let odometry = odometry.map(|o| pose_of("odometry", o)).transpose()?;
         let inner = &mut self.inner;
-        let p = py.detach(|| inner.add_scan(stamp, &pts)).map_err(value_error)?;
+        let p = py.detach(|| inner.add_scan_with_odometry(stamp, &pts, odometry)).map_err(value_error)?;
         Ok((p.x, p.y, p.theta))
     }
 

@@ -296,15 +296,30 @@ impl ScanMatcher for Icp {
     /// Score: fraction of scan points with a target point within `max_correspondence_distance`
     /// at the final pose.
     fn match_scan(&self, target: &IcpTarget, scan: &[[f64; 2]], initial: &Pose2) -> Result<MatchResult> {
+        self.match_with_prior(target, scan, initial, initial)
+    }
+}
+
+impl Icp {
+    /// ICP from `initial` with the prior (`prior_weight`) centred on `prior` instead: a
+    /// refinement that starts from a search result but is held toward a prediction.
+    pub fn match_with_prior(
+        &self,
+        target: &IcpTarget,
+        scan: &[[f64; 2]],
+        initial: &Pose2,
+        prior: &Pose2,
+    ) -> Result<MatchResult> {
         self.validate()?;
         finite_points("scan", scan)?;
         if scan.is_empty() {
             return Err(Error::EmptyScan { what: "scan" });
         }
-        if !initial.is_finite() {
+        if !initial.is_finite() || !prior.is_finite() {
             return Err(Error::NonFinite { what: "initial pose" });
         }
         let o = &self.options;
+        let centre = *prior;
         let mut pose = *initial;
         let radius = self.scan_radius(scan);
         let (mut iterations, mut converged) = (0, false);
@@ -314,7 +329,7 @@ impl ScanMatcher for Icp {
                 break;
             }
             let [wt, wr] = o.prior_weight;
-            let prior = [pose.x - initial.x, pose.y - initial.y, wrap_angle(pose.theta - initial.theta)];
+            let prior = [pose.x - centre.x, pose.y - centre.y, wrap_angle(pose.theta - centre.theta)];
             for (i, w) in [wt, wt, wr].into_iter().enumerate() {
                 ne.h[i][i] += w;
                 ne.g[i] += w * prior[i];
