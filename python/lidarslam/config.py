@@ -86,7 +86,7 @@ class SlamConfig:
     icp_max_distance: float = 0.3  # ICP correspondences farther apart are ignored, metres
     icp_kernel_scale: float = 0.05  # ICP Cauchy kernel scale, metres
     icp_min_score: float = 0.7  # below this inlier fraction the frontend searches
-    icp_prior_translation: float = 1.0  # ICP pull toward the prediction, per m^2 (pins degenerate directions)
+    icp_prior_translation: float = 10.0  # ICP pull toward the prediction, per m^2 (pins degenerate directions)
     icp_prior_rotation: float = 1.0  # ICP pull toward the prediction, per rad^2
     min_translation: float = 0.1  # motion filter: a node every this many metres...
     min_rotation_deg: float = 2.0  # ...or degrees...
@@ -110,6 +110,7 @@ class SlamConfig:
     odometry_sigma_theta_deg: float = 0.2  # tracking constraint standard deviation, degrees
     closure_sigma_xy: float = 0.05  # loop-closure constraint standard deviation, metres
     closure_sigma_theta_deg: float = 1.0  # loop-closure constraint standard deviation, degrees
+    closure_outlier: float = 3.0  # after the final optimization, drop closures whose Mahalanobis error exceeds this (0 = off)
     closure_kernel: float = 2.0  # Huber kernel scale of loop closures (Mahalanobis)
     optimize_every: int = 50  # re-optimize after this many nodes when closures arrived
     iterations: int = 10  # Levenberg-Marquardt iterations of a periodic optimization

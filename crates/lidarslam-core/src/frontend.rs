@@ -78,7 +78,7 @@ impl Default for FrontendOptions {
             icp: IcpOptions {
                 max_correspondence_distance: 0.3,
                 kernel_scale: 0.05,
-                prior_weight: [1.0, 1.0],
+                prior_weight: [10.0, 1.0],
                 ..IcpOptions::default()
             },
             icp_min_score: 0.7,

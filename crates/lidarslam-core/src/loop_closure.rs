@@ -139,3 +139,25 @@ pub fn search(
     }
     Ok(Some(Closure { pose: refined.pose, score: coarse.score, icp_score: refined.score }))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn window_grows_with_travel_up_to_the_wide_window() {
+        let o = LoopClosureOptions {
+            window: SearchWindow { linear: 2.0, angular: 0.5 },
+            wide_window: SearchWindow { linear: 5.0, angular: 0.8 },
+            window_growth: 0.05,
+            ..LoopClosureOptions::default()
+        };
+        assert_eq!(o.window_for(0.0, false), o.window);
+        let w = o.window_for(30.0, false); // 2 + 1.5 m: halfway
+        assert!((w.linear - 3.5).abs() < 1e-12 && (w.angular - 0.65).abs() < 1e-12, "{w:?}");
+        assert_eq!(o.window_for(1000.0, false), o.wide_window);
+        assert_eq!(o.window_for(0.0, true), o.wide_window);
+        let fixed = LoopClosureOptions { window_growth: 0.0, ..o };
+        assert_eq!(fixed.window_for(1000.0, false), o.window);
+    }
+}

@@ -28,6 +28,10 @@ pub struct SlamOptions {
     /// yet a closure far from the current estimate still pulls (a Cauchy kernel would
     /// ignore the very closures that correct a long loop's drift).
     pub closure_kernel: f64,
+    /// After the final optimization, loop closures whose Mahalanobis error
+    /// `sqrt(e^T Omega e)` still exceeds this are removed as inconsistent with the rest
+    /// of the graph, and the graph is optimized again (up to three rounds; 0 = off).
+    pub closure_outlier: f64,
     /// Re-optimize after this many new nodes, if closures arrived meanwhile.
     pub optimize_every: usize,
     /// Levenberg–Marquardt iterations of the periodic and the final optimizations.
@@ -45,6 +49,7 @@ impl Default for SlamOptions {
             odometry_sigma: [0.02, 0.2f64.to_radians()],
             closure_sigma: [0.05, 1f64.to_radians()],
             closure_kernel: 2.0,
+            closure_outlier: 3.0,
             optimize_every: 50,
             iterations: 10,
             final_iterations: 50,
@@ -69,6 +74,8 @@ pub struct SlamStats {
     pub submaps: usize,
     pub loop_searches: usize,
     pub loop_closures: usize,
+    /// Closures removed as outliers by the final optimization.
+    pub closures_removed: usize,
     pub optimizations: usize,
     pub correlative_runs: usize,
     pub optimize_seconds: f64,
@@ -103,6 +110,7 @@ pub struct Slam {
 impl Slam {
     pub fn new(options: SlamOptions) -> Result<Slam> {
         crate::error::non_negative("loop_window_growth", options.loop_closure.window_growth)?;
+        crate::error::non_negative("closure_outlier", options.closure_outlier)?;
         Ok(Slam {
             options,
             frontend: Frontend::new(options.frontend)?,
@@ -254,6 +262,16 @@ impl Slam {
         }
         if self.stats.loop_closures > 0 {
             self.optimize(self.options.final_iterations)?;
+            let limit = self.options.closure_outlier;
+            for _ in 0..if limit > 0.0 { 3 } else { 0 } {
+                // Closures span at least `min_node_gap` nodes; tracking edges join neighbours.
+                let removed = self.graph.remove_edges_where(|e, d2| e.to > e.from + 1 && d2 > limit * limit);
+                if removed == 0 {
+                    break;
+                }
+                self.stats.closures_removed += removed;
+                self.optimize(self.options.final_iterations)?;
+            }
         }
         Ok(())
     }

@@ -246,6 +246,7 @@ fn set_option(o: &mut SlamOptions, name: &str, v: &Bound<'_, PyAny>) -> PyResult
         "loop_wide_angular_deg" => lc.wide_window.angular = deg()?,
         "weak_tracking_score" => lc.weak_tracking_score = f()?,
         "loop_window_growth" => lc.window_growth = f()?,
+        "closure_outlier" => o.closure_outlier = f()?,
         "loop_min_score" => lc.min_score = f()?,
         "loop_min_icp_score" => lc.min_icp_score = f()?,
         "loop_every" => lc.every = n()?,
@@ -329,6 +330,7 @@ impl Slam {
         d.set_item("submaps", s.submaps)?;
         d.set_item("loop_searches", s.loop_searches)?;
         d.set_item("loop_closures", s.loop_closures)?;
+        d.set_item("closures_removed", s.closures_removed)?;
         d.set_item("optimizations", s.optimizations)?;
         d.set_item("correlative_runs", s.correlative_runs)?;
         d.set_item("optimize_seconds", s.optimize_seconds)?;

@@ -303,6 +303,18 @@ impl PoseGraph {
         Some(edge_error(&self.nodes[e.from], &self.nodes[e.to], &e.measurement))
     }
 
+    /// Removes the edges for which `drop(edge, e^T Omega e)` holds (at the current
+    /// poses); returns how many were removed. Later edges' indices shift down.
+    pub fn remove_edges_where(&mut self, mut drop: impl FnMut(&Edge, f64) -> bool) -> usize {
+        let nodes = &self.nodes;
+        let before = self.edges.len();
+        self.edges.retain(|e| {
+            let err = edge_error(&nodes[e.from], &nodes[e.to], &e.measurement);
+            !drop(e, quadratic_form(&e.information, &err))
+        });
+        before - self.edges.len()
+    }
+
     /// `sum over edges of e^T Omega e`: no factor 1/2, robust kernels ignored.
     pub fn chi2(&self) -> f64 {
         self.edges.iter().map(|e| quadratic_form(&e.information, &self.error_of(e))).sum()

@@ -422,3 +422,23 @@ fn initialize_from_edges_satisfies_a_tree() {
     g.initialize_from_edges();
     assert_eq!(g.nodes()[0], Pose2::IDENTITY);
 }
+
+#[test]
+fn remove_edges_where_sees_the_mahalanobis_error() {
+    let mut g = PoseGraph::new();
+    for x in [0.0, 1.0, 2.0] {
+        g.add_node(Pose2::new(x, 0.0, 0.0)).unwrap();
+    }
+    let info = [[100.0, 0.0, 0.0], [0.0, 100.0, 0.0], [0.0, 0.0, 100.0]];
+    g.add_edge(Edge::new(0, 1, Pose2::new(1.0, 0.0, 0.0), info)).unwrap(); // exact
+    g.add_edge(Edge::new(1, 2, Pose2::new(1.0, 0.2, 0.0), info)).unwrap(); // 0.2 m off: d2 = 4
+    g.add_edge(Edge::new(0, 2, Pose2::new(2.0, 0.0, 0.1), info)).unwrap(); // 0.1 rad off: d2 = 1
+    let mut seen = Vec::new();
+    let removed = g.remove_edges_where(|e, d2| {
+        seen.push((e.from, e.to, d2));
+        d2 > 2.0
+    });
+    assert_eq!(removed, 1);
+    assert_eq!(g.edges().iter().map(|e| (e.from, e.to)).collect::<Vec<_>>(), vec![(0, 1), (0, 2)]);
+    assert!((seen[0].2).abs() < 1e-12 && (seen[1].2 - 4.0).abs() < 1e-9 && (seen[2].2 - 1.0).abs() < 1e-9, "{seen:?}");
+}
