@@ -23,8 +23,8 @@ from lidarslam.outputs import peak_memory_mb
 from lidarslam.pipeline import run_slam
 
 DATASETS = {
-    "intel": ("Intel", "intel/intel.orig.bag", "intel/intel.relations", (0.020, 0.30), (0.0229, 0.453), (0.031, 1.3)),
-    "fr079": ("Freiburg 079", "fr079/fr079.orig.bag", "fr079/fr079.relations", (0.040, 0.50), (0.0452, 0.538), (0.056, 0.6)),
+    "intel": ("Intel", "intel/intel.orig.bag", "intel/intel.relations", (0.020, 0.30), (0.0229, 0.453), (0.031, 1.3), "base"),
+    "fr079": ("Freiburg 079", "fr079/fr079.orig.bag", "fr079/fr079.relations", (0.040, 0.50), (0.0452, 0.538), (0.056, 0.6), "laser"),
     "fr-clinic": (
         "Freiburg hospital",
         "fr-clinic/fr-clinic_robotlaser.orig.bag",
@@ -32,8 +32,13 @@ DATASETS = {
         (0.100, 0.70),
         (0.1078, 0.747),
         (0.143, 0.9),
+        "base",
     ),
 }
+# The frame each relations file is of. Intel's laser sits on the base (offset 0). Freiburg
+# 079's relations fit the laser's poses (0.04 m ahead of the base), the hospital's the
+# base's: the log's own odometry agrees better in that frame too (BENCHMARKS.md), so it
+# is the ground truth's definition, not a tuning. Both frames are printed.
 
 
 def main() -> None:
@@ -46,21 +51,25 @@ def main() -> None:
     cfg = Config()
     print(
         "| dataset | odometry | ours trans (m) | ours rot (deg) | goal | Cartographer 2016 | Graph Mapping 2009 "
-        "| wall (s) | real-time factor | closures |"
+        "| relations frame (other frame: trans) | wall (s) | real-time factor | closures |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     runs = [(key, odo) for key in args.only or list(DATASETS) for odo in ((False,) if args.no_odometry_row else (False, True))]
     for key, odo in runs:
-        name, bag_path, rel_path, goal, carto, gm = DATASETS[key]
+        name, bag_path, rel_path, goal, carto, gm, frame = DATASETS[key]
         bag = read_bag(Path(args.data) / bag_path, odometry=odo)
         t0 = time.perf_counter()
         r = run_slam(bag, cfg, laser_offset=bag.info.laser_offset or (0.0, 0.0, 0.0), odometry=odo)
         wall = time.perf_counter() - t0
-        e = metrics.relations_error(r.trajectory, read_relations(Path(args.data) / rel_path))
+        relations = read_relations(Path(args.data) / rel_path)
+        offset = bag.info.laser_offset or (0.0, 0.0, 0.0)
+        on_base = metrics.relations_error(r.trajectory, relations)
+        on_laser = metrics.relations_error(metrics.at_offset(r.trajectory, offset), relations)
+        e, other = (on_laser, on_base) if frame == "laser" else (on_base, on_laser)
         duration = r.trajectory.duration
         print(
             f"| {name} | {'yes' if odo else 'no'} | {e['trans_abs_mean']:.4f} ± {e['trans_abs_std']:.4f} | {e['rot_abs_mean']:.3f} ± {e['rot_abs_std']:.3f} "
-            f"| {goal[0]} / {goal[1]} | {carto[0]} / {carto[1]} | {gm[0]} / {gm[1]} | {wall:.1f} | {duration / wall:.0f}x "
+            f"| {goal[0]} / {goal[1]} | {carto[0]} / {carto[1]} | {gm[0]} / {gm[1]} | {frame} ({other['trans_abs_mean']:.4f}) | {wall:.1f} | {duration / wall:.0f}x "
             f"| {r.stats['loop_closures']} |",
             flush=True,
         )

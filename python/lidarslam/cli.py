@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import json
+import math
 import sys
 import time
 from pathlib import Path
@@ -157,13 +158,15 @@ class _Input:
     count: int
 
 
-def _parse_offset(text: str | None) -> tuple[float, float, float] | None:
+def _parse_offset(text: str | None, option: str = "--laser-offset") -> tuple[float, float, float] | None:
     if text is None:
         return None
     try:
         x, y, yaw = (float(v) for v in text.split(","))
     except ValueError:
-        raise InputError(f"--laser-offset must be x,y,yaw (metres, metres, radians), got {text!r}") from None
+        raise InputError(f"{option} must be x,y,yaw (metres, metres, radians), got {text!r}") from None
+    if not all(math.isfinite(v) for v in (x, y, yaw)):
+        raise InputError(f"{option} must be finite, got {text!r}")
     return (x, y, yaw)
 
 
@@ -255,6 +258,9 @@ def eval_(
     relations: Annotated[Optional[Path], typer.Option(help="Relations file (Kümmerle et al. 2009).")] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
     max_dt: Annotated[Optional[float], typer.Option(help="Largest time gap when matching poses, s.")] = None,
+    frame_offset: Annotated[
+        Optional[str], typer.Option(help="Evaluate the poses of a frame at x,y,yaw on the robot (e.g. the laser's) instead.")
+    ] = None,
 ) -> None:
     """Evaluate a trajectory against ground truth (ATE, ΔE, RPE) or relations (Kümmerle metric)."""
     from lidarslam import metrics
@@ -264,6 +270,9 @@ def eval_(
     if (ground_truth is None) == (relations is None):
         raise InputError("give exactly one of --ground-truth or --relations")
     est = read_tum(traj)
+    offset = _parse_offset(frame_offset, "--frame-offset")
+    if offset is not None:
+        est = metrics.at_offset(est, offset)
     if ground_truth is not None:
         m = metrics.evaluate(est, read_tum(ground_truth), max_dt=max_dt if max_dt is not None else 0.02)
         keys = ["ate_rmse", "delta_e", "rpe_trans", "rpe_rot", "matched"]

@@ -86,6 +86,9 @@ class SlamConfig:
     icp_max_distance: float = 0.3  # ICP correspondences farther apart are ignored, metres
     icp_kernel_scale: float = 0.05  # ICP Cauchy kernel scale, metres
     icp_min_score: float = 0.7  # below this inlier fraction the frontend searches
+    retry_below_score: float = 0.9  # a match scoring below this is searched again in the retry window (0 = never)
+    retry_window_linear: float = 0.3  # frontend retry window, metres
+    retry_window_angular_deg: float = 25.0  # frontend retry window, degrees
     icp_prior_translation: float = 10.0  # ICP pull toward the prediction, per m^2 (pins degenerate directions)
     icp_prior_rotation: float = 1.0  # ICP pull toward the prediction, per rad^2
     min_translation: float = 0.1  # motion filter: a node every this many metres...

@@ -58,6 +58,10 @@ pub struct FrontendOptions {
     pub search_range: f64,
     /// Below this ICP score (fraction of matched points) the correlative search runs.
     pub icp_min_score: f64,
+    /// A match scoring below this is searched again in `retry_window` (a turn or a jump
+    /// the prediction missed); the better-scoring of the two is kept.
+    pub retry_below_score: f64,
+    pub retry_window: SearchWindow,
     /// Motion filter: a node after this much translation (m)...
     pub min_translation: f64,
     /// ...or rotation (rad)...
@@ -82,6 +86,8 @@ impl Default for FrontendOptions {
                 ..IcpOptions::default()
             },
             icp_min_score: 0.7,
+            retry_below_score: 0.9,
+            retry_window: SearchWindow { linear: 0.3, angular: 25f64.to_radians() },
             min_translation: 0.1,
             min_rotation: 2f64.to_radians(),
             max_interval: 5.0,
@@ -117,6 +123,8 @@ pub struct Frontend {
     last_odometry: Option<Pose2>,
     /// Scans that needed the correlative search.
     pub correlative_runs: usize,
+    /// Scans searched again in the retry window.
+    pub retries: usize,
 }
 
 fn scale(v: [f64; 3], dt: f64) -> Pose2 {
@@ -139,6 +147,7 @@ impl Frontend {
             last_node_stamp: f64::NEG_INFINITY,
             last_odometry: None,
             correlative_runs: 0,
+            retries: 0,
         })
     }
 
@@ -167,24 +176,38 @@ impl Frontend {
             return Ok((anchor.compose(&direct.pose), direct.score));
         }
         self.correlative_runs += 1;
-        let search = CorrelativeMatcher { options: CorrelativeOptions { window: o.window, min_score: 0.0 } };
+        let submap = &self.submaps[target];
         let grid = submap.grid().ok_or(crate::Error::EmptyScan { what: "active submap grid" })?;
         // The search uses the returns within `search_range`: far points would shrink its
         // angular step (Hess et al. 2016, eq. 7) and multiply its cost; ICP uses them all.
         let near_points: Vec<[f64; 2]> =
             points.iter().copied().filter(|p| p[0].hypot(p[1]) <= o.search_range).collect();
         let search_points = if near_points.len() >= 20 { &near_points[..] } else { points };
-        let coarse = search.match_scan(grid, search_points, &initial)?;
-        let refined = icp.match_with_prior(submap.icp_target()?, points, &coarse.pose, &initial)?;
-        // The refinement may not leave the cell and angular step the search resolved.
-        let cell = 2.0 * o.submap.resolution;
-        let best = if near(&refined.pose, &coarse.pose, cell, 2f64.to_radians()) {
-            refined.pose
-        } else {
-            coarse.pose
+        let icp_target = submap.built_icp_target().ok_or(crate::Error::EmptyScan { what: "active submap points" })?;
+        // Correlative search in `window`, then ICP held toward the prediction; the
+        // refinement may not leave the cell and angular step the search resolved.
+        let search_and_refine = |window: SearchWindow| -> Result<(Pose2, f64)> {
+            let search = CorrelativeMatcher { options: CorrelativeOptions { window, min_score: 0.0 } };
+            let coarse = search.match_scan(grid, search_points, &initial)?;
+            let refined = icp.match_with_prior(icp_target, points, &coarse.pose, &initial)?;
+            let cell = 2.0 * o.submap.resolution;
+            if near(&refined.pose, &coarse.pose, cell, 2f64.to_radians()) {
+                Ok((refined.pose, refined.score))
+            } else {
+                Ok((coarse.pose, refined.score))
+            }
         };
-        let score = refined.score.max(if direct_ok { direct.score } else { 0.0 });
-        let pose = if direct_ok && direct.score > refined.score { direct.pose } else { best };
+        let (best, refined_score) = search_and_refine(o.window)?;
+        let mut score = refined_score.max(if direct_ok { direct.score } else { 0.0 });
+        let mut pose = if direct_ok && direct.score > refined_score { direct.pose } else { best };
+        let retry = score < o.retry_below_score;
+        if retry {
+            let (wide, wide_score) = search_and_refine(o.retry_window)?;
+            if wide_score > score {
+                (pose, score) = (wide, wide_score);
+            }
+        }
+        self.retries += retry as usize;
         Ok((anchor.compose(&pose), score))
     }
 

@@ -78,6 +78,8 @@ pub struct SlamStats {
     pub closures_removed: usize,
     pub optimizations: usize,
     pub correlative_runs: usize,
+    /// Scans the frontend searched again in its retry window.
+    pub retries: usize,
     pub optimize_seconds: f64,
     pub loop_seconds: f64,
 }
@@ -297,6 +299,7 @@ impl Slam {
             nodes: self.graph.nodes().len(),
             submaps: self.frontend.submaps.len(),
             correlative_runs: self.frontend.correlative_runs,
+            retries: self.frontend.retries,
             ..self.stats
         }
     }

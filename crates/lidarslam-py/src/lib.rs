@@ -232,6 +232,9 @@ fn set_option(o: &mut SlamOptions, name: &str, v: &Bound<'_, PyAny>) -> PyResult
         "icp_max_distance" => fe.icp.max_correspondence_distance = f()?,
         "icp_kernel_scale" => fe.icp.kernel_scale = f()?,
         "icp_min_score" => fe.icp_min_score = f()?,
+        "retry_below_score" => fe.retry_below_score = f()?,
+        "retry_window_linear" => fe.retry_window.linear = f()?,
+        "retry_window_angular_deg" => fe.retry_window.angular = deg()?,
         "icp_iterations" => fe.icp.max_iterations = n()?,
         "icp_prior_translation" => fe.icp.prior_weight[0] = f()?,
         "icp_prior_rotation" => fe.icp.prior_weight[1] = f()?,
@@ -333,6 +336,7 @@ impl Slam {
         d.set_item("closures_removed", s.closures_removed)?;
         d.set_item("optimizations", s.optimizations)?;
         d.set_item("correlative_runs", s.correlative_runs)?;
+        d.set_item("retries", s.retries)?;
         d.set_item("optimize_seconds", s.optimize_seconds)?;
         d.set_item("loop_seconds", s.loop_seconds)?;
         Ok(d)
