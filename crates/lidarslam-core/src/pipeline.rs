@@ -59,7 +59,7 @@ impl Default for SlamOptions {
 }
 
 /// Branch-and-bound targets kept at once (each a grid and its pyramid).
-const BNB_CACHE: usize = 12;
+const BNB_CACHE: usize = 4;
 
 fn information(sigma: [f64; 2]) -> [[f64; 3]; 3] {
     let (t, r) = (1.0 / (sigma[0] * sigma[0]), 1.0 / (sigma[1] * sigma[1]));
