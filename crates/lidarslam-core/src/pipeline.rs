@@ -7,6 +7,8 @@
 //! [`Slam::finish`]. Every scan keeps its pose relative to the node before it, so the
 //! final trajectory has one optimized pose per input scan.
 
+use rayon::prelude::*;
+
 use crate::error::Result;
 use crate::frontend::{Frontend, FrontendOptions};
 use crate::geometry::Pose2;
@@ -203,16 +205,28 @@ impl Slam {
             .collect();
         candidates.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         candidates.truncate(lc.max_candidates);
-        for (_, s) in candidates {
-            let target = self.cached_target(s)?;
-            let submap = &self.frontend.submaps[s];
-            let anchor = self.graph.nodes()[submap.anchor];
+        let jobs: Vec<usize> = candidates.into_iter().map(|(_, s)| s).collect();
+        for &s in &jobs {
+            self.cache_target(s)?;
+        }
+        // The searches are independent: run them in parallel, add what they found in
+        // candidate order (the same graph whatever the thread count).
+        let found: Vec<Result<Option<loop_closure::Closure>>> = jobs
+            .par_iter()
+            .map(|&s| {
+                let Some((_, target)) = self.bnb_cache.iter().find(|(k, _)| *k == s) else {
+                    return Ok(None);
+                };
+                let submap = &self.frontend.submaps[s];
+                let initial = self.graph.nodes()[submap.anchor].between(&here);
+                loop_closure::search(&lc, submap, target, &self.node_points[node], &initial, window)
+            })
+            .collect();
+        for (s, result) in jobs.into_iter().zip(found) {
             self.stats.loop_searches += 1;
-            let initial = anchor.between(&here);
-            let (_, target) = &self.bnb_cache[target];
-            if let Some(c) = loop_closure::search(&lc, submap, target, &self.node_points[node], &initial, window)? {
+            if let Some(c) = result? {
                 self.travelled_since_closure = 0.0;
-                let edge = Edge::new(submap.anchor, node, c.pose, information(self.options.closure_sigma))
+                let edge = Edge::new(self.frontend.submaps[s].anchor, node, c.pose, information(self.options.closure_sigma))
                     .with_kernel(Robust::Huber(self.options.closure_kernel));
                 self.graph.add_edge(edge)?;
                 self.stats.loop_closures += 1;
@@ -223,20 +237,21 @@ impl Slam {
         Ok(())
     }
 
-    /// Index in the cache of submap `s`'s branch-and-bound target, building it if needed
-    /// (the least recently used one is evicted beyond `BNB_CACHE` entries).
-    fn cached_target(&mut self, s: usize) -> Result<usize> {
+    /// Puts submap `s`'s branch-and-bound target in the cache (most recently used last),
+    /// building it if needed; the least recently used one is evicted beyond the capacity.
+    fn cache_target(&mut self, s: usize) -> Result<()> {
         if let Some(i) = self.bnb_cache.iter().position(|(k, _)| *k == s) {
             let entry = self.bnb_cache.remove(i);
             self.bnb_cache.push(entry);
         } else {
             let target = self.frontend.submaps[s].bnb_target()?;
-            if self.bnb_cache.len() >= BNB_CACHE {
+            // Room for every candidate of one search, which must all be cached at once.
+            if self.bnb_cache.len() >= BNB_CACHE.max(self.options.loop_closure.max_candidates) {
                 self.bnb_cache.remove(0);
             }
             self.bnb_cache.push((s, target));
         }
-        Ok(self.bnb_cache.len() - 1)
+        Ok(())
     }
 
     fn optimize(&mut self, iterations: usize) -> Result<()> {
