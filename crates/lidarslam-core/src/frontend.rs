@@ -9,9 +9,13 @@
 //!    into wild predictions. `Prediction::PerSecond` scales by the time gap instead.
 //! 2. Match it against the older of the (up to two) active submaps: an exhaustive
 //!    correlative search (Olson 2009) in a small window around the prediction, then
-//!    point-to-line ICP (Censi 2008) against the submap's fused points. With
-//!    `correlative = Fallback` the search runs only when ICP from the prediction
-//!    scores below `icp_min_score`.
+//!    point-to-line ICP (Censi 2008) against the submap's fused points, held toward
+//!    the prediction by a prior (`icp.prior_weight`: it pins what the scan cannot see,
+//!    such as a corridor's axis). With `correlative = Fallback` the search runs only
+//!    when ICP from the prediction scores below `icp_min_score`. A match scoring below
+//!    `retry_below_score` is searched again in the wider `retry_window` (a sudden turn
+//!    the prediction missed: the hospital log turns up to 21 degrees between scans) and
+//!    the better-scoring match is kept.
 //! 3. Motion filter: the scan becomes a pose-graph node only if it moved or turned
 //!    enough since the last node (or enough time passed); nodes are inserted into the
 //!    active submaps. A new submap starts when the newest holds half its scans; the
