@@ -14,8 +14,10 @@ from lidarslam.config import Config
 from lidarslam.io import Relations, read_bag, read_relations, read_tum
 from lidarslam.pipeline import run_slam
 
-# Measured 0.047 m and 0.40 deg with the default config (deterministic); bounds leave 25% room.
-BOUND_TRANS, BOUND_ROT = 0.06, 0.5
+# Bounds leave about 25% room above what the default config measured (deterministic);
+# the figures are printed with `pytest -s`.
+FR079_BOUND_TRANS, FR079_BOUND_ROT = 0.04, 0.42  # laser frame, first 1500 scans; measured 0.0300 m, 0.325 deg
+INTEL_BOUND_TRANS, INTEL_BOUND_ROT = 0.02, 0.30  # the benchmark's targets; measured 0.0159 m, 0.241 deg
 
 
 def test_run_on_the_ccny_bag(shared_data, tmp_path):
@@ -42,7 +44,21 @@ def test_freiburg_079_first_1500_scans_accuracy(shared_data):
     last = scans[-1].timestamp
     keep = (rel.t1 <= last) & (rel.t2 <= last)
     sub = Relations(rel.t1[keep], rel.t2[keep], rel.x[keep], rel.y[keep], rel.yaw[keep])
-    e = metrics.relations_error(r.trajectory, sub)
+    # Freiburg 079's relations are of the laser's poses (BENCHMARKS.md)
+    e = metrics.relations_error(metrics.at_offset(r.trajectory, bag.info.laser_offset), sub)
+    print(f"\nfr079 first 1500 scans: {e['trans_abs_mean']:.4f} m, {e['rot_abs_mean']:.3f} deg")
     assert e["n"] > 300
-    assert e["trans_abs_mean"] < BOUND_TRANS, e
-    assert e["rot_abs_mean"] < BOUND_ROT, e
+    assert e["trans_abs_mean"] < FR079_BOUND_TRANS, e
+    assert e["rot_abs_mean"] < FR079_BOUND_ROT, e
+
+
+def test_intel_whole_log_meets_the_benchmark_targets(shared_data):
+    """The whole Intel log (13631 scans, read in sensor order), default config, no odometry."""
+    bag = read_bag(shared_data / "intel" / "intel.orig.bag", odometry=False)
+    r = run_slam(bag, Config(), laser_offset=bag.info.laser_offset)
+    assert len(r.trajectory) == 13631
+    e = metrics.relations_error(r.trajectory, read_relations(shared_data / "intel" / "intel.relations"))
+    print(f"\nIntel: {e['trans_abs_mean']:.4f} m, {e['rot_abs_mean']:.3f} deg, {r.stats['loop_closures']} closures")
+    assert e["n"] == 2984 and e["unmatched"] == 0
+    assert e["trans_abs_mean"] < INTEL_BOUND_TRANS, e
+    assert e["rot_abs_mean"] < INTEL_BOUND_ROT, e
