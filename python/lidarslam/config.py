@@ -101,6 +101,8 @@ class SlamConfig:
     loop_window_angular_deg: float = 30.0  # loop-closure search window, degrees
     loop_wide_linear: float = 5.0  # window when tracking is weak, metres
     loop_wide_angular_deg: float = 45.0  # window when tracking is weak, degrees
+    loop_candidate_spacing: int = 1  # the searched submaps are at least this many submaps apart (1 = just the nearest)
+    loop_wide_min_score: float = 0.65  # minimum closure score in a window grown beyond the base one
     loop_window_growth: float = 0.0  # window growth per metre travelled without a closure (up to the wide window)
     weak_tracking_score: float = 0.5  # frontend score below which the wide window is used
     loop_min_score: float = 0.65  # minimum branch-and-bound score of a closure

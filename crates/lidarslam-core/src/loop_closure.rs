@@ -42,6 +42,9 @@ pub struct LoopClosureOptions {
     pub weak_tracking_score: f64,
     /// Minimum branch-and-bound score (mean probability) of a closure.
     pub min_score: f64,
+    /// The minimum score in a window grown beyond `window` (more candidates, more
+    /// chances of a look-alike place).
+    pub wide_min_score: f64,
     /// Minimum ICP inlier fraction after refinement.
     pub min_icp_score: f64,
     pub icp: IcpOptions,
@@ -49,8 +52,11 @@ pub struct LoopClosureOptions {
     pub every: usize,
     /// Nodes closer than this many to the submap's anchor are already tied to it by tracking.
     pub min_node_gap: usize,
-    /// At most this many (the nearest) submaps are searched per node.
+    /// At most this many (the nearest) submaps are searched per node...
     pub max_candidates: usize,
+    /// ...no two of them fewer than this many submaps apart (1 = the nearest, whatever
+    /// their age).
+    pub candidate_spacing: usize,
     /// Largest translational standard deviation (metres) of an accepted closure.
     pub max_std: f64,
     /// Largest ratio of the largest to the smallest translational standard deviation.
@@ -66,11 +72,13 @@ impl Default for LoopClosureOptions {
             window_growth: 0.0,
             weak_tracking_score: 0.5,
             min_score: 0.65,
+            wide_min_score: 0.65,
             min_icp_score: 0.75,
             icp: IcpOptions { max_correspondence_distance: 0.3, kernel_scale: 0.05, ..IcpOptions::default() },
             every: 10,
             min_node_gap: 60,
             max_candidates: 3,
+            candidate_spacing: 1,
             max_std: 0.02,
             max_anisotropy: 3.0,
         }
@@ -117,8 +125,10 @@ pub fn search(
     let Some(icp_target) = submap.built_icp_target() else {
         return Ok(None);
     };
+    let grown = window.linear > options.window.linear || window.angular > options.window.angular;
+    let min_score = if grown { options.wide_min_score.max(options.min_score) } else { options.min_score };
     let bnb = BranchAndBoundMatcher {
-        options: BranchAndBoundOptions { window, min_score: options.min_score, prune_below_min_score: true },
+        options: BranchAndBoundOptions { window, min_score, prune_below_min_score: true },
     };
     let coarse = bnb.match_scan(target, points, initial)?;
     if !coarse.converged {

@@ -14,6 +14,7 @@ use crate::frontend::{Frontend, FrontendOptions};
 use crate::geometry::Pose2;
 use crate::loop_closure::{self, LoopClosureOptions};
 use crate::matching::branch_and_bound::BranchAndBoundTarget;
+use crate::matching::search::SearchWindow;
 use crate::pose_graph::levenberg_marquardt::{LevenbergMarquardt, LmOptions};
 use crate::pose_graph::{Edge, PoseGraph, Robust};
 
@@ -106,8 +107,10 @@ pub struct Slam {
     bnb_cache: Vec<(usize, BranchAndBoundTarget)>,
     pending_closures: usize,
     nodes_since_optimize: usize,
-    /// Path length (metres, between nodes) since the last accepted closure.
-    travelled_since_closure: f64,
+    /// Path length (metres, along the nodes) from the first node to each node.
+    node_path: Vec<f64>,
+    /// Accepted closures as (submap anchor node, node), in the order found.
+    closure_log: Vec<(usize, usize)>,
     stats: SlamStats,
 }
 
@@ -125,7 +128,8 @@ impl Slam {
             bnb_cache: Vec::new(),
             pending_closures: 0,
             nodes_since_optimize: 0,
-            travelled_since_closure: 0.0,
+            node_path: Vec::new(),
+            closure_log: Vec::new(),
             stats: SlamStats::default(),
         })
     }
@@ -159,9 +163,13 @@ impl Slam {
         if let Some(node) = tracked.node {
             let global = self.to_global(&tracked.local);
             self.graph.add_node(global)?;
+            if node == 0 {
+                self.node_path.push(0.0);
+            }
             if node > 0 {
                 let z = self.frontend.nodes_local[node - 1].between(&tracked.local);
-                self.travelled_since_closure += z.x.hypot(z.y);
+                let before = self.node_path.last().copied().unwrap_or(0.0);
+                self.node_path.push(before + z.x.hypot(z.y));
                 self.graph.add_edge(Edge::new(node - 1, node, z, information(self.options.odometry_sigma)))?;
             }
             self.node_points.push(points.to_vec());
@@ -189,23 +197,36 @@ impl Slam {
         let lc = self.options.loop_closure;
         let here = self.graph.nodes()[node];
         let weak = self.node_scores[node] < lc.weak_tracking_score;
-        let window = lc.window_for(self.travelled_since_closure, weak);
-        let reach = lc.max_distance + (window.linear - lc.window.linear);
-        // The nearest finished submaps, at most `max_candidates` of them.
-        let mut candidates: Vec<(f64, usize)> = (0..self.frontend.submaps.len())
+        // The finished submaps within reach, each with its window: the drift between a
+        // submap and this node grows with the path since the last closure that ties this
+        // stretch to the submap or to anything older.
+        let mut candidates: Vec<(f64, usize, SearchWindow)> = (0..self.frontend.submaps.len())
             .filter_map(|s| {
                 let submap = &self.frontend.submaps[s];
                 if !submap.is_finished() || submap.anchor + lc.min_node_gap > node {
                     return None;
                 }
+                let window = lc.window_for(self.unclosed_path(submap.anchor, node), weak);
                 let anchor = self.graph.nodes()[submap.anchor];
                 let d = (anchor.x - here.x).hypot(anchor.y - here.y);
-                (d <= reach).then_some((d, s))
+                (d <= lc.max_distance + (window.linear - lc.window.linear)).then_some((d, s, window))
             })
             .collect();
         candidates.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-        candidates.truncate(lc.max_candidates);
-        let jobs: Vec<usize> = candidates.into_iter().map(|(_, s)| s).collect();
+        let window_of: Vec<(usize, SearchWindow)> = candidates.iter().map(|c| (c.1, c.2)).collect();
+        // The nearest submaps, but at most one per pass through the place: submaps fewer
+        // than `candidate_spacing` apart in time are near-duplicates of each other, and
+        // the nearest few are usually all from the pass just made, while a revisit after
+        // a long tour (and its drift) lies in a much older one.
+        let mut jobs: Vec<usize> = Vec::with_capacity(lc.max_candidates);
+        for (_, s, _) in candidates {
+            if jobs.len() >= lc.max_candidates {
+                break;
+            }
+            if jobs.iter().all(|&t| t.abs_diff(s) >= lc.candidate_spacing) {
+                jobs.push(s);
+            }
+        }
         for &s in &jobs {
             self.cache_target(s)?;
         }
@@ -219,13 +240,14 @@ impl Slam {
                 };
                 let submap = &self.frontend.submaps[s];
                 let initial = self.graph.nodes()[submap.anchor].between(&here);
+                let window = window_of.iter().find(|(k, _)| *k == s).map_or(lc.window, |(_, w)| *w);
                 loop_closure::search(&lc, submap, target, &self.node_points[node], &initial, window)
             })
             .collect();
         for (s, result) in jobs.into_iter().zip(found) {
             self.stats.loop_searches += 1;
             if let Some(c) = result? {
-                self.travelled_since_closure = 0.0;
+                self.closure_log.push((self.frontend.submaps[s].anchor, node));
                 let edge = Edge::new(self.frontend.submaps[s].anchor, node, c.pose, information(self.options.closure_sigma))
                     .with_kernel(Robust::Huber(self.options.closure_kernel));
                 self.graph.add_edge(edge)?;
@@ -235,6 +257,22 @@ impl Slam {
         }
         self.stats.loop_seconds += t0.elapsed().as_secs_f64();
         Ok(())
+    }
+
+    /// Path length from node `anchor` to node `node` that no closure shortens: from the
+    /// later of `anchor` and the last node closed to a submap anchored at or before
+    /// `anchor` (an approximation of the graph distance that drift accumulates over).
+    fn unclosed_path(&self, anchor: usize, node: usize) -> f64 {
+        let from = self
+            .closure_log
+            .iter()
+            .rev()
+            .find(|(a, _)| *a <= anchor)
+            .map_or(anchor, |&(_, n)| n.max(anchor));
+        match (self.node_path.get(node), self.node_path.get(from)) {
+            (Some(b), Some(a)) => (b - a).max(0.0),
+            _ => 0.0,
+        }
     }
 
     /// Puts submap `s`'s branch-and-bound target in the cache (most recently used last),

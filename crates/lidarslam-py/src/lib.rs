@@ -249,6 +249,8 @@ fn set_option(o: &mut SlamOptions, name: &str, v: &Bound<'_, PyAny>) -> PyResult
         "loop_wide_angular_deg" => lc.wide_window.angular = deg()?,
         "weak_tracking_score" => lc.weak_tracking_score = f()?,
         "loop_window_growth" => lc.window_growth = f()?,
+        "loop_wide_min_score" => lc.wide_min_score = f()?,
+        "loop_candidate_spacing" => lc.candidate_spacing = n()?,
         "closure_outlier" => o.closure_outlier = f()?,
         "loop_min_score" => lc.min_score = f()?,
         "loop_min_icp_score" => lc.min_icp_score = f()?,
