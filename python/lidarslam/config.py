@@ -103,6 +103,9 @@ class SlamConfig:
     loop_wide_angular_deg: float = 45.0  # window when tracking is weak, degrees
     loop_candidate_spacing: int = 1  # the searched submaps are at least this many submaps apart (1 = just the nearest)
     loop_wide_min_score: float = 0.65  # minimum closure score in a window grown beyond the base one
+    loop_confirm_within: int = 100  # a grown-window closure needs a second, agreeing one within this many nodes (0 = no)
+    loop_confirm_linear: float = 0.3  # agreement tolerance, metres
+    loop_confirm_angular_deg: float = 3.0  # agreement tolerance, degrees
     loop_window_growth: float = 0.0  # window growth per metre travelled without a closure (up to the wide window)
     weak_tracking_score: float = 0.5  # frontend score below which the wide window is used
     loop_min_score: float = 0.65  # minimum branch-and-bound score of a closure

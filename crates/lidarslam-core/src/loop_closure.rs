@@ -45,6 +45,11 @@ pub struct LoopClosureOptions {
     /// The minimum score in a window grown beyond `window` (more candidates, more
     /// chances of a look-alike place).
     pub wide_min_score: f64,
+    /// A closure from a grown window is accepted only once another one, found within
+    /// this many nodes of it, agrees with it (0 = no confirmation needed)...
+    pub confirm_within: usize,
+    /// ...to within these metres and radians (see `Slam`'s check).
+    pub confirm_tolerance: [f64; 2],
     /// Minimum ICP inlier fraction after refinement.
     pub min_icp_score: f64,
     pub icp: IcpOptions,
@@ -73,6 +78,8 @@ impl Default for LoopClosureOptions {
             weak_tracking_score: 0.5,
             min_score: 0.65,
             wide_min_score: 0.65,
+            confirm_within: 100,
+            confirm_tolerance: [0.3, 3f64.to_radians()],
             min_icp_score: 0.75,
             icp: IcpOptions { max_correspondence_distance: 0.3, kernel_scale: 0.05, ..IcpOptions::default() },
             every: 10,

@@ -87,6 +87,15 @@ pub struct SlamStats {
     pub loop_seconds: f64,
 }
 
+/// A loop closure found in a grown window: node `node`'s pose in node `anchor`'s frame.
+#[derive(Clone, Copy, Debug)]
+struct Tentative {
+    node: usize,
+    anchor: usize,
+    pose: Pose2,
+    accepted: bool,
+}
+
 struct ScanRecord {
     stamp: f64,
     /// The node at or before this scan, and the scan's pose relative to it (local frame).
@@ -111,6 +120,8 @@ pub struct Slam {
     node_path: Vec<f64>,
     /// Accepted closures as (submap anchor node, node), in the order found.
     closure_log: Vec<(usize, usize)>,
+    /// Closures from grown windows awaiting (or having had) confirmation.
+    tentative: Vec<Tentative>,
     stats: SlamStats,
 }
 
@@ -130,6 +141,7 @@ impl Slam {
             nodes_since_optimize: 0,
             node_path: Vec::new(),
             closure_log: Vec::new(),
+            tentative: Vec::new(),
             stats: SlamStats::default(),
         })
     }
@@ -246,17 +258,60 @@ impl Slam {
             .collect();
         for (s, result) in jobs.into_iter().zip(found) {
             self.stats.loop_searches += 1;
-            if let Some(c) = result? {
-                self.closure_log.push((self.frontend.submaps[s].anchor, node));
-                let edge = Edge::new(self.frontend.submaps[s].anchor, node, c.pose, information(self.options.closure_sigma))
-                    .with_kernel(Robust::Huber(self.options.closure_kernel));
-                self.graph.add_edge(edge)?;
-                self.stats.loop_closures += 1;
-                self.pending_closures += 1;
+            let Some(c) = result? else { continue };
+            let anchor = self.frontend.submaps[s].anchor;
+            let window = window_of.iter().find(|(k, _)| *k == s).map_or(lc.window, |(_, w)| *w);
+            let grown = window.linear > lc.window.linear || window.angular > lc.window.angular;
+            if !grown || lc.confirm_within == 0 {
+                self.accept_closure(anchor, node, c.pose)?;
+                continue;
             }
+            // A closure found in a grown window waits for a second one, from another node,
+            // that agrees with it through the tracking between the two nodes.
+            self.tentative.retain(|t| t.node + lc.confirm_within >= node);
+            let mut confirmed = false;
+            for k in 0..self.tentative.len() {
+                let t = self.tentative[k];
+                if t.node == node || !self.agrees(&t, anchor, node, &c.pose) {
+                    continue;
+                }
+                confirmed = true;
+                if !t.accepted {
+                    self.tentative[k].accepted = true;
+                    self.accept_closure(t.anchor, t.node, t.pose)?;
+                }
+            }
+            if confirmed {
+                self.accept_closure(anchor, node, c.pose)?;
+            }
+            self.tentative.push(Tentative { node, anchor, pose: c.pose, accepted: confirmed });
         }
         self.stats.loop_seconds += t0.elapsed().as_secs_f64();
         Ok(())
+    }
+
+    /// Adds a loop closure: node `node`'s pose `pose` in the frame of node `anchor`.
+    fn accept_closure(&mut self, anchor: usize, node: usize, pose: Pose2) -> Result<()> {
+        self.closure_log.push((anchor, node));
+        let edge = Edge::new(anchor, node, pose, information(self.options.closure_sigma))
+            .with_kernel(Robust::Huber(self.options.closure_kernel));
+        self.graph.add_edge(edge)?;
+        self.stats.loop_closures += 1;
+        self.pending_closures += 1;
+        Ok(())
+    }
+
+    /// Do tentative closure `t` and a closure of `node` (pose `pose` in the frame of node
+    /// `anchor`) agree? Through the closures, `node` in `t.node`'s frame is
+    /// `t.pose^-1 * (x_t.anchor^-1 x_anchor) * pose`; through tracking it is the local
+    /// poses' relative pose, precise over the short stretch between them.
+    fn agrees(&self, t: &Tentative, anchor: usize, node: usize, pose: &Pose2) -> bool {
+        let nodes = self.graph.nodes();
+        let via_closures = t.pose.inverse().compose(&nodes[t.anchor].between(&nodes[anchor])).compose(pose);
+        let via_tracking = self.frontend.nodes_local[t.node].between(&self.frontend.nodes_local[node]);
+        let d = via_tracking.between(&via_closures);
+        let [linear, angular] = self.options.loop_closure.confirm_tolerance;
+        d.x.hypot(d.y) <= linear && d.theta.abs() <= angular
     }
 
     /// Path length from node `anchor` to node `node` that no closure shortens: from the
