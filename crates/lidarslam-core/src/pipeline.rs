@@ -412,3 +412,41 @@ impl Slam {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn unclosed_path_starts_after_the_last_closure_at_or_before_the_anchor() {
+        let mut slam = Slam::new(SlamOptions::default()).unwrap();
+        slam.node_path = (0..100).map(|k| k as f64 * 0.5).collect();
+        assert_eq!(slam.unclosed_path(10, 90), 40.0);
+        slam.closure_log.push((5, 50)); // node 50 tied to a submap older than node 10
+        assert_eq!(slam.unclosed_path(10, 90), 20.0);
+        slam.closure_log.push((60, 80)); // anchored after 10: no shorter path from 10
+        assert_eq!(slam.unclosed_path(10, 90), 20.0);
+        assert_eq!(slam.unclosed_path(60, 90), 5.0);
+        assert_eq!(slam.unclosed_path(10, 500), 0.0, "unknown node: no growth");
+    }
+
+    #[test]
+    fn closures_agree_through_the_tracking_between_them() {
+        let mut slam = Slam::new(SlamOptions::default()).unwrap();
+        // The old pass (nodes 0, 1) and the new one (nodes 2, 3); the new pass's local
+        // poses are the truth shifted by a drift the closures must see through.
+        let truth = [Pose2::new(0.0, 0.0, 0.0), Pose2::new(1.0, 0.0, 0.1), Pose2::new(0.2, 0.5, 3.0), Pose2::new(1.1, 0.4, 3.1)];
+        let drift = Pose2::new(5.0, -3.0, 0.4);
+        for (k, p) in truth.iter().enumerate() {
+            let local = if k >= 2 { drift.compose(p) } else { *p };
+            slam.graph.add_node(local).unwrap();
+            slam.frontend.nodes_local.push(local);
+        }
+        let t = Tentative { node: 2, anchor: 0, pose: truth[0].between(&truth[2]), accepted: false };
+        assert!(slam.agrees(&t, 1, 3, &truth[1].between(&truth[3])));
+        let off = truth[1].between(&truth[3]).compose(&Pose2::new(0.4, 0.0, 0.0));
+        assert!(!slam.agrees(&t, 1, 3, &off));
+        let turned = truth[1].between(&truth[3]).compose(&Pose2::new(0.0, 0.0, 0.1));
+        assert!(!slam.agrees(&t, 1, 3, &turned));
+    }
+}
