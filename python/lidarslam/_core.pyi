@@ -1,5 +1,7 @@
 """Type stubs of the compiled core. Private: use the wrappers in lidarslam.* instead."""
 
+from typing import Literal
+
 import numpy as np
 import numpy.typing as npt
 
@@ -46,6 +48,31 @@ def occupancy_map(
     p_clamp: float = 0.98,
 ) -> tuple[npt.NDArray[np.float32], tuple[float, float]]: ...
 def optimize_g2o(text: str, max_iterations: int = 100) -> tuple[str, dict[str, float | int | bool]]: ...
+
+class IcpTarget:
+    """A point-to-line ICP target: k-d tree and one line normal per point, built once."""
+
+    def __init__(self, points: npt.NDArray[np.float64], neighbours: int = 5) -> None: ...
+    def __len__(self) -> int: ...
+
+def icp_match(
+    target: IcpTarget | npt.NDArray[np.float64],
+    scan_points: npt.NDArray[np.float64],
+    initial: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    *,
+    metric: Literal["point_to_line", "point_to_point"] = "point_to_line",
+    kernel: Literal["cauchy", "huber", "none"] = "cauchy",
+    kernel_scale: float = 0.05,
+    max_correspondence_distance: float = 0.5,
+    max_iterations: int = 50,
+    translation_tolerance: float = 1e-5,
+    rotation_tolerance: float = 1e-5,
+    prior_weight: tuple[float, float] = (0.0, 0.0),
+    neighbours: int = 5,
+) -> MatchResult:
+    """ICP of ``scan_points`` (M, 2) against ``target`` ((N, 2) points or an IcpTarget)
+    from ``initial``: the pose of the scan in the target frame. ``neighbours`` fits the
+    target's lines when ``target`` is points. Bad shapes or options raise ValueError."""
 
 class Slam:
     """Odometry-free SLAM; keyword options are the keys of the [slam] config section (but max_range)."""

@@ -358,6 +358,102 @@ fn optimize_g2o<'py>(py: Python<'py>, text: &str, max_iterations: usize) -> PyRe
     Ok((out, d))
 }
 
+/// A point-to-line ICP target: the k-d tree over the target points and one line normal per
+/// point (`neighbours` nearest, PCA). Build it once to match several scans against it.
+#[pyclass(name = "IcpTarget", module = "lidarslam._core", frozen)]
+struct PyIcpTarget {
+    inner: lidarslam_core::matching::icp::IcpTarget,
+}
+
+#[pymethods]
+impl PyIcpTarget {
+    #[new]
+    #[pyo3(signature = (points, neighbours=lidarslam_core::matching::icp::DEFAULT_NEIGHBOURS))]
+    fn new(py: Python<'_>, points: PyReadonlyArray2<'_, f64>, neighbours: usize) -> PyResult<Self> {
+        let pts = rows::<2>("target_points", &points)?;
+        let inner = py.detach(|| lidarslam_core::matching::icp::IcpTarget::new(&pts, neighbours)).map_err(value_error)?;
+        Ok(PyIcpTarget { inner })
+    }
+
+    fn __len__(&self) -> usize {
+        self.inner.points().len()
+    }
+}
+
+/// The ICP target argument: points (built on the call) or an `IcpTarget` built before.
+#[derive(FromPyObject)]
+enum IcpTargetArg<'py> {
+    Built(PyRef<'py, PyIcpTarget>),
+    Points(PyReadonlyArray2<'py, f64>),
+}
+
+/// ICP (point-to-line by default, Censi 2008) of `scan_points` (M, 2) against
+/// `target` ((N, 2) points, or an `IcpTarget`), from `initial`. Options as the core's
+/// `IcpOptions`; `neighbours` fits the target's lines when `target` is points.
+#[pyfunction]
+#[pyo3(signature = (
+    target, scan_points, initial=(0.0, 0.0, 0.0), *, metric="point_to_line", kernel="cauchy",
+    kernel_scale=0.05, max_correspondence_distance=0.5, max_iterations=50,
+    translation_tolerance=1e-5, rotation_tolerance=1e-5, prior_weight=(0.0, 0.0),
+    neighbours=lidarslam_core::matching::icp::DEFAULT_NEIGHBOURS,
+))]
+#[allow(clippy::too_many_arguments)]
+fn icp_match<'py>(
+    py: Python<'py>,
+    target: IcpTargetArg<'py>,
+    scan_points: PyReadonlyArray2<'py, f64>,
+    initial: (f64, f64, f64),
+    metric: &str,
+    kernel: &str,
+    kernel_scale: f64,
+    max_correspondence_distance: f64,
+    max_iterations: usize,
+    translation_tolerance: f64,
+    rotation_tolerance: f64,
+    prior_weight: (f64, f64),
+    neighbours: usize,
+) -> PyResult<MatchResult> {
+    use lidarslam_core::matching::icp::{Icp, IcpMetric, IcpOptions, IcpTarget, RobustKernel};
+    use lidarslam_core::matching::ScanMatcher;
+    let metric = match metric {
+        "point_to_line" => IcpMetric::PointToLine,
+        "point_to_point" => IcpMetric::PointToPoint,
+        other => return Err(PyValueError::new_err(format!("metric must be 'point_to_line' or 'point_to_point', got {other:?}"))),
+    };
+    let kernel = match kernel {
+        "cauchy" => RobustKernel::Cauchy,
+        "huber" => RobustKernel::Huber,
+        "none" => RobustKernel::None,
+        other => return Err(PyValueError::new_err(format!("kernel must be 'cauchy', 'huber' or 'none', got {other:?}"))),
+    };
+    let icp = Icp {
+        options: IcpOptions {
+            metric,
+            kernel,
+            kernel_scale,
+            max_correspondence_distance,
+            max_iterations,
+            translation_tolerance,
+            rotation_tolerance,
+            prior_weight: [prior_weight.0, prior_weight.1],
+        },
+    };
+    let scan = rows::<2>("scan_points", &scan_points)?;
+    let init = pose_of("initial", initial)?;
+    match target {
+        IcpTargetArg::Built(t) => {
+            let t = &t.inner;
+            py.detach(|| icp.match_scan(t, &scan, &init))
+        }
+        IcpTargetArg::Points(points) => {
+            let pts = rows::<2>("target_points", &points)?;
+            py.detach(|| IcpTarget::new(&pts, neighbours).and_then(|t| icp.match_scan(&t, &scan, &init)))
+        }
+    }
+    .map(Into::into)
+    .map_err(value_error)
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
@@ -368,5 +464,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(study_icp_match, m)?)?;
     m.add_function(wrap_pyfunction!(occupancy_map, m)?)?;
     m.add_function(wrap_pyfunction!(optimize_g2o, m)?)?;
+    m.add_class::<PyIcpTarget>()?;
+    m.add_function(wrap_pyfunction!(icp_match, m)?)?;
     Ok(())
 }
