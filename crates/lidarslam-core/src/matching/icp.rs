@@ -6,6 +6,9 @@
 //!    line through its `k` nearest target points (itself included) by PCA: the normal
 //!    `n_j` is the eigenvector of the smallest eigenvalue of their 2x2 covariance. A
 //!    point whose neighbours all coincide has no line and is matched point-to-point.
+//!    The tree ([`KdTree2`], below) is ours: a scan has a few hundred points and a new
+//!    target comes with every scan pair, where a general-purpose k-d tree's build and
+//!    k-nearest queries cost more than the matching itself.
 //! 2. Each iteration, at the current pose `T = (t, θ)`, for each scan point `p_i`:
 //!    `q_i = R(θ) p_i + t`, its nearest target point `m_j`; pairs farther apart than
 //!    `max_correspondence_distance` are dropped.
@@ -23,10 +26,6 @@
 //! 7. At the final pose: `score` = fraction of scan points with a correspondence within
 //!    `max_correspondence_distance`; covariance = `σ² H^-1` with
 //!    `σ² = Σ w e² / (m - 3)` over the `m` residual rows (`None` if `m <= 3`).
-
-use std::num::NonZeroUsize;
-
-use kiddo::{ImmutableKdTree, SquaredEuclidean};
 
 use crate::error::{finite_points, non_negative, positive, Error, Result};
 use crate::geometry::{wrap_angle, Pose2};
@@ -89,9 +88,192 @@ impl Default for IcpOptions {
 
 /// The target scan, indexed, with a line normal per point.
 pub struct IcpTarget {
+    /// The points in the caller's order.
     points: Vec<[f64; 2]>,
+    tree: KdTree2,
+    /// The line normal of each tree slot (the tree's order, next to its points).
     normals: Vec<Option<[f64; 2]>>,
-    tree: ImmutableKdTree<f64, 2>,
+    /// The tree slot of each point (caller's order).
+    slot_of: Vec<u32>,
+}
+
+/// Most points in one leaf of [`KdTree2`].
+const LEAF_SIZE: usize = 8;
+
+/// A 2-d tree for exact nearest-neighbour queries. The points are stored reordered
+/// ("slots"), each leaf a contiguous run of at most [`LEAF_SIZE`] of them; nodes are in
+/// preorder, so the left child of node `i` is `i + 1`. Each split halves its points at
+/// the median along the axis of the larger extent.
+///
+/// Equal distances go to the lower original index, so that the answers do not depend on
+/// how the tree happened to be built (real scans have many equal distances: Intel's
+/// ranges are in whole centimetres and its beams symmetric).
+struct KdTree2 {
+    /// Points in slot order.
+    points: Vec<[f64; 2]>,
+    /// The original index of each slot.
+    index: Vec<u32>,
+    nodes: Vec<Node>,
+}
+
+#[derive(Clone, Copy)]
+enum Node {
+    /// Slots `start..end`.
+    Leaf { start: u32, end: u32 },
+    /// Points with `p[axis] <= value` on the left (node + 1), `>= value` on the right.
+    Split { axis: u8, value: f64, right: u32 },
+}
+
+/// A point found by a search: (squared distance, original index, slot).
+type Found = (f64, u32, usize);
+
+/// "None found" within a squared distance `max_d2`: any point at most that far comes before it.
+fn none_within(max_d2: f64) -> Found {
+    (max_d2, u32::MAX, usize::MAX)
+}
+
+/// The search order: nearer first, then the lower original index.
+fn before(a: &Found, b: &Found) -> bool {
+    a.0 < b.0 || (a.0 == b.0 && a.1 < b.1)
+}
+
+impl KdTree2 {
+    /// The tree over `points` (finite, fewer than 2^32).
+    fn new(points: &[[f64; 2]]) -> KdTree2 {
+        let mut items: Vec<([f64; 2], u32)> = points.iter().enumerate().map(|(i, &p)| (p, i as u32)).collect();
+        let mut nodes = Vec::with_capacity(2 * points.len() / LEAF_SIZE + 1);
+        Self::build(&mut nodes, &mut items, 0);
+        let (points, index) = items.into_iter().unzip();
+        KdTree2 { points, index, nodes }
+    }
+
+    /// Appends the nodes of `items` (slots `start..`) in preorder, reordering `items`.
+    fn build(nodes: &mut Vec<Node>, items: &mut [([f64; 2], u32)], start: usize) {
+        if items.len() <= LEAF_SIZE {
+            nodes.push(Node::Leaf { start: start as u32, end: (start + items.len()) as u32 });
+            return;
+        }
+        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+        for (p, _) in items.iter() {
+            for a in 0..2 {
+                lo[a] = lo[a].min(p[a]);
+                hi[a] = hi[a].max(p[a]);
+            }
+        }
+        let axis = usize::from(hi[1] - lo[1] > hi[0] - lo[0]);
+        let mid = items.len() / 2;
+        items.select_nth_unstable_by(mid, |a, b| a.0[axis].total_cmp(&b.0[axis]));
+        let value = items[mid].0[axis];
+        let me = nodes.len();
+        nodes.push(Node::Split { axis: axis as u8, value, right: 0 });
+        let (left, right) = items.split_at_mut(mid);
+        Self::build(nodes, left, start);
+        let right_node = nodes.len() as u32;
+        Self::build(nodes, right, start + mid);
+        nodes[me] = Node::Split { axis: axis as u8, value, right: right_node };
+    }
+
+    /// Squared distance from `q` to the point in `slot`.
+    fn d2(&self, slot: usize, q: [f64; 2]) -> f64 {
+        let p = self.points[slot];
+        (q[0] - p[0]) * (q[0] - p[0]) + (q[1] - p[1]) * (q[1] - p[1])
+    }
+
+    /// Offers `state` every point of the leaves under `node` that may hold one within its
+    /// `worst()` squared distance, the nearer side of each split first.
+    fn search<S: SearchState + ?Sized>(&self, node: usize, q: [f64; 2], state: &mut S) {
+        match self.nodes[node] {
+            Node::Leaf { start, end } => {
+                for s in start as usize..end as usize {
+                    let d = self.d2(s, q);
+                    if d <= state.worst() {
+                        state.offer((d, self.index[s], s));
+                    }
+                }
+            }
+            Node::Split { axis, value, right } => {
+                let diff = q[axis as usize] - value;
+                let (near, far) = if diff < 0.0 { (node + 1, right as usize) } else { (right as usize, node + 1) };
+                self.search(near, q, state);
+                // `<=`: a point exactly as far may still win on its index.
+                if diff * diff <= state.worst() {
+                    self.search(far, q, state);
+                }
+            }
+        }
+    }
+
+    /// The slot nearest to `q` and its squared distance, among the points with a squared
+    /// distance of at most `max_d2`; `None` if there is none.
+    fn nearest(&self, q: [f64; 2], max_d2: f64) -> Option<(f64, usize)> {
+        let mut best = [none_within(max_d2)];
+        self.search(0, q, &mut best);
+        (best[0].2 != usize::MAX).then_some((best[0].0, best[0].2))
+    }
+
+    /// The `N` points nearest to `q` among those with a squared distance of at most
+    /// `max_d2`, nearest first; a missing one is [`none_within`]`(max_d2)`.
+    fn nearest_n<const N: usize>(&self, q: [f64; 2], max_d2: f64) -> [Found; N] {
+        let mut best = [none_within(max_d2); N];
+        self.search(0, q, &mut best);
+        best
+    }
+
+    /// The `k` points nearest to `q`, nearest first, into `out` (fewer if there are fewer).
+    fn nearest_k(&self, q: [f64; 2], k: usize, out: &mut Vec<Found>) {
+        out.clear();
+        if k > 0 {
+            out.resize(k, none_within(f64::INFINITY));
+            self.search(0, q, out.as_mut_slice());
+            out.retain(|e| e.2 != usize::MAX);
+        }
+    }
+}
+
+/// What a search keeps: the best points offered so far.
+trait SearchState {
+    fn offer(&mut self, e: Found);
+    /// Squared distance beyond which nothing more can be kept.
+    fn worst(&self) -> f64;
+}
+
+/// Keeps the best `best.len()` points in order (started as [`none_within`] entries).
+#[inline(always)]
+fn offer_sorted(best: &mut [Found], e: Found) {
+    let last = best.len() - 1;
+    if before(&e, &best[last]) {
+        // Insertion from the back (there are few).
+        let mut at = last;
+        while at > 0 && before(&e, &best[at - 1]) {
+            best[at] = best[at - 1];
+            at -= 1;
+        }
+        best[at] = e;
+    }
+}
+
+/// The best `k` (k-nearest, `k` known at run time).
+impl SearchState for [Found] {
+    fn offer(&mut self, e: Found) {
+        offer_sorted(self, e);
+    }
+
+    fn worst(&self) -> f64 {
+        self[self.len() - 1].0
+    }
+}
+
+/// The best `N` (the nearest, the two nearest: searches compiled for their size).
+impl<const N: usize> SearchState for [Found; N] {
+    #[inline(always)]
+    fn offer(&mut self, e: Found) {
+        offer_sorted(self, e);
+    }
+
+    #[inline(always)]
+    fn worst(&self) -> f64 {
+        self[N - 1].0
+    }
 }
 
 /// Unit normal of the best-fit line through `pts` (PCA), or `None` if they all coincide.
@@ -109,9 +291,26 @@ fn line_normal(pts: &[[f64; 2]]) -> Option<[f64; 2]> {
     if !spread.is_finite() || spread <= 0.0 {
         return None;
     }
-    // The major axis makes the angle phi with x: tan(2 phi) = 2b / (a - c); the normal is perpendicular.
-    let phi = 0.5 * (2.0 * b).atan2(a - c);
-    Some([-phi.sin(), phi.cos()])
+    // The major axis makes the angle phi with x, tan(2 phi) = 2b / (a - c); the normal is
+    // perpendicular. Without trigonometry: with (d, e) = (a - c, 2b) = r (cos 2phi, sin 2phi),
+    // both (d + r, e) = 2r cos(phi) (cos phi, sin phi) and (e, r - d) = 2r sin(phi) (cos phi,
+    // sin phi) lie along the axis; the one used is the one without cancellation. (d, e) is
+    // first scaled to a maximum of 1 (the direction does not change; no underflow).
+    let (mut d, mut e) = (a - c, 2.0 * b);
+    let m = d.abs().max(e.abs());
+    let u = if m > 0.0 {
+        (d, e) = (d / m, e / m);
+        let r = (d * d + e * e).sqrt();
+        if d >= 0.0 {
+            [d + r, e]
+        } else {
+            [e, r - d]
+        }
+    } else {
+        [1.0, 0.0] // isotropic: any line; the x axis, as atan2(0, 0) = 0 gives
+    };
+    let len = (u[0] * u[0] + u[1] * u[1]).sqrt();
+    Some([-u[1] / len, u[0] / len])
 }
 
 impl IcpTarget {
@@ -124,17 +323,27 @@ impl IcpTarget {
         if neighbours < 2 {
             return Err(Error::InvalidParameter { name: "neighbours", reason: format!("must be at least 2, got {neighbours}") });
         }
-        let tree = ImmutableKdTree::new_from_slice(points)
-            .map_err(|e| Error::InvalidParameter { name: "target scan", reason: format!("k-d tree: {e:?}") })?;
-        let k = NonZeroUsize::new(neighbours.min(points.len())).unwrap_or(NonZeroUsize::MIN);
-        let mut normals = Vec::with_capacity(points.len());
-        let mut near = Vec::with_capacity(k.get());
-        for p in points {
-            near.clear();
-            near.extend(tree.query(p).nearest_n::<SquaredEuclidean<f64>>(k).execute().iter().map(|r| points[r.item as usize]));
-            normals.push(line_normal(&near));
+        if points.len() > u32::MAX as usize {
+            return Err(Error::InvalidParameter { name: "target scan", reason: format!("{} points, at most 2^32 - 1", points.len()) });
         }
-        Ok(IcpTarget { points: points.to_vec(), normals, tree })
+        let tree = KdTree2::new(points);
+        let k = neighbours.min(points.len());
+        let (mut found, mut near) = (Vec::with_capacity(k + 1), Vec::with_capacity(k));
+        let normals = tree
+            .points
+            .iter()
+            .map(|&p| {
+                tree.nearest_k(p, k, &mut found);
+                near.clear();
+                near.extend(found.iter().map(|&(_, _, s)| tree.points[s]));
+                line_normal(&near)
+            })
+            .collect();
+        let mut slot_of = vec![0; points.len()];
+        for (slot, &i) in tree.index.iter().enumerate() {
+            slot_of[i as usize] = slot as u32;
+        }
+        Ok(IcpTarget { points: points.to_vec(), tree, normals, slot_of })
     }
 
     pub fn points(&self) -> &[[f64; 2]] {
@@ -143,7 +352,69 @@ impl IcpTarget {
 
     /// The unit normal of target point `i`'s line, if it has one.
     pub fn normal(&self, i: usize) -> Option<[f64; 2]> {
-        self.normals.get(i).copied().flatten()
+        self.slot_of.get(i).and_then(|&s| self.normals[s as usize])
+    }
+}
+
+/// Target points kept per scan point by [`Correspondence`].
+const CANDIDATES: usize = 2;
+
+/// The nearest target point of one scan point, found again at each linearisation (step 2)
+/// without searching the tree most of the time.
+///
+/// A search from `q` found the [`CANDIDATES`] nearest target points, the nearest at
+/// distance `near`, and the distance `beyond` of the next one, all within `radius`
+/// (`beyond` is the radius if there is no next one). After the scan point has moved to
+/// `q'`, `ε = |q' - q|` away, every point but the candidates is at least `beyond - ε`
+/// away and the nearest candidate at most `near + ε`: if `near + 2ε < beyond`, the
+/// nearest point to `q'` is one of the candidates, and comparing their distances from
+/// `q'` finds it. If the search found nothing, there is still nothing within the
+/// correspondence distance `d` if `d + ε < radius`. Only a scan point whose certificate
+/// fails is searched again. The certificates have a relative margin far above rounding
+/// and the candidates are compared exactly as the search compares points (distance, then
+/// index), so the answer is the one a fresh search would give. Once the steps are small,
+/// most scan points need no search.
+#[derive(Clone, Copy)]
+struct Correspondence {
+    q: [f64; 2],
+    candidates: [Found; CANDIDATES],
+    near: f64,
+    beyond: f64,
+}
+
+impl Correspondence {
+    /// No search yet: every certificate fails.
+    const UNKNOWN: Correspondence =
+        Correspondence { q: [f64::NAN; 2], candidates: [(f64::NAN, u32::MAX, usize::MAX); CANDIDATES], near: f64::NAN, beyond: f64::NAN };
+
+    /// Relative margin of the certificates.
+    const MARGIN: f64 = 1.0 + 1e-9;
+
+    /// The slot of the nearest target point to `q` if it is within `max_d` (squared:
+    /// `max_d2`); searches within `radius` (> `max_d`) when the certificate fails.
+    fn nearest(&mut self, tree: &KdTree2, q: [f64; 2], max_d: f64, max_d2: f64, radius: f64) -> Option<usize> {
+        let eps = ((q[0] - self.q[0]) * (q[0] - self.q[0]) + (q[1] - self.q[1]) * (q[1] - self.q[1])).sqrt();
+        let holds = if self.candidates[0].2 == usize::MAX {
+            (max_d + eps) * Self::MARGIN < radius
+        } else {
+            (self.near + 2.0 * eps) * Self::MARGIN < self.beyond
+        };
+        if !holds {
+            // (UNKNOWN's NaNs fail both.)
+            let found = tree.nearest_n::<{ CANDIDATES + 1 }>(q, radius * radius);
+            self.q = q;
+            self.candidates.copy_from_slice(&found[..CANDIDATES]);
+            (self.near, self.beyond) = (found[0].0.sqrt(), found[CANDIDATES].0.sqrt());
+        }
+        // The nearest candidate from q, if within max_d: as a search bounded by max_d2 decides.
+        let mut best = none_within(max_d2);
+        for &(_, index, slot) in self.candidates.iter().filter(|c| c.2 != usize::MAX) {
+            let e = (tree.d2(slot, q), index, slot);
+            if before(&e, &best) {
+                best = e;
+            }
+        }
+        (best.2 != usize::MAX).then_some(best.2)
     }
 }
 
@@ -236,21 +507,19 @@ impl Icp {
         }
     }
 
-    /// Steps 2-4 at `pose`.
-    fn linearise(&self, target: &IcpTarget, scan: &[[f64; 2]], pose: &Pose2) -> Normal {
-        let max_d2 = self.options.max_correspondence_distance.powi(2);
+    /// Steps 2-4 at `pose`; `found` holds each scan point's last correspondence search.
+    fn linearise(&self, target: &IcpTarget, scan: &[[f64; 2]], pose: &Pose2, found: &mut [Correspondence]) -> Normal {
+        let max_d = self.options.max_correspondence_distance;
+        let max_d2 = max_d.powi(2);
+        let radius = 2.0 * max_d;
         let (s, c) = pose.theta.sin_cos();
         let mut ne = Normal { h: [[0.0; 3]; 3], g: [0.0; 3], chi2: 0.0, rows: 0, inliers: 0 };
-        for p in scan {
+        for (p, found) in scan.iter().zip(found.iter_mut()) {
             let r = [c * p[0] - s * p[1], s * p[0] + c * p[1]];
             let q = [r[0] + pose.x, r[1] + pose.y];
-            let nn = target.tree.query(&q).nearest_one::<SquaredEuclidean<f64>>().execute();
-            if nn.distance.is_nan() || nn.distance > max_d2 {
-                continue;
-            }
+            let Some(j) = found.nearest(&target.tree, q, max_d, max_d2, radius) else { continue };
             ne.inliers += 1;
-            let j = nn.item as usize;
-            let m = target.points[j];
+            let m = target.tree.points[j];
             let d = [q[0] - m[0], q[1] - m[1]];
             let normal = match self.options.metric {
                 IcpMetric::PointToLine => target.normals[j],
@@ -307,9 +576,10 @@ impl ScanMatcher for Icp {
         let o = &self.options;
         let mut pose = *initial;
         let radius = self.scan_radius(scan);
+        let mut found = vec![Correspondence::UNKNOWN; scan.len()];
         let (mut iterations, mut converged) = (0, false);
         while iterations < o.max_iterations {
-            let mut ne = self.linearise(target, scan, &pose);
+            let mut ne = self.linearise(target, scan, &pose, &mut found);
             if ne.rows < 3 {
                 break;
             }
@@ -339,7 +609,7 @@ impl ScanMatcher for Icp {
             }
         }
         // Step 7 at the final pose.
-        let ne = self.linearise(target, scan, &pose);
+        let ne = self.linearise(target, scan, &pose, &mut found);
         let covariance = if ne.rows > 3 {
             factor(&ne.h).map(|l| {
                 let sigma2 = ne.chi2 / (ne.rows - 3) as f64;
@@ -367,6 +637,78 @@ mod tests {
 
     fn icp(metric: IcpMetric) -> Icp {
         Icp { options: IcpOptions { metric, ..Default::default() } }
+    }
+
+    /// Point sets for the k-d tree tests: uniform, on lines (like scans), on a coarse grid
+    /// (many equal distances) and with duplicates; sizes across the leaf size.
+    fn tree_cases() -> Vec<Vec<[f64; 2]>> {
+        let mut rng = Rng(77);
+        let mut cases = Vec::new();
+        for n in [1, 2, 7, 8, 9, 17, 100, 1000] {
+            cases.push((0..n).map(|_| [rng.uniform(-5.0, 5.0), rng.uniform(-3.0, 3.0)]).collect());
+        }
+        cases.push((0..300).map(|i| [0.01 * i as f64, 2.0 - 0.003 * i as f64]).collect());
+        cases.push(scan(&room(), &Pose2::new(0.3, -0.2, 0.4), 720, 20.0));
+        cases.push((0..400).map(|i| [(i % 20) as f64 * 0.1, (i / 20) as f64 * 0.1]).collect());
+        let mut dup: Vec<[f64; 2]> = (0..50).map(|i| [(i % 5) as f64, 0.5 * (i % 3) as f64]).collect();
+        dup.extend(vec![[1.0, 1.0]; 30]);
+        cases.push(dup);
+        cases
+    }
+
+    fn d2(a: [f64; 2], b: [f64; 2]) -> f64 {
+        (a[0] - b[0]) * (a[0] - b[0]) + (a[1] - b[1]) * (a[1] - b[1])
+    }
+
+    #[test]
+    fn tree_nearest_equals_brute_force() {
+        let mut rng = Rng(78);
+        for points in tree_cases() {
+            let tree = KdTree2::new(&points);
+            assert!(tree.index.iter().enumerate().all(|(s, &i)| tree.points[s] == points[i as usize]));
+            for _ in 0..200 {
+                let q = [rng.uniform(-6.0, 6.0), rng.uniform(-4.0, 4.0)];
+                // The nearest, ties to the lower index.
+                let (best, first) = points.iter().enumerate().fold((f64::INFINITY, 0), |b, (i, &p)| {
+                    if d2(q, p) < b.0 {
+                        (d2(q, p), i)
+                    } else {
+                        b
+                    }
+                });
+                let (d, s) = tree.nearest(q, f64::INFINITY).unwrap();
+                assert_eq!((d, tree.index[s] as usize), (best, first));
+                // The bound is inclusive.
+                assert_eq!(tree.nearest(q, best), Some((d, s)));
+                if best > 0.0 {
+                    assert_eq!(tree.nearest(q, f64::from_bits(best.to_bits() - 1)), None);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn tree_k_nearest_equals_brute_force() {
+        let mut rng = Rng(79);
+        let mut found = Vec::new();
+        for points in tree_cases() {
+            let tree = KdTree2::new(&points);
+            for k in [1, 2, 5, 9] {
+                let queries: Vec<[f64; 2]> = (0..100)
+                    .map(|_| [rng.uniform(-6.0, 6.0), rng.uniform(-4.0, 4.0)])
+                    .chain(points.iter().copied().take(100))
+                    .collect();
+                for q in queries {
+                    // Sorted by distance, then index (a stable sort of the index order).
+                    let mut all: Vec<(f64, u32)> = points.iter().enumerate().map(|(i, &p)| (d2(q, p), i as u32)).collect();
+                    all.sort_by(|a, b| a.0.total_cmp(&b.0));
+                    tree.nearest_k(q, k, &mut found);
+                    let got: Vec<(f64, u32)> = found.iter().map(|r| (r.0, r.1)).collect();
+                    assert_eq!(got, all[..k.min(points.len())], "k = {k}, q = {q:?}");
+                    assert!(found.iter().all(|&(d, i, s)| d2(q, tree.points[s]) == d && tree.index[s] == i));
+                }
+            }
+        }
     }
 
     #[test]
