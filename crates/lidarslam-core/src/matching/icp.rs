@@ -128,7 +128,7 @@ enum Node {
 type Found = (f64, u32, usize);
 
 /// "None found" within a squared distance `max_d2`: any point at most that far comes before it.
-fn none_within(max_d2: f64) -> Found {
+const fn none_within(max_d2: f64) -> Found {
     (max_d2, u32::MAX, usize::MAX)
 }
 
@@ -204,7 +204,9 @@ impl KdTree2 {
     }
 
     /// The slot nearest to `q` and its squared distance, among the points with a squared
-    /// distance of at most `max_d2`; `None` if there is none.
+    /// distance of at most `max_d2`; `None` if there is none. (ICP asks [`Correspondence`],
+    /// which must agree with this fresh search.)
+    #[cfg(test)]
     fn nearest(&self, q: [f64; 2], max_d2: f64) -> Option<(f64, usize)> {
         let mut best = [none_within(max_d2)];
         self.search(0, q, &mut best);
@@ -276,8 +278,9 @@ impl<const N: usize> SearchState for [Found; N] {
     }
 }
 
-/// Unit normal of the best-fit line through `pts` (PCA), or `None` if they all coincide.
-fn line_normal(pts: &[[f64; 2]]) -> Option<[f64; 2]> {
+/// The scatter matrix `[a, b, c]` = `[[a, b], [b, c]]` of `pts` about their mean (the
+/// normal of their best-fit line, by PCA, is [`normal_of_scatter`] of it).
+fn scatter(pts: &[[f64; 2]]) -> [f64; 3] {
     let n = pts.len() as f64;
     let (mx, my) = (pts.iter().map(|p| p[0]).sum::<f64>() / n, pts.iter().map(|p| p[1]).sum::<f64>() / n);
     let (mut a, mut b, mut c) = (0.0, 0.0, 0.0);
@@ -287,6 +290,12 @@ fn line_normal(pts: &[[f64; 2]]) -> Option<[f64; 2]> {
         b += dx * dy;
         c += dy * dy;
     }
+    [a, b, c]
+}
+
+/// The unit eigenvector of the smaller eigenvalue of the scatter matrix `[a, b, c]`, or
+/// `None` if it is zero (or not finite).
+fn normal_of_scatter([a, b, c]: [f64; 3]) -> Option<[f64; 2]> {
     let spread = a + c;
     if !spread.is_finite() || spread <= 0.0 {
         return None;
@@ -329,16 +338,19 @@ impl IcpTarget {
         let tree = KdTree2::new(points);
         let k = neighbours.min(points.len());
         let (mut found, mut near) = (Vec::with_capacity(k + 1), Vec::with_capacity(k));
-        let normals = tree
+        // Two passes (neighbours and scatter, then the normals): the second's chains of
+        // square roots and divisions then overlap from one point to the next.
+        let scatters: Vec<[f64; 3]> = tree
             .points
             .iter()
             .map(|&p| {
                 tree.nearest_k(p, k, &mut found);
                 near.clear();
                 near.extend(found.iter().map(|&(_, _, s)| tree.points[s]));
-                line_normal(&near)
+                scatter(&near)
             })
             .collect();
+        let normals = scatters.into_iter().map(normal_of_scatter).collect();
         let mut slot_of = vec![0; points.len()];
         for (slot, &i) in tree.index.iter().enumerate() {
             slot_of[i as usize] = slot as u32;
@@ -366,45 +378,43 @@ const CANDIDATES: usize = 2;
 /// distance `near`, and the distance `beyond` of the next one, all within `radius`
 /// (`beyond` is the radius if there is no next one). After the scan point has moved to
 /// `q'`, `ε = |q' - q|` away, every point but the candidates is at least `beyond - ε`
-/// away and the nearest candidate at most `near + ε`: if `near + 2ε < beyond`, the
-/// nearest point to `q'` is one of the candidates, and comparing their distances from
+/// away and the nearest candidate at most `near + ε`: while `ε < (beyond - near) / 2`,
+/// the nearest point to `q'` is one of the candidates, and comparing their distances from
 /// `q'` finds it. If the search found nothing, there is still nothing within the
-/// correspondence distance `d` if `d + ε < radius`. Only a scan point whose certificate
-/// fails is searched again. The certificates have a relative margin far above rounding
-/// and the candidates are compared exactly as the search compares points (distance, then
-/// index), so the answer is the one a fresh search would give. Once the steps are small,
-/// most scan points need no search.
+/// correspondence distance `d` while `ε < radius - d`. That bound on `ε` is kept as
+/// `reach2` (squared). Only a scan point that moved farther is searched again. The
+/// bounds have a relative margin far above rounding and the candidates are compared
+/// exactly as the search compares points (distance, then index), so the answer is the
+/// one a fresh search would give. Once the steps are small, most scan points need no
+/// search.
 #[derive(Clone, Copy)]
 struct Correspondence {
     q: [f64; 2],
     candidates: [Found; CANDIDATES],
-    near: f64,
-    beyond: f64,
+    reach2: f64,
 }
 
 impl Correspondence {
-    /// No search yet: every certificate fails.
-    const UNKNOWN: Correspondence =
-        Correspondence { q: [f64::NAN; 2], candidates: [(f64::NAN, u32::MAX, usize::MAX); CANDIDATES], near: f64::NAN, beyond: f64::NAN };
+    /// No search yet: nothing is known (`reach2` < 0).
+    const UNKNOWN: Correspondence = Correspondence { q: [0.0; 2], candidates: [none_within(0.0); CANDIDATES], reach2: -1.0 };
 
-    /// Relative margin of the certificates.
+    /// Relative margin of the bounds.
     const MARGIN: f64 = 1.0 + 1e-9;
 
     /// The slot of the nearest target point to `q` if it is within `max_d` (squared:
-    /// `max_d2`); searches within `radius` (> `max_d`) when the certificate fails.
+    /// `max_d2`); searches within `radius` (> `max_d`) when `q` moved too far.
     fn nearest(&mut self, tree: &KdTree2, q: [f64; 2], max_d: f64, max_d2: f64, radius: f64) -> Option<usize> {
-        let eps = ((q[0] - self.q[0]) * (q[0] - self.q[0]) + (q[1] - self.q[1]) * (q[1] - self.q[1])).sqrt();
-        let holds = if self.candidates[0].2 == usize::MAX {
-            (max_d + eps) * Self::MARGIN < radius
-        } else {
-            (self.near + 2.0 * eps) * Self::MARGIN < self.beyond
-        };
-        if !holds {
-            // (UNKNOWN's NaNs fail both.)
+        let eps2 = (q[0] - self.q[0]) * (q[0] - self.q[0]) + (q[1] - self.q[1]) * (q[1] - self.q[1]);
+        if eps2 >= self.reach2 {
             let found = tree.nearest_n::<{ CANDIDATES + 1 }>(q, radius * radius);
             self.q = q;
             self.candidates.copy_from_slice(&found[..CANDIDATES]);
-            (self.near, self.beyond) = (found[0].0.sqrt(), found[CANDIDATES].0.sqrt());
+            let reach = if found[0].2 == usize::MAX {
+                radius / Self::MARGIN - max_d
+            } else {
+                0.5 * (found[CANDIDATES].0.sqrt() / Self::MARGIN - found[0].0.sqrt())
+            };
+            self.reach2 = if reach > 0.0 { reach * reach } else { -1.0 };
         }
         // The nearest candidate from q, if within max_d: as a search bounded by max_d2 decides.
         let mut best = none_within(max_d2);
@@ -709,6 +719,36 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn kept_correspondences_equal_fresh_searches() {
+        // Random walks of a scan point over each point set, in steps from 0.1 mm to 20 cm,
+        // every 7th step snapped to a 5 cm grid (exact ties on the grid case): at every step
+        // the kept correspondence is what a fresh search bounded by max_d finds.
+        let mut rng = Rng(80);
+        let (mut searched, mut kept) = (0, 0);
+        for points in tree_cases() {
+            let tree = KdTree2::new(&points);
+            for max_d in [0.05, 0.3, 1.0] {
+                for _ in 0..10 {
+                    let mut c = Correspondence::UNKNOWN;
+                    let mut q = [rng.uniform(-5.0, 5.0), rng.uniform(-3.0, 3.0)];
+                    for step in 0..60 {
+                        let scale = 10f64.powf(rng.uniform(-4.0, -0.7));
+                        q = [q[0] + scale * rng.gaussian(), q[1] + scale * rng.gaussian()];
+                        if step % 7 == 6 {
+                            q = [(q[0] / 0.05).round() * 0.05, (q[1] / 0.05).round() * 0.05];
+                        }
+                        let before = c.q;
+                        let got = c.nearest(&tree, q, max_d, max_d * max_d, 2.0 * max_d);
+                        if c.q == before { kept += 1 } else { searched += 1 }
+                        assert_eq!(got, tree.nearest(q, max_d * max_d).map(|f| f.1), "q = {q:?}, max_d = {max_d}");
+                    }
+                }
+            }
+        }
+        assert!(kept > 1000 && searched > 1000, "kept {kept}, searched {searched}: both paths tested");
     }
 
     #[test]
