@@ -38,11 +38,13 @@ Methods (2D scans lifted to z = 0 for the 3D libraries; results projected to (x,
   ``extruded`` variants give the library 2D-friendly geometry: the cloud is stacked at
   z = -5 cm, 0, +5 cm (three copies), so that each wall is a vertical plane whose normal
   lies in the scan plane (PLANE_ICP: target extruded, scan at z = 0; GICP: both).
-- ``open3d`` (``o3d.pipelines.registration.registration_icp``; ``OMP_NUM_THREADS=1``):
+- ``open3d`` (``o3d.pipelines.registration.registration_icp``):
   point-to-point; point-to-plane with normals estimated (20 neighbours) on the extruded
   target and set on its z = 0 copy. Open3D builds the target's k-d tree inside
   ``registration_icp``, so its "match only" time includes that tree.
 
+One core: ours is single-threaded, small_gicp gets ``num_threads=1``, and the process is
+pinned to one CPU (``os.sched_setaffinity``; Open3D otherwise uses a second thread).
 All convergence criteria are each library's defaults (small_gicp: 1e-3 m and 0.1 deg;
 Open3D: relative fitness and RMSE 1e-6) except the iteration cap (``--max-iterations``,
 50 for all) and the correspondence distance (``--max-distance``, 0.5 m for all).
@@ -64,9 +66,13 @@ from __future__ import annotations
 
 import os
 
-# One thread for every library (OpenMP for Open3D, OpenBLAS for numpy's helpers).
+# One core for every library: OpenMP and OpenBLAS are told so, and the process is pinned
+# to one CPU before anything starts threads (Open3D's wheel runs its normal estimation and
+# ICP loops on a second thread whatever OMP_NUM_THREADS says).
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ[_var] = "1"
+if hasattr(os, "sched_setaffinity"):
+    os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
 
 import argparse  # noqa: E402
 import gc  # noqa: E402
@@ -252,10 +258,9 @@ def reference_poses(data: Path, stamps: np.ndarray, tum: str | None) -> tuple[np
     """One reference pose per scan (sensor order) and where it came from."""
     if tum:
         traj = read_tum(tum)
-        index = {round(float(t), 6): k for k, t in enumerate(traj.timestamps)}
-        rows = [index.get(round(float(t), 6), -1) for t in stamps]
-        if min(rows) < 0:
-            sys.exit(f"{tum}: {rows.count(-1)} of {len(stamps)} scan timestamps are not in the trajectory")
+        rows = nearest_indices(stamps, traj.timestamps, 1e-6)
+        if np.any(rows < 0):
+            sys.exit(f"{tum}: {np.count_nonzero(rows < 0)} of {len(stamps)} scan timestamps are not in the trajectory")
         return traj.poses[rows], tum
     path = CACHE / f"intel-slam-{git_commit()}.npz"
     if path.exists():
