@@ -104,6 +104,7 @@ class SlamConfig:
     loop_candidate_spacing: int = 1  # the searched submaps are at least this many submaps apart (1 = just the nearest)
     loop_wide_min_score: float = 0.65  # minimum closure score in a window grown beyond the base one
     loop_confirm_within: int = 100  # a grown-window closure needs a second, agreeing one within this many nodes (0 = no)
+    loop_confirm_all: bool = True  # every closure that moves the estimate needs that confirmation
     loop_confirm_linear: float = 0.3  # agreement tolerance, metres
     loop_confirm_angular_deg: float = 3.0  # agreement tolerance, degrees
     loop_window_growth: float = 0.0  # window growth per metre travelled without a closure (up to the wide window)
@@ -113,7 +114,7 @@ class SlamConfig:
     loop_min_node_gap: int = 60  # nodes this close to a submap's origin are not searched against it
     loop_max_candidates: int = 3  # at most this many (nearest) submaps searched per node
     loop_max_std: float = 0.02  # closures less certain than this (ICP translational std, metres) are rejected
-    loop_max_anisotropy: float = 3.0  # ...and those whose uncertainty is this many times longer one way (corridors)
+    loop_max_anisotropy: float = 2.0  # ...and those whose uncertainty is this many times longer one way (corridors)
     odometry_sigma_xy: float = 0.02  # tracking constraint standard deviation, metres
     odometry_sigma_theta_deg: float = 0.2  # tracking constraint standard deviation, degrees
     closure_sigma_xy: float = 0.05  # loop-closure constraint standard deviation, metres

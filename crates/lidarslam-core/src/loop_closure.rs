@@ -50,6 +50,9 @@ pub struct LoopClosureOptions {
     pub confirm_within: usize,
     /// ...to within these metres and radians (see `Slam`'s check).
     pub confirm_tolerance: [f64; 2],
+    /// Every closure that disagrees with the current estimate by more than the
+    /// tolerance waits for confirmation, not only those from grown windows.
+    pub confirm_all: bool,
     /// Minimum ICP inlier fraction after refinement.
     pub min_icp_score: f64,
     pub icp: IcpOptions,
@@ -80,6 +83,7 @@ impl Default for LoopClosureOptions {
             wide_min_score: 0.65,
             confirm_within: 100,
             confirm_tolerance: [0.3, 3f64.to_radians()],
+            confirm_all: true,
             min_icp_score: 0.75,
             icp: IcpOptions { max_correspondence_distance: 0.3, kernel_scale: 0.05, ..IcpOptions::default() },
             every: 10,
@@ -87,7 +91,7 @@ impl Default for LoopClosureOptions {
             max_candidates: 3,
             candidate_spacing: 1,
             max_std: 0.02,
-            max_anisotropy: 3.0,
+            max_anisotropy: 2.0,
         }
     }
 }

@@ -262,12 +262,14 @@ impl Slam {
             let anchor = self.frontend.submaps[s].anchor;
             let window = window_of.iter().find(|(k, _)| *k == s).map_or(lc.window, |(_, w)| *w);
             let grown = window.linear > lc.window.linear || window.angular > lc.window.angular;
-            if !grown || lc.confirm_within == 0 {
+            let checked = grown || lc.confirm_all;
+            if !checked || lc.confirm_within == 0 || self.agrees_with_estimate(anchor, node, &c.pose) {
                 self.accept_closure(anchor, node, c.pose)?;
                 continue;
             }
-            // A closure found in a grown window waits for a second one, from another node,
-            // that agrees with it through the tracking between the two nodes.
+            // A closure that moves the node (one found in a grown window, or any with
+            // `confirm_all`) waits for a second one, from another node, that agrees with it
+            // through the tracking between the two nodes.
             self.tentative.retain(|t| t.node + lc.confirm_within >= node);
             let mut confirmed = false;
             for k in 0..self.tentative.len() {
@@ -299,6 +301,16 @@ impl Slam {
         self.stats.loop_closures += 1;
         self.pending_closures += 1;
         Ok(())
+    }
+
+    /// Does a closure (node `node`'s pose `pose` in node `anchor`'s frame) agree with the
+    /// current estimate within the confirmation tolerance? Then it moves nothing much and
+    /// needs no confirmation.
+    fn agrees_with_estimate(&self, anchor: usize, node: usize, pose: &Pose2) -> bool {
+        let nodes = self.graph.nodes();
+        let d = nodes[anchor].between(&nodes[node]).between(pose);
+        let [linear, angular] = self.options.loop_closure.confirm_tolerance;
+        d.x.hypot(d.y) <= linear && d.theta.abs() <= angular
     }
 
     /// Do tentative closure `t` and a closure of `node` (pose `pose` in the frame of node

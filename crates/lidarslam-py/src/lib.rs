@@ -251,6 +251,7 @@ fn set_option(o: &mut SlamOptions, name: &str, v: &Bound<'_, PyAny>) -> PyResult
         "loop_window_growth" => lc.window_growth = f()?,
         "loop_wide_min_score" => lc.wide_min_score = f()?,
         "loop_confirm_within" => lc.confirm_within = n()?,
+        "loop_confirm_all" => lc.confirm_all = v.extract::<bool>()?,
         "loop_confirm_linear" => lc.confirm_tolerance[0] = f()?,
         "loop_confirm_angular_deg" => lc.confirm_tolerance[1] = deg()?,
         "loop_candidate_spacing" => lc.candidate_spacing = n()?,
