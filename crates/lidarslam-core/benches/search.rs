@@ -2,9 +2,16 @@
 //!
 //! Scene: a 10 m x 8 m room with two boxes, a slanted wall and a pillar; a 5 cm
 //! probability grid built from five 1440-beam scans; a 360-beam scan matched in a
-//! window of ±1 m, ±30 degrees. ICP: two 720-beam scans 0.15 m and 3 degrees apart.
+//! window of ±1 m, ±30 degrees (the loop-closure scale), and by the exhaustive search
+//! in the frontend's window of ±0.15 m, ±10 degrees. Pyramid build: the 7-level
+//! branch-and-bound target over that grid. ICP: two 720-beam scans 0.15 m and
+//! 3 degrees apart. Scenes in `scenes/mod.rs`.
 
 use std::hint::black_box;
+
+mod scenes;
+
+use scenes::scan;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use lidarslam_core::grid::probability::{ProbabilityGrid, ProbabilityOptions};
@@ -15,30 +22,10 @@ use lidarslam_core::matching::correlative::{CorrelativeMatcher, CorrelativeOptio
 use lidarslam_core::matching::icp::{Icp, IcpMetric, IcpOptions, IcpTarget, DEFAULT_NEIGHBOURS};
 use lidarslam_core::matching::search::SearchWindow;
 use lidarslam_core::matching::ScanMatcher;
-use lidarslam_core::sim::{RayCaster, World};
 use lidarslam_core::Pose2;
 
-fn room() -> World {
-    let mut s = vec![[-5.0, -4.0, 5.0, -4.0], [5.0, -4.0, 5.0, 4.0], [5.0, 4.0, -5.0, 4.0], [-5.0, 4.0, -5.0, -4.0]];
-    for b in [[1.0, 1.0, 2.0, 1.8], [-3.0, -2.5, -2.2, -1.6]] {
-        s.extend([[b[0], b[1], b[2], b[1]], [b[2], b[1], b[2], b[3]], [b[2], b[3], b[0], b[3]], [b[0], b[3], b[0], b[1]]]);
-    }
-    s.push([-2.0, 2.0, -0.6, 3.1]);
-    World::new(s, vec![[3.0, -2.0, 0.3]]).unwrap()
-}
-
-fn scan(world: &World, pose: &Pose2, beams: usize) -> Vec<[f64; 2]> {
-    (0..beams)
-        .filter_map(|i| {
-            let a = -std::f64::consts::PI + 2.0 * std::f64::consts::PI * i as f64 / beams as f64;
-            let r = world.cast([pose.x, pose.y], pose.theta + a, 20.0);
-            r.is_finite().then(|| [r * a.cos(), r * a.sin()])
-        })
-        .collect()
-}
-
 fn searches(c: &mut Criterion) {
-    let world = room();
+    let world = scenes::search_room();
     let mut map = Vec::new();
     for p in [
         Pose2::new(0.0, 0.0, 0.0),
@@ -47,11 +34,11 @@ fn searches(c: &mut Criterion) {
         Pose2::new(-2.5, -2.5, 3.0),
         Pose2::new(2.5, -2.5, 4.0),
     ] {
-        map.extend(p.transform_points(&scan(&world, &p, 1440)));
+        map.extend(p.transform_points(&scan(&world, &p, 1440, 20.0)));
     }
     let grid = ProbabilityGrid::from_points(&map, 20.0, ProbabilityOptions::default()).unwrap();
     let truth = Pose2::new(0.4, -0.3, 0.2);
-    let s = scan(&world, &truth, 360);
+    let s = scan(&world, &truth, 360, 20.0);
     let initial = Pose2::new(-0.2, 0.3, 0.2 + 25f64.to_radians());
     let window = SearchWindow { linear: 1.0, angular: 30f64.to_radians() };
     let exhaustive = CorrelativeMatcher { options: CorrelativeOptions { window, min_score: 0.5 } };
@@ -80,12 +67,23 @@ fn searches(c: &mut Criterion) {
         bench.iter(|| BranchAndBoundTarget::new(black_box(grid.clone()), DEFAULT_DEPTH).unwrap())
     });
     g.finish();
+    // The frontend's search: a small window around a good prediction.
+    let frontend = CorrelativeMatcher {
+        options: CorrelativeOptions { window: SearchWindow { linear: 0.15, angular: 10f64.to_radians() }, min_score: 0.5 },
+    };
+    let near = Pose2::new(truth.x + 0.06, truth.y - 0.04, truth.theta + 3f64.to_radians());
+    let mut g = c.benchmark_group("search_0.15m_10deg_5cm");
+    g.sample_size(20);
+    g.bench_function("correlative", |bench| {
+        bench.iter(|| frontend.match_scan(black_box(&grid), black_box(&s), &near).unwrap())
+    });
+    g.finish();
 }
 
 fn icp(c: &mut Criterion) {
-    let world = room();
-    let target_points = scan(&world, &Pose2::IDENTITY, 720);
-    let s = scan(&world, &Pose2::new(0.1, -0.1, 3f64.to_radians()), 720);
+    let world = scenes::search_room();
+    let target_points = scan(&world, &Pose2::IDENTITY, 720, 20.0);
+    let s = scan(&world, &Pose2::new(0.1, -0.1, 3f64.to_radians()), 720, 20.0);
     let target = IcpTarget::new(&target_points, DEFAULT_NEIGHBOURS).unwrap();
     let mut g = c.benchmark_group("icp_720_beams");
     for metric in [IcpMetric::PointToLine, IcpMetric::PointToPoint] {
