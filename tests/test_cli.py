@@ -55,6 +55,11 @@ def test_run_then_eval(simulated, tmp_path):
     m = json.loads((out / "metrics.json").read_text())
     assert m["scans"] == len(read_tum(simulated / "ground_truth.tum"))
     assert m["ate_rmse"] < 0.6
+    q = m["ms_per_scan_quarters"]  # the mean over the quarters is the mean without the final optimization
+    assert len(q) == 4 and all(v > 0 for v in q) and m["finish_seconds"] >= 0
+    n = m["scans"] - 1
+    sizes = [len(c) for c in np.array_split(np.zeros(n), 4)]
+    assert np.dot(q, sizes) / n == pytest.approx(m["ms_per_scan_mean"] - 1000 * m["finish_seconds"] / n, rel=1e-9, abs=1e-9)
     probs, res, origin = read_pgm_yaml(out / "map.yaml")
     assert res == 0.05 and np.nanmax(probs) > 0.9
     p = cli("eval", str(out / "trajectory.tum"), "--ground-truth", str(simulated / "ground_truth.tum"), "--json")

@@ -15,6 +15,7 @@ from lidarslam.metrics import (
     ate,
     delta_e,
     evaluate,
+    ms_per_scan_parts,
     relations_error,
     rpe,
     timing_stats,
@@ -290,3 +291,14 @@ def test_timing_stats():
     assert res["ms_per_scan_p95"] == pytest.approx(19.05)  # linear: 1 + 0.95 * 19
     with pytest.raises(ValueError):
         timing_stats([])
+
+
+def test_ms_per_scan_parts():
+    s = np.arange(1, 11) / 1000.0  # 1..10 ms
+    assert ms_per_scan_parts(s, 4) == pytest.approx([2.0, 5.0, 7.5, 9.5])  # 3, 3, 2, 2 scans
+    assert ms_per_scan_parts(s, 1) == pytest.approx([5.5])
+    assert ms_per_scan_parts(s, 10) == pytest.approx(list(range(1, 11)))
+    with pytest.raises(ValueError):
+        ms_per_scan_parts(s, 11)
+    with pytest.raises(ValueError):
+        ms_per_scan_parts(s, 0)

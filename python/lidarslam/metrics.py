@@ -168,6 +168,15 @@ def timing_stats(seconds_per_scan: np.ndarray) -> dict[str, float]:
     }
 
 
+def ms_per_scan_parts(seconds_per_scan: np.ndarray, parts: int = 4) -> list[float]:
+    """Mean ms per scan in each of ``parts`` consecutive, equal (within one scan) parts
+    of the run, in order: does the cost per scan grow as the map grows?"""
+    s = np.asarray(seconds_per_scan, dtype=np.float64).reshape(-1)
+    if parts < 1 or len(s) < parts:
+        raise ValueError(f"{len(s)} timings cannot be split into {parts} parts")
+    return [float(1000.0 * np.mean(c)) for c in np.array_split(s, parts)]
+
+
 def evaluate(
     est: Trajectory, gt: Trajectory, max_dt: float = 0.02, delta: int = 1
 ) -> dict[str, float]:

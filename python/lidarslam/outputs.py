@@ -68,7 +68,13 @@ def write_outputs(
     traj = result.trajectory
     max_range = config.slam.max_range if result.matcher == "slam" else float("inf")
     probs, origin = build_map(traj.poses, scans, config.map, laser_offset=laser_offset, max_range=max_range)
-    timing = metrics.timing_stats(result.seconds_per_scan[1:] if len(scans) > 1 else result.seconds_per_scan)
+    timed = result.seconds_per_scan[1:] if len(scans) > 1 else result.seconds_per_scan
+    timing = metrics.timing_stats(timed)
+    # Growth of the cost with the map: the same per-scan times (after the first scan) in
+    # four consecutive quarters, without the final optimization (`finish_seconds`).
+    per_scan = np.array(timed, dtype=np.float64)
+    per_scan[-1] -= result.finish_seconds
+    timing["ms_per_scan_quarters"] = metrics.ms_per_scan_parts(per_scan, 4) if len(per_scan) >= 4 else None
     duration = traj.duration
     m: dict[str, Any] = {
         "matcher": result.matcher,
@@ -80,6 +86,8 @@ def write_outputs(
         "real_time_factor": duration / result.wall_seconds if result.wall_seconds > 0 else None,
         "peak_memory_mb": peak_memory_mb(),
     }
+    if result.matcher == "slam":
+        m["finish_seconds"] = result.finish_seconds
     drawn = [(traj.poses[:, :2], EST_COLOR, "estimate")]
     if ground_truth is not None:
         m.update(metrics.evaluate(traj, ground_truth, max_dt=config.run.max_dt))

@@ -34,6 +34,7 @@ class RunResult:
     scores: np.ndarray = field(default_factory=lambda: np.zeros(0))
     stats: dict = field(default_factory=dict)  # what the SLAM backend did (nodes, closures, ...)
     graph_g2o: str | None = None  # the pose graph, for `graph.g2o`
+    finish_seconds: float = 0.0  # the final optimization (also counted in the last scan's time)
 
 
 def _match_function(matcher: str, config: Config) -> Callable[[np.ndarray, np.ndarray], _core.MatchResult]:
@@ -95,11 +96,19 @@ def run_slam(
         raise ValueError("no scans to track")
     t0 = time.perf_counter()
     slam.finish()
-    seconds[-1] += time.perf_counter() - t0
+    finish = time.perf_counter() - t0
+    seconds[-1] += finish
     wall = time.perf_counter() - start
     stamps, poses = slam.trajectory()
     return RunResult(
-        Trajectory(stamps, poses), "slam", np.array(seconds), wall, empty, stats=dict(slam.stats()), graph_g2o=slam.graph_g2o()
+        Trajectory(stamps, poses),
+        "slam",
+        np.array(seconds),
+        wall,
+        empty,
+        stats=dict(slam.stats()),
+        graph_g2o=slam.graph_g2o(),
+        finish_seconds=finish,
     )
 
 
