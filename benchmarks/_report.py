@@ -22,8 +22,9 @@ BENCHMARKS_MD = ROOT / "BENCHMARKS.md"
 
 
 def _run(cmd: list[str]) -> str:
+    """The command's stdout (unstripped: `git status --porcelain` lines start with a space), or ""."""
     try:
-        return subprocess.run(cmd, capture_output=True, text=True, check=True, cwd=ROOT).stdout.strip()
+        return subprocess.run(cmd, capture_output=True, text=True, check=True, cwd=ROOT).stdout
     except (OSError, subprocess.CalledProcessError):
         return ""
 
@@ -48,7 +49,7 @@ def machine() -> str:
 def commit() -> str:
     """``git rev-parse --short HEAD``, with ``(dirty: files)`` if tracked files other
     than BENCHMARKS.md differ from it."""
-    head = _run(["git", "rev-parse", "--short", "HEAD"]) or "unknown"
+    head = _run(["git", "rev-parse", "--short", "HEAD"]).strip() or "unknown"
     changed = [
         line[3:]
         for line in _run(["git", "status", "--porcelain", "--untracked-files=no"]).splitlines()
@@ -94,8 +95,20 @@ def write_block(name: str, content: str, heading: str, path: Path = BENCHMARKS_M
     text = path.read_text() if path.exists() else "# Benchmarks\n"
     block = f"{begin}\n{content.strip()}\n{end}"
     pattern = re.compile(re.escape(begin) + r".*?" + re.escape(end), re.DOTALL)
+    lines = text.splitlines()
     if pattern.search(text):
         text = pattern.sub(lambda _: block, text, count=1)
+    elif heading in lines:
+        # At the end of the heading's section (before the next heading of its level or higher).
+        level = heading.split(" ", 1)[0]
+        start = lines.index(heading) + 1
+        stop = next(
+            (i for i in range(start, len(lines)) if lines[i].startswith("#") and len(lines[i].split(" ", 1)[0]) <= len(level)),
+            len(lines),
+        )
+        while stop > start and not lines[stop - 1].strip():
+            stop -= 1
+        text = "\n".join(lines[:stop] + ["", block] + lines[stop:]) + "\n"
     else:
         text = text.rstrip("\n") + f"\n\n{heading}\n\n{block}\n"
     path.write_text(text if text.endswith("\n") else text + "\n")

@@ -150,6 +150,7 @@ def run_slam_once(bag: Path, threads: int, out: Path) -> dict[str, Any]:
         in_loop_other=m["wall_seconds"] - add_total,
         outside_loop=r["wall"] - m["wall_seconds"],
         real_time_factor=m.get("real_time_factor"),
+        rss_before_map=m.get("peak_memory_mb_before_map"),
         closures=slam.get("loop_closures"),
         nodes=slam.get("nodes"),
         trajectory=(out / "trajectory.tum").read_bytes(),
@@ -204,6 +205,7 @@ def slam_part(args: argparse.Namespace, raw: Path) -> tuple[str, dict[str, Any]]
             row.append(f"{by_t[t]['cpu']:.1f}")
         for t in threads:
             row.append(f"{by_t[t]['rss_mib']:.0f}")
+        row.append(f"{a['rss_before_map']:.0f}" if a.get("rss_before_map") else "-")
         row.append(f"{a['real_time_factor']:.0f}x" if a["real_time_factor"] else "-")
         if len(threads) > 1:
             row.append("yes" if all(by_t[t]["trajectory"] == a["trajectory"] for t in threads) else "no")
@@ -211,7 +213,8 @@ def slam_part(args: argparse.Namespace, raw: Path) -> tuple[str, dict[str, Any]]
     header = ["log", "scans", *[f"wall {t}t (s)" for t in threads]]
     if len(threads) > 1:
         header.append(f"speed-up {t2}t")
-    header += [f"CPU {t}t (s)" for t in threads] + [f"peak RSS {t}t (MiB)" for t in threads] + [f"real-time factor {t1}t"]
+    header += [f"CPU {t}t (s)" for t in threads] + [f"peak RSS {t}t (MiB)" for t in threads]
+    header += [f"peak RSS before the map {t1}t (MiB)", f"real-time factor {t1}t"]
     if len(threads) > 1:
         header.append("same trajectory")
     main = table(header, rows)
@@ -254,7 +257,9 @@ def slam_part(args: argparse.Namespace, raw: Path) -> tuple[str, dict[str, Any]]
     text = f"""Whole system: `lidarslam run BAG --out DIR` as a child process, default configuration,
 {repeats}, thread counts set by `RAYON_NUM_THREADS` (and `OMP_NUM_THREADS`,
 `OPENBLAS_NUM_THREADS`, `MKL_NUM_THREADS`). Wall time around the child; CPU = user + sys of
-the child (`os.wait4`); peak RSS = the child's `ru_maxrss`. "same trajectory": the
+the child (`os.wait4`); peak RSS = the child's `ru_maxrss`; "before the map" = the peak
+before `run` builds the occupancy map for map.pgm/png (`metrics.json`:
+`peak_memory_mb_before_map`: reading and SLAM only). "same trajectory": the
 `trajectory.tum` files of all thread counts are byte-identical.
 
 {main}
@@ -358,8 +363,15 @@ def criterion_part(args: argparse.Namespace) -> tuple[str, dict[str, Any]]:
     meta = json.loads(subprocess.run(["cargo", "metadata", "--format-version", "1", "--no-deps"], cwd=ROOT,
                                      capture_output=True, text=True, check=True).stdout)  # fmt: skip
     crit = Path(meta["target_directory"]) / "criterion"
+    benches = sorted(
+        t["name"] for p in meta["packages"] if p["name"] == "lidarslam-core" for t in p["targets"] if "bench" in t["kind"]
+    )
+    if args.criterion_benches:
+        benches = [b for b in benches if b in args.criterion_benches.split(",")]
     start = time.time()
-    cmd = ["cargo", "bench", "-p", "lidarslam-core", "--", "--warm-up-time", "1", "--measurement-time", str(args.measurement_time)]
+    # Each bench named: `cargo bench -- ARGS` would also hand criterion's options to the lib's libtest harness.
+    cmd = ["cargo", "bench", "-p", "lidarslam-core", *[a for b in benches for a in ("--bench", b)], "--",
+           "--warm-up-time", "1", "--measurement-time", str(args.measurement_time)]  # fmt: skip
     print(f"[criterion] {' '.join(cmd)} ...", file=sys.stderr, flush=True)
     with open(args.out / "criterion.log", "w") as log:
         subprocess.run(cmd, cwd=ROOT, check=True, stdout=log, stderr=subprocess.STDOUT)
@@ -379,9 +391,9 @@ def criterion_part(args: argparse.Namespace) -> tuple[str, dict[str, Any]]:
          f"{fmt_ns(m['confidence_interval']['lower_bound'])} - {fmt_ns(m['confidence_interval']['upper_bound'])}"]
         for g, f, v, m in rows
     ]  # fmt: skip
-    text = f"""Criterion benches of the core (`cargo bench -p lidarslam-core -- --warm-up-time 1
---measurement-time {args.measurement_time}`; scenes in `crates/lidarslam-core/benches/`): medians and their 95%
-confidence intervals. `cargo test` runs each of them once as a smoke test.
+    text = f"""Criterion benches of the core (`{' '.join(cmd)}`; scenes in
+`crates/lidarslam-core/benches/`): medians and their 95% confidence intervals. A plain
+`cargo test` runs each of them once, untimed, as a smoke test.
 
 {table(["group", "bench", "median", "95% CI of the median"], cells)}"""
     return text, raw
@@ -434,6 +446,7 @@ def main() -> None:
     ap.add_argument("--profile-hz", type=int, default=199)
     ap.add_argument("--keep-perf-data", action="store_true")
     ap.add_argument("--measurement-time", type=int, default=2, help="criterion seconds per bench")
+    ap.add_argument("--criterion-benches", default="", help="comma-separated bench targets (default: all)")
     ap.add_argument("--pattern-resolutions", default="50,100,200,300,500")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "out" / "perf", help="raw results")
     ap.add_argument("--no-write", action="store_true", help="print the tables, leave BENCHMARKS.md alone")

@@ -57,6 +57,7 @@ def test_run_then_eval(simulated, tmp_path):
     assert m["ate_rmse"] < 0.6
     q = m["ms_per_scan_quarters"]  # the mean over the quarters is the mean without the final optimization
     assert len(q) == 4 and all(v > 0 for v in q) and m["finish_seconds"] >= 0
+    assert 0 < m["peak_memory_mb_before_map"] <= m["peak_memory_mb"]
     n = m["scans"] - 1
     sizes = [len(c) for c in np.array_split(np.zeros(n), 4)]
     assert np.dot(q, sizes) / n == pytest.approx(m["ms_per_scan_mean"] - 1000 * m["finish_seconds"] / n, rel=1e-9, abs=1e-9)

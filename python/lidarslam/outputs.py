@@ -63,10 +63,20 @@ def write_outputs(
     extra: dict[str, Any] | None = None,
     laser_offset: tuple[float, float, float] = (0.0, 0.0, 0.0),
 ) -> dict[str, Any]:
-    """Writes every output file of a run into ``out``; returns the metrics written."""
+    """Writes every output file of a run into ``out``; returns the metrics written.
+
+    Runtime keys of metrics.json: ``wall_seconds`` (the tracking loop, reading included),
+    ``ms_per_scan_mean`` / ``_median`` / ``_p95`` (matching time of every scan after the
+    first), ``ms_per_scan_quarters`` (the mean of the same times in each quarter of the
+    run, in order, without the final optimization), ``finish_seconds`` (slam only: the
+    final optimization, counted in the last scan's time), ``peak_memory_mb`` (peak
+    resident memory once the map is built) and ``peak_memory_mb_before_map`` (before it:
+    reading and tracking).
+    """
     out.mkdir(parents=True, exist_ok=True)
     traj = result.trajectory
     max_range = config.slam.max_range if result.matcher == "slam" else float("inf")
+    peak_before_map = peak_memory_mb()  # reading and matching, without the map's grids and images
     probs, origin = build_map(traj.poses, scans, config.map, laser_offset=laser_offset, max_range=max_range)
     timed = result.seconds_per_scan[1:] if len(scans) > 1 else result.seconds_per_scan
     timing = metrics.timing_stats(timed)
@@ -85,6 +95,7 @@ def write_outputs(
         "log_seconds": duration,
         "real_time_factor": duration / result.wall_seconds if result.wall_seconds > 0 else None,
         "peak_memory_mb": peak_memory_mb(),
+        "peak_memory_mb_before_map": peak_before_map,
     }
     if result.matcher == "slam":
         m["finish_seconds"] = result.finish_seconds
