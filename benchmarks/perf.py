@@ -35,6 +35,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import shutil
 import statistics
 import subprocess
@@ -328,20 +329,23 @@ def profile_part(args: argparse.Namespace, raw: Path) -> tuple[str, dict[str, An
     cmd = [perf, "record", "-F", str(args.profile_hz), "--call-graph", "dwarf,16384", "-o", str(data), "--",
            *lidarslam_exe(), "run", str(bag), "--out", str(out)]  # fmt: skip
     run_child(cmd, thread_env(args.profile_threads), raw / "perf-record.log")
-    script = subprocess.Popen(
-        [perf, "script", "-i", str(data), "-F", "tid,period,ip,sym,dso", "--inline"],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.DEVNULL,
-        text=True,
-        errors="replace",
-    )
-    assert script.stdout is not None
-    counts, total = parse_perf_script(script.stdout)
-    script.wait()
+    script_log = raw / "perf-script.log"
+    with open(script_log, "w") as err:
+        script = subprocess.Popen(
+            [perf, "script", "-i", str(data), "-F", "tid,period,ip,sym,dso", "--inline"],
+            stdout=subprocess.PIPE,
+            stderr=err,
+            text=True,
+            errors="replace",
+        )
+        assert script.stdout is not None
+        counts, total = parse_perf_script(script.stdout)
+        script.wait()
+    if total == 0:
+        print(f"[profile] perf script gave no samples (exit {script.returncode}; see {script_log}): no table", file=sys.stderr)
+        return None
     if not args.keep_perf_data:
         data.unlink(missing_ok=True)
-    if total == 0:
-        return None
     by_phase: dict[str, float] = defaultdict(float)
     for (phase, _), v in counts.items():
         by_phase[phase] += v
@@ -384,8 +388,7 @@ def criterion_part(args: argparse.Namespace) -> tuple[str, dict[str, Any]]:
         med = e["median"]
         raw[b["full_id"]] = {"median_ns": med["point_estimate"], "ci": [med["confidence_interval"]["lower_bound"], med["confidence_interval"]["upper_bound"]]}
         rows.append((b["group_id"], b.get("function_id") or "", b.get("value_str") or "", med))
-    order = {g: i for i, g in enumerate(dict.fromkeys(r[0] for r in rows))}
-    rows.sort(key=lambda r: (order[r[0]], r[1]))
+    rows.sort(key=lambda r: (natural(r[0]), natural(r[1])))
     cells = [
         [g, f + (f"/{v}" if v else ""), fmt_ns(m["point_estimate"]),
          f"{fmt_ns(m['confidence_interval']['lower_bound'])} - {fmt_ns(m['confidence_interval']['upper_bound'])}"]
@@ -397,6 +400,11 @@ def criterion_part(args: argparse.Namespace) -> tuple[str, dict[str, Any]]:
 
 {table(["group", "bench", "median", "95% CI of the median"], cells)}"""
     return text, raw
+
+
+def natural(text: str) -> list[Any]:
+    """Sort key that orders the numbers in names by value (fast/50 before fast/100)."""
+    return [float(t) if t.replace(".", "", 1).isdigit() else t for t in re.split(r"(\d+(?:\.\d+)?)", text)]
 
 
 def fmt_ns(ns: float) -> str:
