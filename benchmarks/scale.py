@@ -16,7 +16,8 @@ so the memory measured is the SLAM's.
 Reported for each tenth of the run: scans, distance driven, mapped area (cells of
 0.5 m crossed by a beam, every 8th beam sampled every 0.25 m, from the true poses),
 mean ms per scan (time in ``Slam.add_scan``), and the resident memory of this process
-at the end of the tenth (``/proc/self/statm``) and its growth since the SLAM started.
+at the end of the tenth (``/proc/self/statm``), its growth since the SLAM started, and
+the peak so far (``ru_maxrss``).
 At the end: ATE against the ground truth, closures, wall time. The table goes into
 BENCHMARKS.md between ``<!-- perf:scale:begin -->`` and ``<!-- perf:scale:end -->``.
 """
@@ -139,6 +140,11 @@ class ScanStream:
             )
 
 
+def peak_mib() -> float:
+    """Peak resident memory of this process so far, MiB."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
 def rss_mib() -> float:
     """Current resident memory of this process, MiB."""
     pages = int(Path("/proc/self/statm").read_text().split()[1])
@@ -200,7 +206,7 @@ def main() -> None:
     if clearance < 0.4:
         raise SystemExit(f"the path comes within {clearance:.2f} m of a wall")
     bounds = [round(n * (k + 1) / args.parts) for k in range(args.parts)]
-    samples: list[tuple[int, float]] = []
+    samples: list[tuple[int, float, float]] = []  # scans, RSS, peak RSS so far
     area = AreaCounter(size, cfg)
     areas: list[float] = []
     rss0 = rss_mib()
@@ -209,11 +215,12 @@ def main() -> None:
         assert scans.last is not None
         area.add(poses[k - 1], scans.last)
         if k in bounds:
-            samples.append((k, rss_mib()))
+            samples.append((k, rss_mib(), peak_mib()))
             areas.append(area.area())
             print(f"        {k}/{n} scans, RSS {samples[-1][1]:.0f} MiB, area {areas[-1]:.0f} m^2", file=sys.stderr, flush=True)
 
     result = run_slam(scans, cfg, progress=progress)
+    peak_slam = peak_mib()  # after the final optimization and the trajectory
     gt = Trajectory(stamps, poses)
     ev = metrics.evaluate(result.trajectory, gt)
     per_scan = np.array(result.seconds_per_scan, dtype=np.float64)
@@ -222,12 +229,13 @@ def main() -> None:
     dist = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(poses[:, :2], axis=0).T))])
     rows = []
     prev_k = 0
-    for i, ((k, rss), a, ms) in enumerate(zip(samples, areas, parts_ms)):
-        rows.append([f"{i + 1}", f"{prev_k + 1}-{k}", f"{dist[k - 1]:.0f}", f"{a:.0f}", f"{ms:.2f}", f"{rss:.0f}", f"{rss - rss0:.0f}"])
+    for i, ((k, rss, pk), a, ms) in enumerate(zip(samples, areas, parts_ms)):
+        rows.append(
+            [f"{i + 1}", f"{prev_k + 1}-{k}", f"{dist[k - 1]:.0f}", f"{a:.0f}", f"{ms:.2f}", f"{rss:.0f}", f"{rss - rss0:.0f}", f"{pk:.0f}"]
+        )
         prev_k = k
     growth_area = areas[-1] / areas[0]
     growth_mem = (samples[-1][1] - rss0) / max(samples[0][1] - rss0, 1e-9)
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     st = result.stats
     summary = {
         "scans": n,
@@ -239,7 +247,8 @@ def main() -> None:
         "ms_per_scan_parts": parts_ms,
         "rss_mib": [s[1] for s in samples],
         "rss_start_mib": rss0,
-        "peak_rss_mib": peak,
+        "peak_rss_so_far_mib": [s[2] for s in samples],
+        "peak_rss_mib": peak_slam,
         "ate_rmse": ev["ate_rmse"],
         "ate_max": ev["ate_max"],
         "stats": st,
@@ -255,14 +264,15 @@ through all horizontal corridors, back along the west one) at {args.speed:g} m/s
 turning in place at corners: {n} scans; default lidar ({cfg.lidar.beams} beams, {cfg.lidar.max_range:g} m,
 {1000 * cfg.lidar.noise_std:g} mm noise) and default SLAM configuration. Memory: resident set of the
 process running the SLAM (the scans are simulated on the fly, none kept), {rss0:.0f} MiB before
-the first scan.
+the first scan. "RSS" is the resident set at the end of the tenth, "peak so far" the
+process's `ru_maxrss` then (transient allocations between two samples show only there).
 
-{table(["tenth" if args.parts == 10 else "part", "scans", "driven (m)", "mapped area (m²)", "ms per scan", "RSS (MiB)", "RSS growth (MiB)"], rows)}
+{table(["tenth" if args.parts == 10 else "part", "scans", "driven (m)", "mapped area (m²)", "ms per scan", "RSS (MiB)", "RSS growth (MiB)", "peak RSS so far (MiB)"], rows)}
 
 ATE RMSE {ev['ate_rmse']:.3f} m (max {ev['ate_max']:.3f} m); {st.get('nodes')} nodes, {st.get('submaps')} submaps,
 {st.get('loop_closures')} loop closures of {st.get('loop_searches')} searches; SLAM loop {result.wall_seconds:.0f} s
 (loop closure {st.get('loop_seconds', 0):.1f} s, optimization {st.get('optimize_seconds', 0):.1f} s, final
-optimization {result.finish_seconds:.2f} s); peak RSS {peak:.0f} MiB. From the first tenth to the last,
+optimization {result.finish_seconds:.2f} s); peak RSS {peak_slam:.0f} MiB when the SLAM had finished. From the first tenth to the last,
 ms per scan {parts_ms[-1] / parts_ms[0]:.2f}x (largest tenth / smallest {max(parts_ms) / min(parts_ms):.2f}x),
 mapped area {growth_area:.1f}x, memory growth {growth_mem:.1f}x."""
     block = f"{_report.provenance(load_start)} ({time.perf_counter() - t_start:.0f} s)\n\n{text}"
