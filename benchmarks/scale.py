@@ -198,7 +198,8 @@ def main() -> None:
     size = max(world.segment_array()[:, [0, 2]].max(), world.segment_array()[:, [1, 3]].max())
     poses, stamps = drive(world.path, speed=args.speed, rate=cfg.sim.rate, heading="follow",
                           turn_rate_deg=cfg.sim.turn_rate_deg, laps=args.laps)  # fmt: skip
-    clearance = world.clearance(poses[:, :2]).min()
+    # In chunks: World.clearance broadcasts poses x segments (gigabytes at once here).
+    clearance = min(world.clearance(poses[k : k + 200, :2]).min() for k in range(0, len(poses), 200))
     scans = ScanStream(world, poses, stamps, cfg, args.seed)
     n = len(scans)
     print(f"[scale] {world.description}; {len(world.segments)} segments; {n} scans; path clearance {clearance:.2f} m",
@@ -209,7 +210,7 @@ def main() -> None:
     samples: list[tuple[int, float, float]] = []  # scans, RSS, peak RSS so far
     area = AreaCounter(size, cfg)
     areas: list[float] = []
-    rss0 = rss_mib()
+    rss0, peak0 = rss_mib(), peak_mib()
 
     def progress(k: int) -> None:
         assert scans.last is not None
@@ -264,7 +265,7 @@ through all horizontal corridors, back along the west one) at {args.speed:g} m/s
 turning in place at corners: {n} scans; default lidar ({cfg.lidar.beams} beams, {cfg.lidar.max_range:g} m,
 {1000 * cfg.lidar.noise_std:g} mm noise) and default SLAM configuration. Memory: resident set of the
 process running the SLAM (the scans are simulated on the fly, none kept), {rss0:.0f} MiB before
-the first scan. "RSS" is the resident set at the end of the tenth, "peak so far" the
+the first scan (peak {peak0:.0f} MiB). "RSS" is the resident set at the end of the tenth, "peak so far" the
 process's `ru_maxrss` then (transient allocations between two samples show only there).
 
 {table(["tenth" if args.parts == 10 else "part", "scans", "driven (m)", "mapped area (m²)", "ms per scan", "RSS (MiB)", "RSS growth (MiB)", "peak RSS so far (MiB)"], rows)}
