@@ -209,7 +209,7 @@ def render_map_png(
     Small maps are upscaled (nearest neighbour) to at least ``min_size`` pixels on
     the long side. Returns the RGB image written.
     """
-    p = np.asarray(probabilities, dtype=np.float64)
+    p = np.asarray(probabilities)  # no float64 copy: a large map is big enough as it is
     if p.ndim != 2 or p.size == 0:
         raise ValueError(f"probabilities must be a non-empty 2-D array, got shape {p.shape}")
     scale = max(1, math.ceil(min_size / max(p.shape)))

@@ -27,17 +27,26 @@ FREE_THRESH = 0.196
 
 
 def probabilities_to_pixels(probabilities: np.ndarray) -> np.ndarray:
-    """Map probabilities (H, W), NaN = unknown, to map_server grey values (not flipped)."""
-    p = np.asarray(probabilities, dtype=np.float64)
+    """Map probabilities (H, W), NaN = unknown, to map_server grey values (not flipped).
+
+    Works through blocks of rows, so that a large map (the hospital's has 52 million
+    cells) needs no full-size floating-point temporaries."""
+    p = np.asarray(probabilities)
     if p.ndim != 2:
         raise ValueError(f"probabilities must be a 2-D array, got shape {p.shape}")
-    known = ~np.isnan(p)
-    if np.any(known & ((p < 0.0) | (p > 1.0) | ~np.isfinite(p))):
-        raise ValueError("probabilities must lie in [0, 1] (NaN = unknown)")
-    pix = np.full(p.shape, UNKNOWN, dtype=np.uint8)
-    v = np.rint(255.0 * (1.0 - p[known])).astype(np.uint8)
-    v[v == UNKNOWN] = UNKNOWN - 1
-    pix[known] = v
+    if not np.issubdtype(p.dtype, np.floating):
+        p = p.astype(np.float64)
+    pix = np.empty(p.shape, dtype=np.uint8)
+    step = max(1, (1 << 20) // max(1, p.shape[1]))
+    for r0 in range(0, p.shape[0], step):
+        block = p[r0 : r0 + step].astype(np.float64)
+        known = ~np.isnan(block)
+        if np.any(known & ((block < 0.0) | (block > 1.0) | ~np.isfinite(block))):
+            raise ValueError("probabilities must lie in [0, 1] (NaN = unknown)")
+        v = np.rint(255.0 * (1.0 - np.where(known, block, 0.0))).astype(np.uint8)
+        v[v == UNKNOWN] = UNKNOWN - 1
+        v[~known] = UNKNOWN
+        pix[r0 : r0 + step] = v
     return pix
 
 
