@@ -43,9 +43,14 @@ fn searches(c: &mut Criterion) {
     let window = SearchWindow { linear: 1.0, angular: 30f64.to_radians() };
     let exhaustive = CorrelativeMatcher { options: CorrelativeOptions { window, min_score: 0.5 } };
     let bnb = BranchAndBoundMatcher { options: BranchAndBoundOptions { window, min_score: 0.5, prune_below_min_score: false } };
+    // As loop closure runs it: nodes whose bound is below the minimum score are pruned
+    // (the optimum is the same whenever it reaches that score, as here).
+    let pruned = BranchAndBoundMatcher { options: BranchAndBoundOptions { prune_below_min_score: true, ..bnb.options } };
     let target = BranchAndBoundTarget::new(grid.clone(), DEFAULT_DEPTH).unwrap();
     let (a, b) = (exhaustive.match_scan(&grid, &s, &initial).unwrap(), bnb.match_scan(&target, &s, &initial).unwrap());
     assert_eq!((a.pose, a.score), (b.pose, b.score));
+    let p = pruned.match_scan(&target, &s, &initial).unwrap();
+    assert_eq!((a.pose, a.score), (p.pose, p.score));
     eprintln!(
         "grid {} x {}, scan {} points; exhaustive scored {} candidates, branch and bound {} nodes; pose {:?} (truth {truth:?})",
         grid.width(),
@@ -62,6 +67,9 @@ fn searches(c: &mut Criterion) {
     });
     g.bench_function("branch_and_bound", |bench| {
         bench.iter(|| bnb.match_scan(black_box(&target), black_box(&s), &initial).unwrap())
+    });
+    g.bench_function("branch_and_bound_pruned_below_min_score", |bench| {
+        bench.iter(|| pruned.match_scan(black_box(&target), black_box(&s), &initial).unwrap())
     });
     g.bench_function("pyramid_build", |bench| {
         bench.iter(|| BranchAndBoundTarget::new(black_box(grid.clone()), DEFAULT_DEPTH).unwrap())
