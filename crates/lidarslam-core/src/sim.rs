@@ -336,6 +336,19 @@ fn traverse(a: [f64; 2], b: [f64; 2], len: f64, mut visit: impl FnMut(i64, i64, 
     }
 }
 
+/// The returns of `beams` beams spread evenly over 360 degrees (the first at -pi) from
+/// `pose`, as points in the sensor frame; a beam with no surface within `max_range`
+/// gives no point. The scenes of the matcher tests and benches are scanned with it.
+pub fn scan_points<C: RayCaster>(caster: &C, pose: &Pose2, beams: usize, max_range: f64) -> Vec<[f64; 2]> {
+    (0..beams)
+        .filter_map(|i| {
+            let a = -std::f64::consts::PI + 2.0 * std::f64::consts::PI * i as f64 / beams as f64;
+            let r = caster.cast([pose.x, pose.y], pose.theta + a, max_range);
+            r.is_finite().then(|| [r * a.cos(), r * a.sin()])
+        })
+        .collect()
+}
+
 /// Casts `angles` (radians, in the sensor frame) from every pose; returns the
 /// ranges row-major, one row of `angles.len()` per pose. Parallel over poses,
 /// and deterministic.

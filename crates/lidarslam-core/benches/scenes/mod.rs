@@ -5,7 +5,7 @@
 //! Scans are simulated exactly (no noise) with the core's ray caster.
 #![allow(dead_code)] // each bench binary uses part of this module
 
-use lidarslam_core::sim::{RayCaster, World};
+use lidarslam_core::sim::World;
 use lidarslam_core::Pose2;
 
 fn walls_and_boxes() -> Vec<[f64; 4]> {
@@ -29,15 +29,7 @@ pub fn search_room() -> World {
 }
 
 /// A 360-degree scan of `beams` beams from `pose` (points in the sensor frame).
-pub fn scan(world: &World, pose: &Pose2, beams: usize, max_range: f64) -> Vec<[f64; 2]> {
-    (0..beams)
-        .filter_map(|i| {
-            let a = -std::f64::consts::PI + 2.0 * std::f64::consts::PI * i as f64 / beams as f64;
-            let r = world.cast([pose.x, pose.y], pose.theta + a, max_range);
-            r.is_finite().then(|| [r * a.cos(), r * a.sin()])
-        })
-        .collect()
-}
+pub use lidarslam_core::sim::scan_points as scan;
 
 /// The pattern-match pair: 3600-beam scans (12 m range) from (0, 0) and (0.04, 0.013),
 /// heading 0 (the study's matchers estimate translation only).

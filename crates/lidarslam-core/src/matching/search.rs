@@ -232,8 +232,7 @@ pub(crate) fn check_min_score(min_score: f64) -> Result<f64> {
 /// Seeded scenes the matcher tests share.
 #[cfg(test)]
 pub(crate) mod scenes {
-    use crate::geometry::Pose2;
-    use crate::sim::{RayCaster, World};
+    use crate::sim::World;
 
     /// SplitMix64.
     pub struct Rng(pub u64);
@@ -292,16 +291,7 @@ pub(crate) mod scenes {
         out
     }
 
-    /// Returns (sensor frame) of `beams` beams over 360 degrees from `pose`, up to `max_range`.
-    pub fn scan(world: &World, pose: &Pose2, beams: usize, max_range: f64) -> Vec<[f64; 2]> {
-        (0..beams)
-            .filter_map(|i| {
-                let a = -std::f64::consts::PI + 2.0 * std::f64::consts::PI * i as f64 / beams as f64;
-                let r = world.cast([pose.x, pose.y], pose.theta + a, max_range);
-                r.is_finite().then(|| [r * a.cos(), r * a.sin()])
-            })
-            .collect()
-    }
+    pub use crate::sim::scan_points as scan;
 }
 
 #[cfg(test)]
