@@ -97,6 +97,11 @@ impl Default for LoopClosureOptions {
 }
 
 impl LoopClosureOptions {
+    /// Is `window` wider than the base `window` on either axis?
+    pub fn is_grown(&self, window: &SearchWindow) -> bool {
+        window.linear > self.window.linear || window.angular > self.window.angular
+    }
+
     /// The search window after travelling `travelled` metres since the last accepted
     /// closure, or the widest one if tracking is weak.
     pub fn window_for(&self, travelled: f64, weak: bool) -> SearchWindow {
@@ -136,8 +141,7 @@ pub fn search(
     let Some(icp_target) = submap.built_icp_target() else {
         return Ok(None);
     };
-    let grown = window.linear > options.window.linear || window.angular > options.window.angular;
-    let min_score = if grown { options.wide_min_score.max(options.min_score) } else { options.min_score };
+    let min_score = if options.is_grown(&window) { options.wide_min_score.max(options.min_score) } else { options.min_score };
     let bnb = BranchAndBoundMatcher {
         options: BranchAndBoundOptions { window, min_score, prune_below_min_score: true },
     };

@@ -225,44 +225,40 @@ impl Slam {
             })
             .collect();
         candidates.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-        let window_of: Vec<(usize, SearchWindow)> = candidates.iter().map(|c| (c.1, c.2)).collect();
         // The nearest submaps, but at most one per pass through the place: submaps fewer
         // than `candidate_spacing` apart in time are near-duplicates of each other, and
         // the nearest few are usually all from the pass just made, while a revisit after
         // a long tour (and its drift) lies in a much older one.
-        let mut jobs: Vec<usize> = Vec::with_capacity(lc.max_candidates);
-        for (_, s, _) in candidates {
+        let mut jobs: Vec<(usize, SearchWindow)> = Vec::with_capacity(lc.max_candidates);
+        for (_, s, window) in candidates {
             if jobs.len() >= lc.max_candidates {
                 break;
             }
-            if jobs.iter().all(|&t| t.abs_diff(s) >= lc.candidate_spacing) {
-                jobs.push(s);
+            if jobs.iter().all(|&(t, _)| t.abs_diff(s) >= lc.candidate_spacing) {
+                jobs.push((s, window));
             }
         }
-        for &s in &jobs {
+        for &(s, _) in &jobs {
             self.cache_target(s)?;
         }
         // The searches are independent: run them in parallel, add what they found in
         // candidate order (the same graph whatever the thread count).
         let found: Vec<Result<Option<loop_closure::Closure>>> = jobs
             .par_iter()
-            .map(|&s| {
+            .map(|&(s, window)| {
                 let Some((_, target)) = self.bnb_cache.iter().find(|(k, _)| *k == s) else {
                     return Ok(None);
                 };
                 let submap = &self.frontend.submaps[s];
                 let initial = self.graph.nodes()[submap.anchor].between(&here);
-                let window = window_of.iter().find(|(k, _)| *k == s).map_or(lc.window, |(_, w)| *w);
                 loop_closure::search(&lc, submap, target, &self.node_points[node], &initial, window)
             })
             .collect();
-        for (s, result) in jobs.into_iter().zip(found) {
+        for ((s, window), result) in jobs.into_iter().zip(found) {
             self.stats.loop_searches += 1;
             let Some(c) = result? else { continue };
             let anchor = self.frontend.submaps[s].anchor;
-            let window = window_of.iter().find(|(k, _)| *k == s).map_or(lc.window, |(_, w)| *w);
-            let grown = window.linear > lc.window.linear || window.angular > lc.window.angular;
-            let checked = grown || lc.confirm_all;
+            let checked = lc.is_grown(&window) || lc.confirm_all;
             if !checked || lc.confirm_within == 0 || self.agrees_with_estimate(anchor, node, &c.pose) {
                 self.accept_closure(anchor, node, c.pose)?;
                 continue;
@@ -308,9 +304,7 @@ impl Slam {
     /// needs no confirmation.
     fn agrees_with_estimate(&self, anchor: usize, node: usize, pose: &Pose2) -> bool {
         let nodes = self.graph.nodes();
-        let d = nodes[anchor].between(&nodes[node]).between(pose);
-        let [linear, angular] = self.options.loop_closure.confirm_tolerance;
-        d.x.hypot(d.y) <= linear && d.theta.abs() <= angular
+        self.within_confirm_tolerance(&nodes[anchor].between(&nodes[node]).between(pose))
     }
 
     /// Do tentative closure `t` and a closure of `node` (pose `pose` in the frame of node
@@ -321,7 +315,10 @@ impl Slam {
         let nodes = self.graph.nodes();
         let via_closures = t.pose.inverse().compose(&nodes[t.anchor].between(&nodes[anchor])).compose(pose);
         let via_tracking = self.frontend.nodes_local[t.node].between(&self.frontend.nodes_local[node]);
-        let d = via_tracking.between(&via_closures);
+        self.within_confirm_tolerance(&via_tracking.between(&via_closures))
+    }
+
+    fn within_confirm_tolerance(&self, d: &Pose2) -> bool {
         let [linear, angular] = self.options.loop_closure.confirm_tolerance;
         d.x.hypot(d.y) <= linear && d.theta.abs() <= angular
     }
