@@ -10,6 +10,7 @@ import pytest
 from lidarslam.io.relations import Relations
 from lidarslam.metrics import (
     AssociationError,
+    at_offset,
     align,
     associate,
     ate,
@@ -302,3 +303,10 @@ def test_ms_per_scan_parts():
         ms_per_scan_parts(s, 11)
     with pytest.raises(ValueError):
         ms_per_scan_parts(s, 0)
+
+
+def test_at_offset_is_the_mounted_frame():
+    traj = Trajectory(np.array([1.0, 2.0]), np.array([[0.0, 0.0, 0.0], [1.0, 2.0, np.pi / 2]]))
+    laser = at_offset(traj, (0.2, 0.0, 0.1))
+    np.testing.assert_allclose(laser.poses, [[0.2, 0.0, 0.1], [1.0, 2.2, np.pi / 2 + 0.1]], atol=1e-12)
+    np.testing.assert_array_equal(laser.timestamps, traj.timestamps)

@@ -202,11 +202,7 @@ def at_offset(traj: Trajectory, offset: tuple[float, float, float]) -> Trajector
     the robot whose poses ``traj`` holds: ``P_i * offset``. Relations files are of the
     laser's poses for some logs (Freiburg 079: see BENCHMARKS.md), while ``run`` writes
     the robot base's."""
-    x, y, yaw = offset
-    p = traj.poses
-    c, s = np.cos(p[:, 2]), np.sin(p[:, 2])
-    out = np.column_stack((p[:, 0] + c * x - s * y, p[:, 1] + s * x + c * y, wrap_angle(p[:, 2] + yaw)))
-    return Trajectory(traj.timestamps.copy(), out)
+    return Trajectory(traj.timestamps.copy(), compose(traj.poses, np.asarray(offset, dtype=np.float64)))
 
 
 def relations_error(est: Trajectory, rel: Relations, max_dt: float = 0.01) -> dict[str, float]:
