@@ -218,9 +218,13 @@ impl Slam {
                 if !submap.is_finished() || submap.anchor + lc.min_node_gap > node {
                     return None;
                 }
-                let window = lc.window_for(self.unclosed_path(submap.anchor, node), weak);
                 let anchor = self.graph.nodes()[submap.anchor];
                 let d = (anchor.x - here.x).hypot(anchor.y - here.y);
+                // Beyond the widest window's reach no path length can bring it in.
+                if d > lc.max_distance + (lc.wide_window.linear - lc.window.linear).max(0.0) {
+                    return None;
+                }
+                let window = lc.window_for(self.unclosed_path(submap.anchor, node), weak);
                 (d <= lc.max_distance + (window.linear - lc.window.linear)).then_some((d, s, window))
             })
             .collect();
