@@ -66,17 +66,31 @@ fn accumulate_row(view: &CellView<'_>, y: i64, x_lo: i64, acc: &mut [f64]) {
     right.iter_mut().for_each(|a| *a += outside);
 }
 
-/// Step 2 for one angle: its best candidate.
+/// Step 2 for one angle: its best candidate. The sums of all `(2w + 1)^2` translations
+/// are kept at once, point by point: each point adds its `2w + 1` row slices, straight
+/// from the grid when the slices lie inside it (the common case), through
+/// [`accumulate_row`]'s clamping when not.
 fn best_at_angle(view: &CellView<'_>, scan: &RotatedScan, w: i64) -> Candidate {
     let n = scan.cells.len() as f64;
-    let mut acc = vec![0.0f64; (2 * w + 1) as usize];
-    let mut best: Option<Candidate> = None;
-    for dy in -w..=w {
-        acc.iter_mut().for_each(|a| *a = 0.0);
-        for &(x, y) in &scan.cells {
-            accumulate_row(view, y + dy, x - w, &mut acc);
+    let side = (2 * w + 1) as usize;
+    let mut acc = vec![0.0f64; side * side];
+    let (x_min, x_max) = (view.x0, view.x0 + view.width as i64);
+    for &(x, y) in &scan.cells {
+        let x_lo = x - w;
+        let inside = x_lo >= x_min && x + w < x_max;
+        for (sums, dy) in acc.chunks_exact_mut(side).zip(-w..=w) {
+            match view.row(y + dy) {
+                Some(row) if inside => {
+                    let start = (x_lo - x_min) as usize;
+                    sums.iter_mut().zip(&row[start..start + side]).for_each(|(a, v)| *a += *v as f64);
+                }
+                _ => accumulate_row(view, y + dy, x_lo, sums),
+            }
         }
-        for (j, sum) in acc.iter().enumerate() {
+    }
+    let mut best: Option<Candidate> = None;
+    for (sums, dy) in acc.chunks_exact(side).zip(-w..=w) {
+        for (j, sum) in sums.iter().enumerate() {
             let c = Candidate { angle: scan.angle, dx: j as i64 - w, dy, score: sum / n };
             if best.is_none_or(|b| c.beats(&b)) {
                 best = Some(c);
@@ -92,17 +106,24 @@ impl ScanMatcher for CorrelativeMatcher {
     /// Score: mean grid value over the scan's cells at the best pose (Equation (6)).
     fn match_scan(&self, target: &ProbabilityGrid, scan: &[[f64; 2]], initial: &Pose2) -> Result<MatchResult> {
         let min_score = search::check_min_score(self.options.min_score)?;
-        let (space, scans) = search::prepare(target, scan, initial, &self.options.window)?;
+        let space = search::prepare_space(target, scan, initial, &self.options.window)?;
         let view = target.view();
         let w = space.linear_steps;
-        let per_angle: Vec<Candidate> = scans.par_iter().map(|s| best_at_angle(&view, s, w)).collect();
-        let mut best = per_angle[0];
-        for c in &per_angle[1..] {
-            if c.beats(&best) {
-                best = *c;
+        // Each task rotates its own angle's scan (step 3) and searches it.
+        let wt = space.angular_steps;
+        let per_angle: Vec<Result<Candidate>> = (-wt..=wt)
+            .into_par_iter()
+            .map(|k| Ok(best_at_angle(&view, &search::rotate(target, scan, &space, k)?, w)))
+            .collect();
+        let mut best: Option<Candidate> = None;
+        for c in per_angle {
+            let c = c?; // the first failing angle's error, whatever the thread count
+            if best.is_none_or(|b| c.beats(&b)) {
+                best = Some(c);
             }
         }
-        Ok(search::finish(&space, &best, space.translations() * scans.len(), min_score))
+        let best = best.expect("at least one angle");
+        Ok(search::finish(&space, &best, space.translations() * (2 * wt + 1) as usize, min_score))
     }
 }
 

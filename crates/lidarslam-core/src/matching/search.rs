@@ -169,6 +169,14 @@ pub fn prepare(
     initial: &Pose2,
     window: &SearchWindow,
 ) -> Result<(SearchSpace, Vec<RotatedScan>)> {
+    let space = prepare_space(grid, scan, initial, window)?;
+    let scans = (-space.angular_steps..=space.angular_steps).map(|k| rotate(grid, scan, &space, k)).collect::<Result<_>>()?;
+    Ok((space, scans))
+}
+
+/// Steps 1-2: validates everything and discretises the window (no scan is rotated yet;
+/// see [`rotate`]).
+pub fn prepare_space(grid: &ProbabilityGrid, scan: &[[f64; 2]], initial: &Pose2, window: &SearchWindow) -> Result<SearchSpace> {
     finite_points("scan", scan)?;
     if scan.is_empty() {
         return Err(Error::EmptyScan { what: "scan" });
@@ -198,15 +206,16 @@ pub fn prepare(
             what: format!("{angles} angles x {} points (a finer angular step than sensible)", scan.len()),
         });
     }
-    let space =
-        SearchSpace { initial: *initial, resolution, angular_step: step, linear_steps: wx as i64, angular_steps: wt as i64 };
-    let mut scans = Vec::with_capacity(angles as usize);
-    for k in -space.angular_steps..=space.angular_steps {
-        let pose = Pose2::new(initial.x, initial.y, space.theta(k));
-        let cells = pose.transform_points(scan).into_iter().map(|p| grid.cell_of(p)).collect::<Result<Vec<_>>>()?;
-        scans.push(RotatedScan { angle: k, cells });
-    }
-    Ok((space, scans))
+    Ok(SearchSpace { initial: *initial, resolution, angular_step: step, linear_steps: wx as i64, angular_steps: wt as i64 })
+}
+
+/// Step 3 for angle index `k`: the scan's cells rotated to `space.theta(k)` about the
+/// initial position (the same cells as `Pose2::transform_points` then `cell_of`).
+pub fn rotate(grid: &ProbabilityGrid, scan: &[[f64; 2]], space: &SearchSpace, k: i64) -> Result<RotatedScan> {
+    let (x, y) = (space.initial.x, space.initial.y);
+    let (s, c) = space.theta(k).sin_cos();
+    let cells = scan.iter().map(|p| grid.cell_of([x + c * p[0] - s * p[1], y + s * p[0] + c * p[1]])).collect::<Result<_>>()?;
+    Ok(RotatedScan { angle: k, cells })
 }
 
 /// The shared result: the best candidate's pose and score; `converged` if it reaches `min_score`.
