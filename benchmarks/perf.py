@@ -154,6 +154,8 @@ def run_slam_once(bag: Path, threads: int, out: Path) -> dict[str, Any]:
         rss_before_map=m.get("peak_memory_mb_before_map"),
         closures=slam.get("loop_closures"),
         nodes=slam.get("nodes"),
+        match_median=slam.get("match_ms_median"),
+        match_p90=slam.get("match_ms_p90"),
         trajectory=(out / "trajectory.tum").read_bytes(),
     )
     return r
@@ -229,9 +231,11 @@ def slam_part(args: argparse.Namespace, raw: Path) -> tuple[str, dict[str, Any]]
                 [LOGS[key][0], str(t), f"{r['ms_mean']:.2f}", f"{r['ms_median']:.2f}", f"{r['ms_p95']:.1f}"]
                 + [f"{v:.2f}" for v in q]
                 + [f"{q[-1] / q[0]:.2f}", f"{max(q) / min(q):.2f}"]
+                + [f"{r['match_median']:.2f} / {r['match_p90']:.2f}" if r.get("match_median") is not None else "-"]
             )
     quarters = table(
-        ["log", "threads", "mean", "median", "p95", "Q1", "Q2", "Q3", "Q4", "Q4 / Q1", "max / min quarter"], qrows
+        ["log", "threads", "mean", "median", "p95", "Q1", "Q2", "Q3", "Q4", "Q4 / Q1", "max / min quarter", "scan-to-submap match median / p90"],
+        qrows,
     )
 
     srows = []
@@ -267,7 +271,8 @@ before `run` builds the occupancy map for map.pgm/png (`metrics.json`:
 
 Milliseconds per scan (`metrics.json`: every scan after the first; Q1-Q4 =
 `ms_per_scan_quarters`, the mean in each quarter of the log, without the final
-optimization):
+optimization; the last column is the frontend's match of one scan against its submap,
+search and refinement, `metrics.json` `slam.match_ms_median` and `match_ms_p90`):
 
 {quarters}
 

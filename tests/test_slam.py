@@ -41,6 +41,14 @@ def test_slam_is_deterministic(office):
     assert np.array_equal(a.trajectory.poses, b.trajectory.poses)
 
 
+def test_match_times_are_reported(office):
+    cfg, sim = office
+    s = run_slam(sim.scans[:50], cfg).stats
+    # Every scan after the first is matched; the quantiles are of those times.
+    assert 0.0 < s["match_ms_median"] <= s["match_ms_p90"]
+    assert run_slam(sim.scans[:1], cfg).stats["match_ms_median"] == 0.0
+
+
 def test_tracking_only_is_worse_than_with_loop_closure_or_equal(office):
     cfg, sim = office
     off = dataclasses.replace(cfg, slam=dataclasses.replace(cfg.slam, loop_closure=False))

@@ -129,6 +129,8 @@ pub struct Frontend {
     pub correlative_runs: usize,
     /// Scans searched again in the retry window.
     pub retries: usize,
+    /// Wall time of each scan-to-submap match (step 2), seconds.
+    pub match_seconds: Vec<f32>,
 }
 
 fn scale(v: [f64; 3], dt: f64) -> Pose2 {
@@ -152,6 +154,7 @@ impl Frontend {
             last_odometry: None,
             correlative_runs: 0,
             retries: 0,
+            match_seconds: Vec::new(),
         })
     }
 
@@ -241,7 +244,12 @@ impl Frontend {
         let (local, score) = match predicted {
             None => (Pose2::IDENTITY, 1.0),
             Some(predicted) if points.is_empty() => (predicted, 0.0),
-            Some(predicted) => self.track(points, &predicted)?,
+            Some(predicted) => {
+                let t0 = std::time::Instant::now();
+                let tracked = self.track(points, &predicted)?;
+                self.match_seconds.push(t0.elapsed().as_secs_f32());
+                tracked
+            }
         };
         if let Some((t, p)) = self.last {
             let m = p.between(&local);

@@ -85,6 +85,10 @@ pub struct SlamStats {
     pub retries: usize,
     pub optimize_seconds: f64,
     pub loop_seconds: f64,
+    /// Median and 90th percentile of the scan-to-submap match time (the frontend's
+    /// search and refinement of one scan), milliseconds; 0 before the second scan.
+    pub match_ms_median: f64,
+    pub match_ms_p90: f64,
 }
 
 /// A loop closure found in a grown window: node `node`'s pose in node `anchor`'s frame.
@@ -416,7 +420,16 @@ impl Slam {
     }
 
     pub fn stats(&self) -> SlamStats {
+        let mut ms: Vec<f32> = self.frontend.match_seconds.iter().map(|s| s * 1000.0).collect();
+        ms.sort_by(f32::total_cmp);
+        // Nearest rank: the smallest value with at least q of the values at or below it.
+        let quantile = |q: f64| match ms.len() {
+            0 => 0.0,
+            n => ms[((q * n as f64).ceil() as usize).clamp(1, n) - 1] as f64,
+        };
         SlamStats {
+            match_ms_median: quantile(0.5),
+            match_ms_p90: quantile(0.9),
             nodes: self.graph.nodes().len(),
             submaps: self.frontend.submaps.len(),
             correlative_runs: self.frontend.correlative_runs,

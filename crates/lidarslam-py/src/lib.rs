@@ -345,6 +345,8 @@ impl Slam {
         d.set_item("retries", s.retries)?;
         d.set_item("optimize_seconds", s.optimize_seconds)?;
         d.set_item("loop_seconds", s.loop_seconds)?;
+        d.set_item("match_ms_median", s.match_ms_median)?;
+        d.set_item("match_ms_p90", s.match_ms_p90)?;
         Ok(d)
     }
 
