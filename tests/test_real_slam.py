@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 import subprocess
@@ -18,6 +19,7 @@ from lidarslam.pipeline import run_slam
 # the figures are printed with `pytest -s`.
 FR079_BOUND_TRANS, FR079_BOUND_ROT = 0.04, 0.42  # laser frame, first 1500 scans; measured 0.0300 m, 0.325 deg
 INTEL_BOUND_TRANS, INTEL_BOUND_ROT = 0.02, 0.30  # the benchmark's targets; measured 0.0159 m, 0.241 deg
+FR079_ALIASED_BOUND = 0.05  # laser frame, whole log, twice the loop searches; measured 0.0411 m (0.45 m without the drift limit)
 
 
 def test_run_on_the_ccny_bag(shared_data, tmp_path):
@@ -62,3 +64,19 @@ def test_intel_whole_log_meets_the_benchmark_targets(shared_data):
     assert e["n"] == 2984 and e["unmatched"] == 0
     assert e["trans_abs_mean"] < INTEL_BOUND_TRANS, e
     assert e["rot_abs_mean"] < INTEL_BOUND_ROT, e
+
+
+def test_freiburg_079_look_alike_offices_do_not_bend_the_map(shared_data):
+    """Twice the loop searches (every 5th node) on the whole Freiburg 079 log. Its rows of
+    identical offices then give four closures 2.4-3.7 m off that agree with each other, so
+    confirmation passes them; the drift limit (``loop_max_drift_rate``) refuses them."""
+    bag = read_bag(shared_data / "fr079" / "fr079.orig.bag", odometry=False)
+    cfg = Config()
+    cfg = dataclasses.replace(cfg, slam=dataclasses.replace(cfg.slam, loop_every=5))
+    r = run_slam(bag, cfg, laser_offset=bag.info.laser_offset)
+    e = metrics.relations_error(
+        metrics.at_offset(r.trajectory, bag.info.laser_offset), read_relations(shared_data / "fr079" / "fr079.relations")
+    )
+    print(f"\nfr079, loop search every 5th node: {e['trans_abs_mean']:.4f} m, {r.stats['closures_beyond_drift']} refused")
+    assert r.stats["closures_beyond_drift"] > 0
+    assert e["trans_abs_mean"] < FR079_ALIASED_BOUND, e

@@ -13,8 +13,12 @@
 //!    nearly isotropic (the ratio of the axes' standard deviations at most
 //!    `max_anisotropy`). This rejects the closures that slide along a corridor, where
 //!    branch and bound finds many equally good shifts.
-//! 4. The constraint enters the pose graph with a robust (Huber) kernel, so that a
-//!    false closure that passed 2-3 has bounded influence instead of bending the map.
+//! 4. The pipeline then checks the closure against its current estimate: it may not
+//!    move the node farther than the drift the path since the last closure allows
+//!    (`max_drift_rate`), and a closure that moves it more than `confirm_tolerance`
+//!    waits for a second one that agrees (`confirm_all`, `confirm_within`).
+//! 5. The constraint enters the pose graph with a robust (Huber) kernel, so that a
+//!    false closure that passed 2-4 has bounded influence instead of bending the map.
 
 use crate::error::Result;
 use crate::geometry::Pose2;
@@ -53,6 +57,15 @@ pub struct LoopClosureOptions {
     /// Every closure that disagrees with the current estimate by more than the
     /// tolerance waits for confirmation, not only those from grown windows.
     pub confirm_all: bool,
+    /// A closure may move its node away from the current estimate by at most
+    /// `confirm_tolerance[0] + max_drift_rate * path` metres, `path` being the distance
+    /// travelled that no closure ties to the submap yet (see `Slam`): tracking drifts
+    /// by at most a few percent of the distance travelled, so a larger correction is a
+    /// look-alike place (Freiburg 079's rows of identical offices give mutually
+    /// consistent closures 2-4 m off, which confirmation cannot catch). Not applied
+    /// when tracking is weak (the wide window is searched because the estimate may
+    /// have jumped). 0 = no limit.
+    pub max_drift_rate: f64,
     /// Minimum ICP inlier fraction after refinement.
     pub min_icp_score: f64,
     pub icp: IcpOptions,
@@ -84,6 +97,7 @@ impl Default for LoopClosureOptions {
             confirm_within: 100,
             confirm_tolerance: [0.3, 3f64.to_radians()],
             confirm_all: true,
+            max_drift_rate: 0.05,
             min_icp_score: 0.75,
             icp: IcpOptions { max_correspondence_distance: 0.3, kernel_scale: 0.05, ..IcpOptions::default() },
             every: 10,

@@ -79,6 +79,8 @@ pub struct SlamStats {
     pub loop_closures: usize,
     /// Closures removed as outliers by the final optimization.
     pub closures_removed: usize,
+    /// Closures found but refused for moving their node beyond the drift allowed.
+    pub closures_beyond_drift: usize,
     pub optimizations: usize,
     pub correlative_runs: usize,
     /// Scans the frontend searched again in its retry window.
@@ -133,6 +135,7 @@ impl Slam {
     pub fn new(options: SlamOptions) -> Result<Slam> {
         crate::error::non_negative("loop_window_growth", options.loop_closure.window_growth)?;
         crate::error::non_negative("closure_outlier", options.closure_outlier)?;
+        crate::error::non_negative("loop_max_drift_rate", options.loop_closure.max_drift_rate)?;
         Ok(Slam {
             options,
             frontend: Frontend::new(options.frontend)?,
@@ -266,6 +269,10 @@ impl Slam {
             self.stats.loop_searches += 1;
             let Some(c) = result? else { continue };
             let anchor = self.frontend.submaps[s].anchor;
+            if !weak && !self.within_drift(anchor, node, &c.pose) {
+                self.stats.closures_beyond_drift += 1;
+                continue;
+            }
             let checked = lc.is_grown(&window) || lc.confirm_all;
             if !checked || lc.confirm_within == 0 || self.agrees_with_estimate(anchor, node, &c.pose) {
                 self.accept_closure(anchor, node, c.pose)?;
@@ -324,6 +331,19 @@ impl Slam {
         let via_closures = t.pose.inverse().compose(&nodes[t.anchor].between(&nodes[anchor])).compose(pose);
         let via_tracking = self.frontend.nodes_local[t.node].between(&self.frontend.nodes_local[node]);
         self.within_confirm_tolerance(&via_tracking.between(&via_closures))
+    }
+
+    /// Does a closure (node `node`'s pose `pose` in node `anchor`'s frame) move the node
+    /// no farther from the current estimate than the drift since the last closure allows
+    /// (`LoopClosureOptions::max_drift_rate`)?
+    fn within_drift(&self, anchor: usize, node: usize, pose: &Pose2) -> bool {
+        let lc = &self.options.loop_closure;
+        if lc.max_drift_rate <= 0.0 {
+            return true;
+        }
+        let nodes = self.graph.nodes();
+        let d = nodes[anchor].between(&nodes[node]).between(pose);
+        d.x.hypot(d.y) <= lc.confirm_tolerance[0] + lc.max_drift_rate * self.unclosed_path(anchor, node)
     }
 
     fn within_confirm_tolerance(&self, d: &Pose2) -> bool {
@@ -454,6 +474,24 @@ mod tests {
         assert_eq!(slam.unclosed_path(10, 90), 20.0);
         assert_eq!(slam.unclosed_path(60, 90), 5.0);
         assert_eq!(slam.unclosed_path(10, 500), 0.0, "unknown node: no growth");
+    }
+
+    #[test]
+    fn closures_may_not_move_a_node_beyond_the_drift_of_its_unclosed_path() {
+        let mut slam = Slam::new(SlamOptions::default()).unwrap();
+        for k in 0..100 {
+            slam.graph.add_node(Pose2::new(k as f64 * 0.5, 0.0, 0.0)).unwrap();
+        }
+        slam.node_path = (0..100).map(|k| k as f64 * 0.5).collect();
+        // Node 90 in node 10's frame is (40, 0); 40 m unclosed: at most 0.3 + 0.05 * 40 m off.
+        assert!(slam.within_drift(10, 90, &Pose2::new(40.0, 0.0, 0.0)));
+        assert!(slam.within_drift(10, 90, &Pose2::new(40.0, 2.25, 0.5)));
+        assert!(!slam.within_drift(10, 90, &Pose2::new(42.35, 0.0, 0.0)));
+        slam.closure_log.push((5, 80)); // node 80 tied to an older submap: 5 m unclosed
+        assert!(slam.within_drift(10, 90, &Pose2::new(40.5, 0.0, 0.0)));
+        assert!(!slam.within_drift(10, 90, &Pose2::new(40.6, 0.0, 0.0)));
+        slam.options.loop_closure.max_drift_rate = 0.0; // no limit
+        assert!(slam.within_drift(10, 90, &Pose2::new(100.0, 0.0, 0.0)));
     }
 
     #[test]

@@ -252,6 +252,7 @@ fn set_option(o: &mut SlamOptions, name: &str, v: &Bound<'_, PyAny>) -> PyResult
         "loop_wide_min_score" => lc.wide_min_score = f()?,
         "loop_confirm_within" => lc.confirm_within = n()?,
         "loop_confirm_all" => lc.confirm_all = v.extract::<bool>()?,
+        "loop_max_drift_rate" => lc.max_drift_rate = f()?,
         "loop_confirm_linear" => lc.confirm_tolerance[0] = f()?,
         "loop_confirm_angular_deg" => lc.confirm_tolerance[1] = deg()?,
         "loop_candidate_spacing" => lc.candidate_spacing = n()?,
@@ -340,6 +341,7 @@ impl Slam {
         d.set_item("loop_searches", s.loop_searches)?;
         d.set_item("loop_closures", s.loop_closures)?;
         d.set_item("closures_removed", s.closures_removed)?;
+        d.set_item("closures_beyond_drift", s.closures_beyond_drift)?;
         d.set_item("optimizations", s.optimizations)?;
         d.set_item("correlative_runs", s.correlative_runs)?;
         d.set_item("retries", s.retries)?;
