@@ -7,20 +7,34 @@ motion), and prints a Markdown table of the relations metric beside the publishe
 figures, with wall time and real-time factor.
 
     python benchmarks/slam_benchmark.py [--data ../shared/data] [--only intel] [--no-odometry-row]
+        [--perturb N]
+
+``--perturb N`` adds N runs of each log (no odometry) with every range multiplied by
+``1 + 1e-9 * g`` (g standard normal, seed k for run k): a change far below any sensor's
+precision that shows how far the result moves with the tie-breaks and rounding of the
+matching on each log (the spread of the figure, not a different experiment).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
+import statistics
 import time
+from collections.abc import Iterable, Iterator
 from pathlib import Path
+
+import numpy as np
 
 from lidarslam import metrics
 from lidarslam.config import Config
 from lidarslam.io import read_bag, read_relations
 from lidarslam.outputs import peak_memory_mb
 from lidarslam.pipeline import run_slam
+from lidarslam.types import Scan
+
+PERTURBATION = 1e-9  # relative, on every range
 
 DATASETS = {
     "intel": ("Intel", "intel/intel.orig.bag", "intel/intel.relations", (0.020, 0.30), (0.0229, 0.453), (0.031, 1.3), "base"),
@@ -41,12 +55,30 @@ DATASETS = {
 # is the ground truth's definition, not a tuning. Both frames are printed.
 
 
+def perturbed(scans: Iterable[Scan], seed: int) -> Iterator[Scan]:
+    """The scans with every range multiplied by ``1 + PERTURBATION * g`` (seeded normal g)."""
+    rng = np.random.default_rng(seed)
+    for s in scans:
+        r = np.asarray(s.ranges, dtype=float)
+        yield dataclasses.replace(s, ranges=r * (1.0 + PERTURBATION * rng.standard_normal(r.shape)))
+
+
+def score(key: str, data: Path, trajectory, offset) -> tuple[dict, dict, str]:
+    """The relations error in the log's relations frame, in the other frame, and the frame's name."""
+    rel_path, frame = DATASETS[key][2], DATASETS[key][-1]
+    relations = read_relations(data / rel_path)
+    on_base = metrics.relations_error(trajectory, relations)
+    on_laser = metrics.relations_error(metrics.at_offset(trajectory, offset), relations)
+    return (on_laser, on_base, frame) if frame == "laser" else (on_base, on_laser, frame)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     default = os.environ.get("LIDARSLAM_DATA", str(Path(__file__).resolve().parents[2] / "shared" / "data"))
     ap.add_argument("--data", default=default)
     ap.add_argument("--only", choices=list(DATASETS), action="append")
     ap.add_argument("--no-odometry-row", action="store_true", help="skip the runs with odometry")
+    ap.add_argument("--perturb", type=int, default=0, metavar="N", help="N extra runs per log with ranges perturbed by 1e-9")
     args = ap.parse_args()
     cfg = Config()
     print(
@@ -55,17 +87,17 @@ def main() -> None:
     )
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     runs = [(key, odo) for key in args.only or list(DATASETS) for odo in ((False,) if args.no_odometry_row else (False, True))]
+    unperturbed: dict[str, float] = {}
     for key, odo in runs:
-        name, bag_path, rel_path, goal, carto, gm, frame = DATASETS[key]
+        name, bag_path, _, goal, carto, gm, _ = DATASETS[key]
         bag = read_bag(Path(args.data) / bag_path, odometry=odo)
         t0 = time.perf_counter()
-        r = run_slam(bag, cfg, laser_offset=bag.info.laser_offset or (0.0, 0.0, 0.0), odometry=odo)
-        wall = time.perf_counter() - t0
-        relations = read_relations(Path(args.data) / rel_path)
         offset = bag.info.laser_offset or (0.0, 0.0, 0.0)
-        on_base = metrics.relations_error(r.trajectory, relations)
-        on_laser = metrics.relations_error(metrics.at_offset(r.trajectory, offset), relations)
-        e, other = (on_laser, on_base) if frame == "laser" else (on_base, on_laser)
+        r = run_slam(bag, cfg, laser_offset=offset, odometry=odo)
+        wall = time.perf_counter() - t0
+        e, other, frame = score(key, Path(args.data), r.trajectory, offset)
+        if not odo:
+            unperturbed[key] = e["trans_abs_mean"]
         duration = r.trajectory.duration
         print(
             f"| {name} | {'yes' if odo else 'no'} | {e['trans_abs_mean']:.4f} ± {e['trans_abs_std']:.4f} | {e['rot_abs_mean']:.3f} ± {e['rot_abs_std']:.3f} "
@@ -73,6 +105,24 @@ def main() -> None:
             f"| {r.stats['loop_closures']} |",
             flush=True,
         )
+    if args.perturb > 0:
+        print(f"\nRanges perturbed by a relative {PERTURBATION:g} (no odometry; translation error, m, in the relations frame):\n")
+        print("| dataset | unperturbed | " + " | ".join(f"seed {k}" for k in range(1, args.perturb + 1)) + " | median | min - max |")
+        print("|---|---|" + "---|" * args.perturb + "---|---|")
+        for key in unperturbed:
+            name, bag_path = DATASETS[key][0], DATASETS[key][1]
+            figures = []
+            for k in range(1, args.perturb + 1):
+                bag = read_bag(Path(args.data) / bag_path, odometry=False)
+                offset = bag.info.laser_offset or (0.0, 0.0, 0.0)
+                r = run_slam(perturbed(bag, k), cfg, laser_offset=offset)
+                figures.append(score(key, Path(args.data), r.trajectory, offset)[0]["trans_abs_mean"])
+            every = [unperturbed[key], *figures]
+            print(
+                f"| {name} | {unperturbed[key]:.4f} | " + " | ".join(f"{v:.4f}" for v in figures)
+                + f" | {statistics.median(every):.4f} | {min(every):.4f} - {max(every):.4f} |",
+                flush=True,
+            )
     print(f"\npeak memory {peak_memory_mb():.0f} MiB")
 
 
