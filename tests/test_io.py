@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from lidarslam.errors import InputError
-from lidarslam.io.mapfile import decode_pgm
+from lidarslam.io.mapfile import decode_pgm, probabilities_to_pixels
 from lidarslam.io import (
     flaser_angles,
     read_carmen,
@@ -19,6 +19,7 @@ from lidarslam.io import (
     read_relations,
     read_tum,
     write_carmen,
+    write_map_pixels,
     write_pgm_yaml,
     write_tum,
 )
@@ -341,6 +342,20 @@ def test_pgm_pixel_values_and_flip(tmp_path):
     assert data[-4:] == bytes([205, 128, 255, 0])  # image row 0 = the max-y row
     with pytest.raises(ValueError):
         write_pgm_yaml(pgm, tmp_path / "m.yaml", np.array([[1.5]]), 0.1, (0, 0))
+
+
+def test_pgm_from_pixels_is_the_pgm_from_probabilities(tmp_path):
+    rng = np.random.default_rng(4)
+    p = rng.random((3000, 700))  # more than one block of rows
+    p[rng.random(p.shape) < 0.2] = np.nan
+    write_pgm_yaml(tmp_path / "a.pgm", tmp_path / "a.yaml", p, 0.05, (1.0, -2.0))
+    write_map_pixels(tmp_path / "b.pgm", tmp_path / "b.yaml", probabilities_to_pixels(p), 0.05, (1.0, -2.0))
+    assert (tmp_path / "a.pgm").read_bytes() == (tmp_path / "b.pgm").read_bytes()
+    assert (tmp_path / "a.yaml").read_text().replace("a.pgm", "b.pgm") == (tmp_path / "b.yaml").read_text()
+    with pytest.raises(ValueError, match="uint8"):
+        write_map_pixels(tmp_path / "c.pgm", tmp_path / "c.yaml", p, 0.05, (0.0, 0.0))
+    with pytest.raises(ValueError, match="resolution"):
+        write_map_pixels(tmp_path / "c.pgm", tmp_path / "c.yaml", np.zeros((2, 2), np.uint8), 0.0, (0.0, 0.0))
 
 
 # --- PNG ---------------------------------------------------------------------------

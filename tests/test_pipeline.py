@@ -9,7 +9,8 @@ import pytest
 
 from lidarslam import _core, metrics
 from lidarslam.config import Config
-from lidarslam.pipeline import build_map, track
+from lidarslam.io.mapfile import probabilities_to_pixels
+from lidarslam.pipeline import build_map, build_map_pixels, track
 from lidarslam.sim import simulate
 
 
@@ -100,6 +101,17 @@ def test_map_shows_the_walls():
     assert p_at(0.01, 7.0) > 0.9  # left wall
     assert p_at(10.0, 3.0) < 0.1  # the path is free
     assert np.isnan(probs[0, 0])  # outside the room: never seen
+
+
+@pytest.mark.parametrize("resolution, every", [(0.05, 1), (0.005, 10)])
+def test_map_pixels_in_bands_are_the_probabilities_pixels(resolution, every):
+    cfg, sim = _small_run()
+    mc = dataclasses.replace(cfg.map, resolution=resolution)  # 0.005: 15 M cells, four bands
+    poses, scans = sim.ground_truth.poses[::every], sim.scans[::every]
+    pixels, origin = build_map_pixels(poses, scans, mc)
+    probs, origin_p = build_map(poses, scans, mc)
+    assert origin == origin_p and pixels.dtype == np.uint8
+    np.testing.assert_array_equal(pixels, probabilities_to_pixels(probs))
 
 
 def test_unknown_matcher_is_a_clear_error():

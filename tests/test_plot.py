@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from lidarslam.errors import InputError
-from lidarslam.plot import decode_png, read_png, render_map_png
+from lidarslam.io.mapfile import probabilities_to_pixels
+from lidarslam.plot import decode_png, encode_png, line_pixels, map_image, read_png, render_map_pixels_png, render_map_png, write_png
 
 
 def _png_with_filters(img: np.ndarray, filters: list[int]) -> bytes:
@@ -73,6 +74,60 @@ def test_render_map_png(tmp_path):
     cols = np.flatnonzero(red.any(axis=0))
     assert cols.min() <= round(0.3 / 0.05 * scale) + 1 and cols.max() >= round(1.7 / 0.05 * scale) - 2
     assert img[img.shape[0] - 1, img.shape[1] - 1].tolist() == [205, 205, 205]
+
+
+def _drawn_whole(p, resolution, origin, trajectories, lw):
+    """The map image drawn in one piece, as render_map_png did before it drew in blocks."""
+    scale = max(1, int(np.ceil(800 / max(p.shape))))
+    img = map_image(p, scale)
+    h, w = img.shape[:2]
+    for xy, colour, _ in trajectories:
+        rr, cc = line_pixels((xy[:, 0] - origin[0]) * scale / resolution - 0.5,
+                             (h - 0.5) - (xy[:, 1] - origin[1]) * scale / resolution, w, h)
+        for dr in range(-(lw // 2), lw - lw // 2):
+            for dc in range(-(lw // 2), lw - lw // 2):
+                r2, c2 = rr + dr, cc + dc
+                ok = (r2 >= 0) & (r2 < h) & (c2 >= 0) & (c2 < w)
+                img[r2[ok], c2[ok]] = colour
+    side = max(6, min(h, w) // 60)
+    for k, (_, colour, _) in enumerate(trajectories):
+        r0, c0 = side // 2 + k * (side + side // 2), side // 2
+        if r0 + side + 1 > h or c0 + side + 1 > w:
+            break
+        img[r0 - 1 : r0 + side + 1, c0 - 1 : c0 + side + 1] = 0
+        img[r0 : r0 + side, c0 : c0 + side] = colour
+    return img
+
+
+@pytest.mark.parametrize("shape, lw", [((20, 40), 2), ((700, 900), 3), ((2300, 1500), 1)])
+def test_map_drawn_in_blocks_is_the_whole_drawing(tmp_path, shape, lw):
+    rng = np.random.default_rng(shape[0])
+    p = rng.random(shape).astype(np.float32)
+    p[rng.random(shape) < 0.3] = np.nan
+    extent = np.array(shape[::-1]) * 0.05
+    walk = np.cumsum(rng.normal(0, 0.4, (3000, 2)), axis=0) % extent  # crosses every band
+    trajs = [(walk, (30, 120, 230), "gt"), (walk[::-1] + 0.2, (220, 40, 40), "est"), (walk[:5] - 9.0, (0, 255, 0), "outside")]
+    expect = _drawn_whole(p, 0.05, (0.0, 0.0), trajs, lw)
+    img = render_map_png(tmp_path / "a.png", p, 0.05, (0.0, 0.0), trajs, line_width=lw)
+    np.testing.assert_array_equal(img, expect)
+    render_map_pixels_png(tmp_path / "b.png", probabilities_to_pixels(p), 0.05, (0.0, 0.0), trajs, line_width=lw)
+    assert (tmp_path / "b.png").read_bytes() == (tmp_path / "a.png").read_bytes() == encode_png(expect)
+    with pytest.raises(ValueError, match="uint8"):
+        render_map_pixels_png(tmp_path / "c.png", p, 0.05, (0.0, 0.0))
+
+
+def test_png_is_one_idat_of_filter_0_rows_at_level_6(tmp_path):
+    img = (np.arange(3 * 70 * 50) % 251).astype(np.uint8).reshape(70, 50, 3)
+    rows = np.zeros((70, 1 + 150), dtype=np.uint8)
+    rows[:, 1:] = img.reshape(70, 150)
+    ihdr = struct.pack(">IIBBBBB", 50, 70, 8, 2, 0, 0, 0)
+    chunk = lambda kind, data: struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))  # noqa: E731
+    expect = b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", zlib.compress(rows.tobytes(), 6)) + chunk(b"IEND", b"")
+    assert encode_png(img) == expect
+    write_png(tmp_path / "x.png", img)
+    assert (tmp_path / "x.png").read_bytes() == expect
+    with pytest.raises(ValueError):
+        encode_png(img.astype(np.float32))
 
 
 # --- sweep figures ---------------------------------------------------------------

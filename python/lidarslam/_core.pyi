@@ -47,6 +47,16 @@ def occupancy_map(
     p_miss: float = 0.4,
     p_clamp: float = 0.98,
 ) -> tuple[npt.NDArray[np.float32], tuple[float, float]]: ...
+def occupancy_pixels(
+    poses: npt.NDArray[np.float64],
+    points: npt.NDArray[np.float64],
+    offsets: npt.NDArray[np.int64],
+    resolution: float,
+    margin: float = 1.0,
+    p_hit: float = 0.7,
+    p_miss: float = 0.4,
+    p_clamp: float = 0.98,
+) -> tuple[npt.NDArray[np.uint8], tuple[float, float]]: ...
 def optimize_g2o(text: str, max_iterations: int = 100) -> tuple[str, dict[str, float | int | bool]]: ...
 
 class IcpTarget:

@@ -13,10 +13,10 @@ import numpy as np
 
 from lidarslam import metrics
 from lidarslam.config import Config
-from lidarslam.io import write_pgm_yaml, write_tum
+from lidarslam.io import write_map_pixels, write_tum
 from lidarslam.io._files import atomic_write
-from lidarslam.pipeline import RunResult, build_map
-from lidarslam.plot import render_map_png
+from lidarslam.pipeline import RunResult, build_map_pixels
+from lidarslam.plot import render_map_pixels_png
 from lidarslam.se2 import compose, inverse
 from lidarslam.types import Scan, Trajectory
 
@@ -70,14 +70,14 @@ def write_outputs(
     first), ``ms_per_scan_quarters`` (the mean of the same times in each quarter of the
     run, in order, without the final optimization), ``finish_seconds`` (slam only: the
     final optimization, counted in the last scan's time), ``peak_memory_mb`` (peak
-    resident memory once the map is built) and ``peak_memory_mb_before_map`` (before it:
-    reading and tracking).
+    resident memory of the whole run, the map files written) and
+    ``peak_memory_mb_before_map`` (before the map: reading and tracking).
     """
     out.mkdir(parents=True, exist_ok=True)
     traj = result.trajectory
     max_range = config.slam.max_range if result.matcher == "slam" else float("inf")
     peak_before_map = peak_memory_mb()  # reading and matching, without the map's grids and images
-    probs, origin = build_map(traj.poses, scans, config.map, laser_offset=laser_offset, max_range=max_range)
+    pixels, origin = build_map_pixels(traj.poses, scans, config.map, laser_offset=laser_offset, max_range=max_range)
     timed = result.seconds_per_scan[1:] if len(scans) > 1 else result.seconds_per_scan
     timing = metrics.timing_stats(timed)
     # Growth of the cost with the map: the same per-scan times (after the first scan) in
@@ -94,7 +94,7 @@ def write_outputs(
         **timing,
         "log_seconds": duration,
         "real_time_factor": duration / result.wall_seconds if result.wall_seconds > 0 else None,
-        "peak_memory_mb": peak_memory_mb(),
+        "peak_memory_mb": None,  # once the map files are written, below
         "peak_memory_mb_before_map": peak_before_map,
     }
     if result.matcher == "slam":
@@ -113,7 +113,8 @@ def write_outputs(
     if result.graph_g2o is not None:
         with atomic_write(out / "graph.g2o") as f:
             f.write(result.graph_g2o)
-    write_pgm_yaml(out / "map.pgm", out / "map.yaml", probs, config.map.resolution, origin)
-    render_map_png(out / "map.png", probs, config.map.resolution, origin, drawn)
+    write_map_pixels(out / "map.pgm", out / "map.yaml", pixels, config.map.resolution, origin)
+    render_map_pixels_png(out / "map.png", pixels, config.map.resolution, origin, drawn)
+    m["peak_memory_mb"] = peak_memory_mb()
     write_json(out / "metrics.json", m)
     return m

@@ -170,22 +170,48 @@ def build_map(
     """Log-odds occupancy probabilities ``(H, W)`` (NaN = unknown, row 0 = lowest y) and
     the world position of cell (0, 0)'s lower-left corner. ``poses`` are of the robot
     base, one per scan; returns are used in the base frame, within ``max_range``."""
+    return _core.occupancy_map(*_map_input(poses, scans, cfg, laser_offset, max_range), *_map_options(cfg))
+
+
+def build_map_pixels(
+    poses: np.ndarray,
+    scans: Iterable[Scan],
+    cfg: MapConfig,
+    *,
+    laser_offset: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    max_range: float = float("inf"),
+) -> tuple[np.ndarray, tuple[float, float]]:
+    """The map of :func:`build_map` as map_server grey values ``(H, W)`` uint8 (row 0 =
+    lowest y; ``probabilities_to_pixels`` of build_map's probabilities, pixel for pixel),
+    and its origin. Built in bands of rows: one byte per cell, for maps too large for a
+    float grid of the whole map (the Freiburg hospital's has 65 million cells)."""
+    return _core.occupancy_pixels(*_map_input(poses, scans, cfg, laser_offset, max_range), *_map_options(cfg))
+
+
+def _map_options(cfg: MapConfig) -> tuple[float, float, float, float, float]:
     if cfg.resolution <= 0:
         raise ValueError(f"map resolution must be > 0, got {cfg.resolution}")
+    return 1.0 / cfg.resolution, cfg.margin, cfg.p_hit, cfg.p_miss, cfg.p_clamp
+
+
+def _map_input(
+    poses: np.ndarray,
+    scans: Iterable[Scan],
+    cfg: MapConfig,
+    laser_offset: tuple[float, float, float],
+    max_range: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Poses, every scan's returns (base frame) in one array, and each scan's offsets in it."""
+    _map_options(cfg)
     pts = [base_points(s, laser_offset, max_range) for s in scans]
     if len(pts) != len(poses):
         raise ValueError(f"{len(poses)} poses for {len(pts)} scans")
     offsets = np.zeros(len(pts) + 1, dtype=np.int64)
     offsets[1:] = np.cumsum([len(p) for p in pts])
     allpts = np.concatenate(pts) if pts else np.zeros((0, 2))
-    probs, origin = _core.occupancy_map(
+    del pts
+    return (
         np.ascontiguousarray(poses, dtype=np.float64),
         np.ascontiguousarray(allpts, dtype=np.float64).reshape(-1, 2),
         offsets,
-        1.0 / cfg.resolution,
-        cfg.margin,
-        cfg.p_hit,
-        cfg.p_miss,
-        cfg.p_clamp,
     )
-    return probs, origin

@@ -13,14 +13,14 @@ import io
 import math
 import struct
 import zlib
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import numpy as np
 
 from lidarslam.errors import InputError
-from lidarslam.io._files import PathLike, check_readable, write_bytes_atomic
+from lidarslam.io._files import PathLike, atomic_write, check_readable, write_bytes_atomic
 from lidarslam.io.mapfile import probabilities_to_pixels
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -33,29 +33,56 @@ def _chunk(kind: bytes, data: bytes) -> bytes:
 
 def encode_png(image: np.ndarray) -> bytes:
     """PNG bytes of an 8-bit (H, W) grey, (H, W, 3) RGB or (H, W, 4) RGBA image."""
+    out = io.BytesIO()
+    _write_png_to(out, *_png_shape(image), [image])
+    return out.getvalue()
+
+
+def _png_shape(image: np.ndarray) -> tuple[int, int, int]:
+    """(H, W, channels) of an image :func:`encode_png` accepts; ValueError otherwise."""
     img = np.asarray(image)
     if img.dtype != np.uint8:
         raise ValueError(f"image must be uint8, got {img.dtype}")
-    if img.ndim == 2:
-        img = img[:, :, None]
-    if img.ndim != 3 or img.shape[2] not in (1, 3, 4) or img.shape[0] == 0 or img.shape[1] == 0:
+    shape = img.shape + (1,) if img.ndim == 2 else img.shape
+    if len(shape) != 3 or shape[2] not in (1, 3, 4) or shape[0] == 0 or shape[1] == 0:
         raise ValueError(f"image must be (H, W), (H, W, 3) or (H, W, 4), got {np.shape(image)}")
-    h, w, c = img.shape
+    return shape
+
+
+def _write_png_to(f: IO[bytes], h: int, w: int, c: int, blocks: Iterable[np.ndarray]) -> None:
+    """Writes a PNG of ``h`` x ``w`` pixels of ``c`` channels whose rows come in ``blocks``
+    (uint8, (rows, W[, c]), top to bottom): the bytes of a one-shot encoding (filter 0 on
+    every row, one IDAT chunk of zlib level 6), with memory for one block and the
+    compressed data."""
     colour = {1: 0, 3: 2, 4: 6}[c]
-    rows = np.zeros((h, 1 + w * c), dtype=np.uint8)  # filter byte 0 (None) per row
-    rows[:, 1:] = img.reshape(h, w * c)
+    z = zlib.compressobj(6)
+    parts: list[bytes] = []
+    done = 0
+    for block in blocks:
+        b = np.asarray(block).reshape(-1, w * c)
+        rows = np.zeros((len(b), 1 + w * c), dtype=np.uint8)  # filter byte 0 (None) per row
+        rows[:, 1:] = b
+        parts.append(z.compress(rows.tobytes()))
+        done += len(b)
+    parts.append(z.flush())
+    if done != h:
+        raise ValueError(f"PNG rows: {done} given for an image of {h}")
     ihdr = struct.pack(">IIBBBBB", w, h, 8, colour, 0, 0, 0)
-    return (
-        PNG_SIGNATURE
-        + _chunk(b"IHDR", ihdr)
-        + _chunk(b"IDAT", zlib.compress(rows.tobytes(), 6))
-        + _chunk(b"IEND", b"")
-    )
+    crc = zlib.crc32(b"IDAT")
+    for part in parts:
+        crc = zlib.crc32(part, crc)
+    f.write(PNG_SIGNATURE + _chunk(b"IHDR", ihdr))
+    f.write(struct.pack(">I", sum(len(part) for part in parts)) + b"IDAT")
+    for part in parts:
+        f.write(part)
+    f.write(struct.pack(">I", crc) + _chunk(b"IEND", b""))
 
 
 def write_png(path: PathLike, rgb: np.ndarray) -> None:
     """Write an 8-bit image (see :func:`encode_png`) as a PNG file, atomically."""
-    write_bytes_atomic(path, encode_png(rgb))
+    shape = _png_shape(rgb)
+    with atomic_write(path, binary=True, gz=False) as f:
+        _write_png_to(f, *shape, [rgb])
 
 
 def _unfilter(raw: bytes, h: int, w: int, c: int) -> np.ndarray:
@@ -212,12 +239,82 @@ def render_map_png(
     p = np.asarray(probabilities)  # no float64 copy: a large map is big enough as it is
     if p.ndim != 2 or p.size == 0:
         raise ValueError(f"probabilities must be a non-empty 2-D array, got shape {p.shape}")
-    scale = max(1, math.ceil(min_size / max(p.shape)))
-    img = map_image(p, scale)
-    h, w = img.shape[:2]
+    blocks = _map_blocks(probabilities_to_pixels(p), resolution, origin_xy, trajectories, min_size, line_width, legend)
+    img = np.concatenate(list(blocks))
+    write_png(path, img)
+    return img
+
+
+def render_map_pixels_png(
+    path: PathLike,
+    pixels: np.ndarray,
+    resolution: float,
+    origin_xy: tuple[float, float],
+    trajectories: Sequence[tuple[np.ndarray, tuple[int, int, int], str]] = (),
+    *,
+    min_size: int = 800,
+    line_width: int = 2,
+    legend: bool = True,
+) -> None:
+    """:func:`render_map_png` for a map already in grey values ((H, W) uint8, row 0 = min
+    y, as :func:`lidarslam.io.mapfile.probabilities_to_pixels` gives them): the same file,
+    drawn and compressed in blocks of rows, without the full RGB image in memory."""
+    pix = np.asarray(pixels)
+    if pix.ndim != 2 or pix.size == 0 or pix.dtype != np.uint8:
+        raise ValueError(f"pixels must be a non-empty 2-D uint8 array, got {pix.dtype} of shape {pix.shape}")
+    scale = _map_scale(pix.shape, min_size)
+    blocks = _map_blocks(pix, resolution, origin_xy, trajectories, min_size, line_width, legend)
+    with atomic_write(path, binary=True, gz=False) as f:
+        _write_png_to(f, pix.shape[0] * scale, pix.shape[1] * scale, 3, blocks)
+
+
+def _map_scale(shape: tuple[int, ...], min_size: int) -> int:
+    return max(1, math.ceil(min_size / max(shape)))
+
+
+def _map_blocks(
+    pixels: np.ndarray,
+    resolution: float,
+    origin_xy: tuple[float, float],
+    trajectories: Sequence[tuple[np.ndarray, tuple[int, int, int], str]],
+    min_size: int,
+    line_width: int,
+    legend: bool,
+) -> Iterator[np.ndarray]:
+    """The RGB map image of grey ``pixels`` (row 0 = min y) with the trajectories and the
+    legend drawn, in blocks of rows from the top (about a megapixel each)."""
+    scale = _map_scale(pixels.shape, min_size)
+    h, w = pixels.shape[0] * scale, pixels.shape[1] * scale
+    marks = _map_marks(h, w, scale, resolution, origin_xy, trajectories, line_width, legend)
+    top_down = pixels[::-1]
+    step = max(1, (1 << 20) // max(1, w * scale))
+    for g0 in range(0, pixels.shape[0], step):
+        grey = top_down[g0 : g0 + step]
+        if scale > 1:
+            grey = np.repeat(np.repeat(grey, scale, axis=0), scale, axis=1)
+        block = np.repeat(grey[:, :, None], 3, axis=2)
+        r0, r1 = g0 * scale, g0 * scale + len(block)
+        for rr, cc, colour in marks:  # in drawing order: later marks cover earlier ones
+            inside = (rr >= r0) & (rr < r1)
+            block[rr[inside] - r0, cc[inside]] = colour
+        yield block
+
+
+def _map_marks(
+    h: int,
+    w: int,
+    scale: int,
+    resolution: float,
+    origin_xy: tuple[float, float],
+    trajectories: Sequence[tuple[np.ndarray, tuple[int, int, int], str]],
+    line_width: int,
+    legend: bool,
+) -> list[tuple[np.ndarray, np.ndarray, tuple[int, int, int]]]:
+    """What is drawn over an ``h`` x ``w`` map image, in order: (rows, cols, colour)."""
     ox, oy = float(origin_xy[0]), float(origin_xy[1])
     px_per_m = scale / float(resolution)
     lw = max(1, int(line_width))
+    marks = []
     for entry in trajectories:
         xy, colour = np.asarray(entry[0], dtype=np.float64).reshape(-1, 2), entry[1]
         cols = (xy[:, 0] - ox) * px_per_m - 0.5
@@ -227,17 +324,17 @@ def render_map_png(
             for dc in range(-(lw // 2), lw - lw // 2):
                 r2, c2 = rr + dr, cc + dc
                 ok = (r2 >= 0) & (r2 < h) & (c2 >= 0) & (c2 < w)
-                img[r2[ok], c2[ok]] = colour
+                marks.append((r2[ok], c2[ok], colour))
     if legend and trajectories:
         side = max(6, min(h, w) // 60)
         for k, entry in enumerate(trajectories):
             r0, c0 = side // 2 + k * (side + side // 2), side // 2
             if r0 + side + 1 > h or c0 + side + 1 > w:
                 break
-            img[r0 - 1 : r0 + side + 1, c0 - 1 : c0 + side + 1] = 0
-            img[r0 : r0 + side, c0 : c0 + side] = entry[1]
-    write_png(path, img)
-    return img
+            for d, colour in ((1, (0, 0, 0)), (0, entry[1])):  # a black frame, then the square
+                rr, cc = np.mgrid[r0 - d : r0 + side + d, c0 - d : c0 + side + d]
+                marks.append((rr.ravel(), cc.ravel(), colour))
+    return marks
 
 
 SWEEP_COLUMNS = ("resolution", "algorithm", "delta_e", "ate_rmse", "ms_per_scan", "lost")

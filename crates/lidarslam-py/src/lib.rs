@@ -8,7 +8,7 @@ use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArra
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
-use lidarslam_core::grid::occupancy::OccupancyGrid;
+use lidarslam_core::grid::occupancy::{map_pixels, OccupancyGrid};
 use lidarslam_core::grid::GridGeometry;
 use lidarslam_core::matching::pattern::{self, PatternOptions};
 use lidarslam_core::matching::study_icp::{self, StudyIcpOptions};
@@ -147,6 +147,30 @@ fn study_icp_match<'py>(
     py.detach(|| study_icp::study_icp(&opts, &prev, &cur, &init)).map(Into::into).map_err(value_error)
 }
 
+/// Poses, points and per-scan point ranges of the map functions, checked.
+fn map_scans(
+    poses: &PyReadonlyArray2<'_, f64>,
+    points: &PyReadonlyArray2<'_, f64>,
+    offsets: &PyReadonlyArray1<'_, i64>,
+) -> PyResult<(Vec<Pose2>, Vec<[f64; 2]>, Vec<std::ops::Range<usize>>)> {
+    let poses: Vec<Pose2> = rows::<3>("poses", poses)?.into_iter().map(|p| Pose2::new(p[0], p[1], p[2])).collect();
+    let points = rows::<2>("points", points)?;
+    let offsets = offsets.as_array().to_vec();
+    if offsets.len() != poses.len() + 1
+        || offsets.first() != Some(&0)
+        || offsets.last() != Some(&(points.len() as i64))
+        || offsets.windows(2).any(|w| w[1] < w[0])
+    {
+        return Err(PyValueError::new_err(format!(
+            "offsets must be non-decreasing, of length len(poses) + 1 = {}, from 0 to len(points) = {}",
+            poses.len() + 1,
+            points.len()
+        )));
+    }
+    let ranges = offsets.windows(2).map(|w| w[0] as usize..w[1] as usize).collect();
+    Ok((poses, points, ranges))
+}
+
 /// Log-odds occupancy grid from scans at poses. `points` holds every scan's returns in its
 /// sensor frame, scan `k` being rows `offsets[k]..offsets[k+1]`. Returns (probabilities
 /// (H, W) float32 with NaN = unknown, row 0 = lowest y; (origin_x, origin_y)).
@@ -164,39 +188,53 @@ fn occupancy_map<'py>(
     p_miss: f64,
     p_clamp: f64,
 ) -> PyResult<(Bound<'py, PyArray2<f32>>, (f64, f64))> {
-    let poses: Vec<Pose2> = rows::<3>("poses", &poses)?.into_iter().map(|p| Pose2::new(p[0], p[1], p[2])).collect();
-    let points = rows::<2>("points", &points)?;
-    let offsets = offsets.as_array().to_vec();
-    if offsets.len() != poses.len() + 1
-        || offsets.first() != Some(&0)
-        || offsets.last() != Some(&(points.len() as i64))
-        || offsets.windows(2).any(|w| w[1] < w[0])
-    {
-        return Err(PyValueError::new_err(format!(
-            "offsets must be non-decreasing, of length len(poses) + 1 = {}, from 0 to len(points) = {}",
-            poses.len() + 1,
-            points.len()
-        )));
-    }
+    let (poses, points, ranges) = map_scans(&poses, &points, &offsets)?;
     let (probs, geometry) = py
         .detach(|| -> Result<_, Error> {
             let world: Vec<[f64; 2]> = poses
                 .iter()
-                .enumerate()
-                .flat_map(|(k, pose)| {
-                    let scan = &points[offsets[k] as usize..offsets[k + 1] as usize];
-                    std::iter::once([pose.x, pose.y]).chain(pose.transform_points(scan))
-                })
+                .zip(&ranges)
+                .flat_map(|(pose, r)| std::iter::once([pose.x, pose.y]).chain(pose.transform_points(&points[r.clone()])))
                 .collect();
             let geometry = GridGeometry::covering(world, resolution, margin)?;
             let mut grid = OccupancyGrid::new(geometry, p_hit, p_miss, p_clamp)?;
-            for (k, pose) in poses.iter().enumerate() {
-                grid.insert(pose, &points[offsets[k] as usize..offsets[k + 1] as usize])?;
+            for (pose, r) in poses.iter().zip(&ranges) {
+                grid.insert(pose, &points[r.clone()])?;
             }
             Ok((grid.probabilities(), geometry))
         })
         .map_err(value_error)?;
     let arr = PyArray1::from_vec(py, probs).reshape([geometry.height, geometry.width])?;
+    Ok((arr, (geometry.origin[0], geometry.origin[1])))
+}
+
+/// The same map as `occupancy_map`, as map_server grey values: (pixels (H, W) uint8, row
+/// 0 = lowest y, 205 = unknown, the values `probabilities_to_pixels` gives for
+/// `occupancy_map`'s probabilities; (origin_x, origin_y)). Built in bands of rows: memory
+/// for one byte per cell, not a float grid of the whole map.
+#[pyfunction]
+#[pyo3(signature = (poses, points, offsets, resolution, margin=1.0, p_hit=0.7, p_miss=0.4, p_clamp=0.98))]
+#[allow(clippy::too_many_arguments)]
+fn occupancy_pixels<'py>(
+    py: Python<'py>,
+    poses: PyReadonlyArray2<'py, f64>,
+    points: PyReadonlyArray2<'py, f64>,
+    offsets: PyReadonlyArray1<'py, i64>,
+    resolution: f64,
+    margin: f64,
+    p_hit: f64,
+    p_miss: f64,
+    p_clamp: f64,
+) -> PyResult<(Bound<'py, PyArray2<u8>>, (f64, f64))> {
+    let (poses, points, ranges) = map_scans(&poses, &points, &offsets)?;
+    let (pixels, geometry) = py
+        .detach(|| {
+            let scans: Vec<&[[f64; 2]]> = ranges.iter().map(|r| &points[r.clone()]).collect();
+            map_pixels(&poses, &scans, resolution, margin, p_hit, p_miss, p_clamp)
+        })
+        .map_err(value_error)?;
+    drop(points);
+    let arr = PyArray1::from_vec(py, pixels).reshape([geometry.height, geometry.width])?;
     Ok((arr, (geometry.origin[0], geometry.origin[1])))
 }
 
@@ -485,6 +523,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(pattern_match, m)?)?;
     m.add_function(wrap_pyfunction!(study_icp_match, m)?)?;
     m.add_function(wrap_pyfunction!(occupancy_map, m)?)?;
+    m.add_function(wrap_pyfunction!(occupancy_pixels, m)?)?;
     m.add_function(wrap_pyfunction!(optimize_g2o, m)?)?;
     m.add_class::<PyIcpTarget>()?;
     m.add_function(wrap_pyfunction!(icp_match, m)?)?;

@@ -6,7 +6,7 @@ atomically.
 """
 
 from lidarslam.io.carmen import flaser_angles, read_carmen, read_carmen_poses, write_carmen
-from lidarslam.io.mapfile import read_pgm_yaml, write_pgm_yaml
+from lidarslam.io.mapfile import read_pgm_yaml, write_map_pixels, write_pgm_yaml
 from lidarslam.io.relations import Relations, read_relations
 from lidarslam.io.rosbag import BagInfo, BagScans, bag_info, read_bag
 from lidarslam.io.tum import read_tum, write_tum
@@ -24,6 +24,7 @@ __all__ = [
     "read_relations",
     "read_tum",
     "write_carmen",
+    "write_map_pixels",
     "write_pgm_yaml",
     "write_tum",
 ]

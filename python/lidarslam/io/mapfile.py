@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from lidarslam.errors import InputError
-from lidarslam.io._files import PathLike, atomic_write, check_readable, write_bytes_atomic
+from lidarslam.io._files import PathLike, atomic_write, check_readable
 
 UNKNOWN = 205
 OCCUPIED_THRESH = 0.65
@@ -54,11 +54,16 @@ def encode_pgm(pixels: np.ndarray, comment: str | None = None) -> bytes:
     """A binary (P5) 8-bit PGM of ``pixels`` (H, W) uint8, row 0 at the top."""
     pix = np.ascontiguousarray(pixels, dtype=np.uint8)
     h, w = pix.shape
+    return pgm_header(w, h, comment) + pix.tobytes()
+
+
+def pgm_header(width: int, height: int, comment: str | None = None) -> bytes:
+    """The header of a binary 8-bit PGM of ``width`` x ``height`` pixels; the pixels follow."""
     head = "P5\n"
     if comment:
         head += "".join(f"# {c}\n" for c in comment.splitlines())
-    head += f"{w} {h}\n255\n"
-    return head.encode("ascii") + pix.tobytes()
+    head += f"{width} {height}\n255\n"
+    return head.encode("ascii")
 
 
 def decode_pgm(data: bytes, path: PathLike | None = None) -> np.ndarray:
@@ -108,19 +113,45 @@ def write_pgm_yaml(
     ``resolution_m_per_cell`` is metres per cell; ``origin_xy`` the world (x, y) of the
     lower-left corner of the map. Both files are written atomically.
     """
+    _check_placement(resolution_m_per_cell, origin_xy)
+    write_map_pixels(pgm_path, yaml_path, probabilities_to_pixels(probabilities), resolution_m_per_cell, origin_xy)
+
+
+def _check_placement(resolution_m_per_cell: float, origin_xy: tuple[float, float]) -> tuple[float, float, float]:
     res = float(resolution_m_per_cell)
     ox, oy = (float(v) for v in origin_xy)
     if not (math.isfinite(res) and res > 0.0):
         raise ValueError(f"resolution must be a positive number of metres per cell, got {res}")
     if not (math.isfinite(ox) and math.isfinite(oy)):
         raise ValueError(f"origin must be finite, got {origin_xy}")
-    pixels = probabilities_to_pixels(probabilities)[::-1]
+    return res, ox, oy
+
+
+def write_map_pixels(
+    pgm_path: PathLike,
+    yaml_path: PathLike,
+    pixels: np.ndarray,
+    resolution_m_per_cell: float,
+    origin_xy: tuple[float, float],
+) -> None:
+    """:func:`write_pgm_yaml` for a map already in grey values (H, W) uint8 (row 0 = min
+    y, as :func:`probabilities_to_pixels` gives them): the same files, written in blocks
+    of rows (no full-size copy of the image)."""
+    res, ox, oy = _check_placement(resolution_m_per_cell, origin_xy)
+    pix = np.asarray(pixels)
+    if pix.ndim != 2 or pix.dtype != np.uint8:
+        raise ValueError(f"pixels must be a 2-D uint8 array, got {pix.dtype} of shape {pix.shape}")
     pgm, yml = Path(pgm_path), Path(yaml_path)
     try:
         image = os.path.relpath(pgm.resolve(), yml.resolve().parent)
     except ValueError:  # different drives (Windows)
         image = str(pgm.resolve())
-    write_bytes_atomic(pgm, encode_pgm(pixels, f"lidarslam map, {res!r} m/cell"))
+    with atomic_write(pgm, binary=True, gz=False) as f:
+        f.write(pgm_header(pix.shape[1], pix.shape[0], f"lidarslam map, {res!r} m/cell"))
+        top_down = pix[::-1]
+        step = max(1, (1 << 20) // max(1, pix.shape[1]))
+        for r0 in range(0, pix.shape[0], step):
+            f.write(np.ascontiguousarray(top_down[r0 : r0 + step]).tobytes())
     with atomic_write(yml, gz=False) as f:
         f.write(
             f"image: {image}\n"
