@@ -33,8 +33,8 @@ use std::cmp::Ordering;
 
 use crate::error::Result;
 use crate::geometry::Pose2;
-use crate::grid::probability::{CellView, ProbabilityGrid};
-use crate::grid::pyramid::MaxPyramid;
+use crate::grid::probability::{Cells, ProbabilityGrid};
+use crate::grid::pyramid::{LevelView, MaxPyramid};
 use crate::matching::search::{self, Candidate, RotatedScan, SearchWindow};
 use crate::matching::{MatchResult, ScanMatcher};
 
@@ -148,7 +148,7 @@ impl Node {
 /// each block of points, the sum so far plus `vmax` for every point left bounds the total.
 /// Sums of grid values are exact (`grid/probability.rs`), so the partial sums are too, and
 /// a finished score equals `search::score`'s bit for bit.
-fn bounded_score(view: &CellView<'_>, cells: &[(i64, i64)], dx: i64, dy: i64, vmax: f64, floor: f64) -> Option<f64> {
+fn bounded_score<V: Cells>(view: &V, cells: &[(i64, i64)], dx: i64, dy: i64, vmax: f64, floor: f64) -> Option<f64> {
     const BLOCK: usize = 32;
     let n = cells.len() as f64;
     let mut sum = 0.0f64;
@@ -158,11 +158,11 @@ fn bounded_score(view: &CellView<'_>, cells: &[(i64, i64)], dx: i64, dy: i64, vm
         let mut quads = block.chunks_exact(4);
         for q in &mut quads {
             for (a, &(x, y)) in acc.iter_mut().zip(q) {
-                *a += view.get(x + dx, y + dy) as f64;
+                *a += view.value(x + dx, y + dy) as f64;
             }
         }
         for (a, &(x, y)) in acc.iter_mut().zip(quads.remainder()) {
-            *a += view.get(x + dx, y + dy) as f64;
+            *a += view.value(x + dx, y + dy) as f64;
         }
         sum += (acc[0] + acc[1]) + (acc[2] + acc[3]);
         done += block.len();
@@ -182,15 +182,29 @@ impl ScanMatcher for BranchAndBoundMatcher {
         let min_score = search::check_min_score(self.options.min_score)?;
         let (space, scans) = search::prepare(&target.grid, scan, initial, &self.options.window)?;
         let w = space.linear_steps;
-        let levels: Vec<CellView<'_>> = (0..target.pyramid.levels()).filter_map(|h| target.pyramid.level(h)).collect();
+        let levels: Vec<LevelView<'_>> = (0..target.pyramid.levels()).filter_map(|h| target.pyramid.level(h)).collect();
         let grid_view = target.grid.view();
-        let view = |h: usize| if h == 0 { &grid_view } else { &levels[h] };
+        // Equation (6) on level `h` (leaves on the grid itself), stopping below `floor`;
+        // the match picks the level's storage once per node, not per point.
+        let level_score = |h: usize, s: &RotatedScan, dx: i64, dy: i64, vmax: f64, floor: f64| {
+            if h == 0 {
+                return bounded_score(&grid_view, &s.cells, dx, dy, vmax, floor);
+            }
+            match &levels[h] {
+                LevelView::Values(v) => bounded_score(v, &s.cells, dx, dy, vmax, floor),
+                LevelView::Codes(v) => bounded_score(v, &s.cells, dx, dy, vmax, floor),
+            }
+        };
         let mut top = 0;
         while (1i64 << top) < 2 * w + 1 && top + 1 < levels.len() {
             top += 1;
         }
-        let bound = |s: &RotatedScan, dx: i64, dy: i64, h: usize| search::score(view(h), &s.cells, dx, dy);
         let vmax = target.max_value;
+        let bound = |s: &RotatedScan, dx: i64, dy: i64, h: usize| match (h, &levels[h]) {
+            (0, _) => search::score(&grid_view, &s.cells, dx, dy),
+            (_, LevelView::Values(v)) => search::score(v, &s.cells, dx, dy),
+            (_, LevelView::Codes(v)) => search::score(v, &s.cells, dx, dy),
+        };
         // Step 3: roots.
         let stride = 1i64 << top;
         let mut stack: Vec<Node> = Vec::new();
@@ -230,7 +244,7 @@ impl ScanMatcher for BranchAndBoundMatcher {
                 evaluated += 1;
                 // Step 6: a child sure to score below the best leaf is dropped unfinished.
                 let floor = best.map_or(f64::NEG_INFINITY, |b| b.score);
-                if let Some(score) = bounded_score(view(h), &s.cells, dx, dy, vmax, floor) {
+                if let Some(score) = level_score(h, s, dx, dy, vmax, floor) {
                     children.push(Node::new(node.scan, Candidate { angle: s.angle, dx, dy, score }, h, w));
                 }
             }

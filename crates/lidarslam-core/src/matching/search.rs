@@ -31,7 +31,7 @@ use std::f64::consts::PI;
 
 use crate::error::{finite_points, non_negative, Error, Result};
 use crate::geometry::{wrap_angle, Pose2};
-use crate::grid::probability::{CellView, ProbabilityGrid};
+use crate::grid::probability::{Cells, ProbabilityGrid};
 use crate::matching::MatchResult;
 
 /// Half-widths of the search around the initial guess.
@@ -148,16 +148,16 @@ impl Candidate {
 /// (to keep the adder busy); exact, hence equal to any other order, for values on the
 /// grid's lattice and at most [`MAX_POINTS`] cells.
 #[inline]
-pub fn score(view: &CellView<'_>, cells: &[(i64, i64)], dx: i64, dy: i64) -> f64 {
+pub fn score<V: Cells>(view: &V, cells: &[(i64, i64)], dx: i64, dy: i64) -> f64 {
     let mut acc = [0.0f64; 4];
     let mut quads = cells.chunks_exact(4);
     for q in &mut quads {
         for (a, &(x, y)) in acc.iter_mut().zip(q) {
-            *a += view.get(x + dx, y + dy) as f64;
+            *a += view.value(x + dx, y + dy) as f64;
         }
     }
     for (a, &(x, y)) in acc.iter_mut().zip(quads.remainder()) {
-        *a += view.get(x + dx, y + dy) as f64;
+        *a += view.value(x + dx, y + dy) as f64;
     }
     ((acc[0] + acc[1]) + (acc[2] + acc[3])) / cells.len() as f64
 }
