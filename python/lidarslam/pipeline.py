@@ -103,7 +103,7 @@ def run_slam(
     seconds[-1] += finish
     wall = time.perf_counter() - start
     stamps, poses = slam.trajectory()
-    return RunResult(
+    result = RunResult(
         Trajectory(stamps, poses),
         "slam",
         np.array(seconds),
@@ -113,6 +113,11 @@ def run_slam(
         graph_g2o=slam.graph_g2o(),
         finish_seconds=finish,
     )
+    # The system's memory (submaps, loop-closure grids) is freed now; hand it back, so
+    # that what comes next (the map) does not add to it.
+    del slam
+    _core.release_free_memory()
+    return result
 
 
 def track(
