@@ -4,7 +4,7 @@
 //!
 //! A submap is rigid: its contents are stored in the frame of its anchor node, so
 //! when the pose graph moves the anchor, the submap moves with it. Once finished
-//! (it has all its scans) it is frozen: it keeps only its fused points and their ICP
+//! (it has all its scans) it is frozen: it keeps only its fused points, in their ICP
 //! target (tens of kilobytes), and drops its grid. Loop closure rebuilds a grid and
 //! its branch-and-bound pyramid from the fused points on demand
 //! ([`Submap::bnb_target`]); the pipeline caches the few it is using. Keeping a
@@ -113,8 +113,13 @@ impl Submap {
         self.grid.as_ref()
     }
 
+    /// The fused points, in the order they were added (a finished submap's are kept by
+    /// its ICP target only).
     pub fn points(&self) -> &[[f64; 2]] {
-        &self.points
+        match (&self.icp, self.finished) {
+            (Some(icp), true) => icp.points(),
+            _ => &self.points,
+        }
     }
 
     /// The ICP target of the fused points (rebuilt after an insert).
@@ -131,6 +136,7 @@ impl Submap {
             self.icp_target()?;
             self.grid = None;
             self.voxels = HashSet::new();
+            self.points = Vec::new(); // the ICP target holds a copy, in the same order
             self.finished = true;
         }
         Ok(())
@@ -142,7 +148,7 @@ impl Submap {
 
     /// A branch-and-bound target (grid from the fused points, and its pyramid).
     pub fn bnb_target(&self) -> Result<BranchAndBoundTarget> {
-        let grid = ProbabilityGrid::from_points(&self.points, 1.0 / self.resolution, self.grid_options)?;
+        let grid = ProbabilityGrid::from_points(self.points(), 1.0 / self.resolution, self.grid_options)?;
         BranchAndBoundTarget::new(grid, self.depth)
     }
 
