@@ -62,7 +62,7 @@ PHASES = [
     ("loop closure", ("pipeline::Slam::close_loops", "loop_closure::", "Submap::bnb_target", "branch_and_bound::")),
     ("pose-graph optimization", ("pipeline::Slam::optimize", "pose_graph::")),
     ("frontend tracking", ("frontend::Frontend", "matching::correlative::", "submap::Submap")),
-    ("map building (run's outputs)", ("occupancy_map", "grid::occupancy::")),
+    ("map building (run's outputs)", ("occupancy_map", "occupancy_pixels", "grid::occupancy::")),
     ("bag decompression (bz2)", ("BZ2_",)),
 ]
 OPERATIONS = [

@@ -147,12 +147,18 @@ fn study_icp_match<'py>(
     py.detach(|| study_icp::study_icp(&opts, &prev, &cur, &init)).map(Into::into).map_err(value_error)
 }
 
-/// Poses, points and per-scan point ranges of the map functions, checked.
+/// Poses, points, and each scan's range of points.
+type MapScans = (Vec<Pose2>, Vec<[f64; 2]>, Vec<std::ops::Range<usize>>);
+
+/// A map function's result: the (H, W) grid and the world position of its cell (0, 0).
+type MapArray<'py, T> = (Bound<'py, PyArray2<T>>, (f64, f64));
+
+/// The arguments of the map functions, checked.
 fn map_scans(
     poses: &PyReadonlyArray2<'_, f64>,
     points: &PyReadonlyArray2<'_, f64>,
     offsets: &PyReadonlyArray1<'_, i64>,
-) -> PyResult<(Vec<Pose2>, Vec<[f64; 2]>, Vec<std::ops::Range<usize>>)> {
+) -> PyResult<MapScans> {
     let poses: Vec<Pose2> = rows::<3>("poses", poses)?.into_iter().map(|p| Pose2::new(p[0], p[1], p[2])).collect();
     let points = rows::<2>("points", points)?;
     let offsets = offsets.as_array().to_vec();
@@ -187,7 +193,7 @@ fn occupancy_map<'py>(
     p_hit: f64,
     p_miss: f64,
     p_clamp: f64,
-) -> PyResult<(Bound<'py, PyArray2<f32>>, (f64, f64))> {
+) -> PyResult<MapArray<'py, f32>> {
     let (poses, points, ranges) = map_scans(&poses, &points, &offsets)?;
     let (probs, geometry) = py
         .detach(|| -> Result<_, Error> {
@@ -225,7 +231,7 @@ fn occupancy_pixels<'py>(
     p_hit: f64,
     p_miss: f64,
     p_clamp: f64,
-) -> PyResult<(Bound<'py, PyArray2<u8>>, (f64, f64))> {
+) -> PyResult<MapArray<'py, u8>> {
     let (poses, points, ranges) = map_scans(&poses, &points, &offsets)?;
     let (pixels, geometry) = py
         .detach(|| {
