@@ -383,7 +383,9 @@ def criterion_part(args: argparse.Namespace) -> tuple[str, dict[str, Any]]:
            "--warm-up-time", "1", "--measurement-time", str(args.measurement_time)]  # fmt: skip
     print(f"[criterion] {' '.join(cmd)} ...", file=sys.stderr, flush=True)
     with open(args.out / "criterion.log", "w") as log:
-        subprocess.run(cmd, cwd=ROOT, check=True, stdout=log, stderr=subprocess.STDOUT)
+        # One thread: the exhaustive search is parallel over its angles, branch and bound is
+        # not, and the issue's figures are per core.
+        subprocess.run(cmd, cwd=ROOT, check=True, stdout=log, stderr=subprocess.STDOUT, env=thread_env(1))
     rows, raw = [], {}
     for bench in sorted(crit.rglob("new/benchmark.json")):
         est = bench.parent / "estimates.json"
@@ -399,8 +401,8 @@ def criterion_part(args: argparse.Namespace) -> tuple[str, dict[str, Any]]:
          f"{fmt_ns(m['confidence_interval']['lower_bound'])} - {fmt_ns(m['confidence_interval']['upper_bound'])}"]
         for g, f, v, m in rows
     ]  # fmt: skip
-    text = f"""Criterion benches of the core (`{' '.join(cmd)}`; scenes in
-`crates/lidarslam-core/benches/`): medians and their 95% confidence intervals. A plain
+    text = f"""Criterion benches of the core (`RAYON_NUM_THREADS=1 {' '.join(cmd)}`, one thread;
+scenes in `crates/lidarslam-core/benches/`): medians and their 95% confidence intervals. A plain
 `cargo test` runs each of them once, untimed, as a smoke test.
 
 {table(["group", "bench", "median", "95% CI of the median"], cells)}"""
