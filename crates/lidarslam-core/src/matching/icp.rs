@@ -2,13 +2,16 @@
 //! using a point-to-line metric", ICRA 2008), with a robust kernel.
 //!
 //! Steps:
-//! 1. Target (once): a k-d tree over the target points, and for each target point the
-//!    line through its `k` nearest target points (itself included) by PCA: the normal
-//!    `n_j` is the eigenvector of the smallest eigenvalue of their 2x2 covariance. A
-//!    point whose neighbours all coincide has no line and is matched point-to-point.
-//!    The tree ([`KdTree2`], below) is ours: a scan has a few hundred points and a new
-//!    target comes with every scan pair, where a general-purpose k-d tree's build and
-//!    k-nearest queries cost more than the matching itself.
+//! 1. Target (once): an index for exact nearest-point searches over the target points,
+//!    and for each target point the line through its `k` nearest target points (itself
+//!    included) by PCA: the normal `n_j` is the eigenvector of the smallest eigenvalue of
+//!    their 2x2 covariance. A point whose neighbours all coincide has no line and is
+//!    matched point-to-point. The index (`nearest.rs`) is ours: a scan has a few hundred
+//!    points and a new target comes with every scan pair, where a general-purpose k-d
+//!    tree's build and k-nearest queries cost more than the matching itself. Points in
+//!    angular order about the origin (a scan in its sensor frame) are searched along the
+//!    scan, from the last answer, without a tree (a "fan"); any other point set (a
+//!    submap's) in a k-d tree. Both give the same answers, ties included.
 //! 2. Each iteration, at the current pose `T = (t, θ)`, for each scan point `p_i`:
 //!    `q_i = R(θ) p_i + t`, its nearest target point `m_j`; pairs farther apart than
 //!    `max_correspondence_distance` are dropped.
@@ -30,6 +33,10 @@
 use crate::error::{finite_points, non_negative, positive, Error, Result};
 use crate::geometry::{wrap_angle, Pose2};
 use crate::matching::{MatchResult, ScanMatcher};
+
+mod nearest;
+
+use nearest::{before, none_within, Fan, Found, KdTree2, Nearest};
 
 /// Neighbours used for the target's lines by default (Censi uses the 2 closest; we fit 5).
 pub const DEFAULT_NEIGHBOURS: usize = 5;
@@ -90,192 +97,17 @@ impl Default for IcpOptions {
 pub struct IcpTarget {
     /// The points in the caller's order.
     points: Vec<[f64; 2]>,
-    tree: KdTree2,
-    /// The line normal of each tree slot (the tree's order, next to its points).
+    index: Index,
+    /// The line normal of each slot (the index's order, next to its points).
     normals: Vec<Option<[f64; 2]>>,
-    /// The tree slot of each point (caller's order).
-    slot_of: Vec<u32>,
 }
 
-/// Most points in one leaf of [`KdTree2`].
-const LEAF_SIZE: usize = 8;
-
-/// A 2-d tree for exact nearest-neighbour queries. The points are stored reordered
-/// ("slots"), each leaf a contiguous run of at most [`LEAF_SIZE`] of them; nodes are in
-/// preorder, so the left child of node `i` is `i + 1`. Each split halves its points at
-/// the median along the axis of the larger extent.
-///
-/// Equal distances go to the lower original index, so that the answers do not depend on
-/// how the tree happened to be built (real scans have many equal distances: Intel's
-/// ranges are in whole centimetres and its beams symmetric).
-struct KdTree2 {
-    /// Points in slot order.
-    points: Vec<[f64; 2]>,
-    /// The original index of each slot.
-    index: Vec<u32>,
-    nodes: Vec<Node>,
-}
-
-#[derive(Clone, Copy)]
-enum Node {
-    /// Slots `start..end`.
-    Leaf { start: u32, end: u32 },
-    /// Points with `p[axis] <= value` on the left (node + 1), `>= value` on the right.
-    Split { axis: u8, value: f64, right: u32 },
-}
-
-/// A point found by a search: (squared distance, original index, slot).
-type Found = (f64, u32, usize);
-
-/// "None found" within a squared distance `max_d2`: any point at most that far comes before it.
-const fn none_within(max_d2: f64) -> Found {
-    (max_d2, u32::MAX, usize::MAX)
-}
-
-/// The search order: nearer first, then the lower original index.
-fn before(a: &Found, b: &Found) -> bool {
-    a.0 < b.0 || (a.0 == b.0 && a.1 < b.1)
-}
-
-impl KdTree2 {
-    /// The tree over `points` (finite, fewer than 2^32).
-    fn new(points: &[[f64; 2]]) -> KdTree2 {
-        let mut items: Vec<([f64; 2], u32)> = points.iter().enumerate().map(|(i, &p)| (p, i as u32)).collect();
-        let mut nodes = Vec::with_capacity(2 * points.len() / LEAF_SIZE + 1);
-        Self::build(&mut nodes, &mut items, 0);
-        let (points, index) = items.into_iter().unzip();
-        KdTree2 { points, index, nodes }
-    }
-
-    /// Appends the nodes of `items` (slots `start..`) in preorder, reordering `items`.
-    fn build(nodes: &mut Vec<Node>, items: &mut [([f64; 2], u32)], start: usize) {
-        if items.len() <= LEAF_SIZE {
-            nodes.push(Node::Leaf { start: start as u32, end: (start + items.len()) as u32 });
-            return;
-        }
-        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
-        for (p, _) in items.iter() {
-            for a in 0..2 {
-                lo[a] = lo[a].min(p[a]);
-                hi[a] = hi[a].max(p[a]);
-            }
-        }
-        let axis = usize::from(hi[1] - lo[1] > hi[0] - lo[0]);
-        let mid = items.len() / 2;
-        items.select_nth_unstable_by(mid, |a, b| a.0[axis].total_cmp(&b.0[axis]));
-        let value = items[mid].0[axis];
-        let me = nodes.len();
-        nodes.push(Node::Split { axis: axis as u8, value, right: 0 });
-        let (left, right) = items.split_at_mut(mid);
-        Self::build(nodes, left, start);
-        let right_node = nodes.len() as u32;
-        Self::build(nodes, right, start + mid);
-        nodes[me] = Node::Split { axis: axis as u8, value, right: right_node };
-    }
-
-    /// Squared distance from `q` to the point in `slot`.
-    fn d2(&self, slot: usize, q: [f64; 2]) -> f64 {
-        let p = self.points[slot];
-        (q[0] - p[0]) * (q[0] - p[0]) + (q[1] - p[1]) * (q[1] - p[1])
-    }
-
-    /// Offers `state` every point of the leaves under `node` that may hold one within its
-    /// `worst()` squared distance, the nearer side of each split first.
-    fn search<S: SearchState + ?Sized>(&self, node: usize, q: [f64; 2], state: &mut S) {
-        match self.nodes[node] {
-            Node::Leaf { start, end } => {
-                for s in start as usize..end as usize {
-                    let d = self.d2(s, q);
-                    if d <= state.worst() {
-                        state.offer((d, self.index[s], s));
-                    }
-                }
-            }
-            Node::Split { axis, value, right } => {
-                let diff = q[axis as usize] - value;
-                let (near, far) = if diff < 0.0 { (node + 1, right as usize) } else { (right as usize, node + 1) };
-                self.search(near, q, state);
-                // `<=`: a point exactly as far may still win on its index.
-                if diff * diff <= state.worst() {
-                    self.search(far, q, state);
-                }
-            }
-        }
-    }
-
-    /// The slot nearest to `q` and its squared distance, among the points with a squared
-    /// distance of at most `max_d2`; `None` if there is none. (ICP asks [`Correspondence`],
-    /// which must agree with this fresh search.)
-    #[cfg(test)]
-    fn nearest(&self, q: [f64; 2], max_d2: f64) -> Option<(f64, usize)> {
-        let mut best = [none_within(max_d2)];
-        self.search(0, q, &mut best);
-        (best[0].2 != usize::MAX).then_some((best[0].0, best[0].2))
-    }
-
-    /// The `N` points nearest to `q` among those with a squared distance of at most
-    /// `max_d2`, nearest first; a missing one is [`none_within`]`(max_d2)`.
-    fn nearest_n<const N: usize>(&self, q: [f64; 2], max_d2: f64) -> [Found; N] {
-        let mut best = [none_within(max_d2); N];
-        self.search(0, q, &mut best);
-        best
-    }
-
-    /// The `k` points nearest to `q`, nearest first, into `out` (fewer if there are fewer).
-    fn nearest_k(&self, q: [f64; 2], k: usize, out: &mut Vec<Found>) {
-        out.clear();
-        if k > 0 {
-            out.resize(k, none_within(f64::INFINITY));
-            self.search(0, q, out.as_mut_slice());
-            out.retain(|e| e.2 != usize::MAX);
-        }
-    }
-}
-
-/// What a search keeps: the best points offered so far.
-trait SearchState {
-    fn offer(&mut self, e: Found);
-    /// Squared distance beyond which nothing more can be kept.
-    fn worst(&self) -> f64;
-}
-
-/// Keeps the best `best.len()` points in order (started as [`none_within`] entries).
-#[inline(always)]
-fn offer_sorted(best: &mut [Found], e: Found) {
-    let last = best.len() - 1;
-    if before(&e, &best[last]) {
-        // Insertion from the back (there are few).
-        let mut at = last;
-        while at > 0 && before(&e, &best[at - 1]) {
-            best[at] = best[at - 1];
-            at -= 1;
-        }
-        best[at] = e;
-    }
-}
-
-/// The best `k` (k-nearest, `k` known at run time).
-impl SearchState for [Found] {
-    fn offer(&mut self, e: Found) {
-        offer_sorted(self, e);
-    }
-
-    fn worst(&self) -> f64 {
-        self[self.len() - 1].0
-    }
-}
-
-/// The best `N` (the nearest, the two nearest: searches compiled for their size).
-impl<const N: usize> SearchState for [Found; N] {
-    #[inline(always)]
-    fn offer(&mut self, e: Found) {
-        offer_sorted(self, e);
-    }
-
-    #[inline(always)]
-    fn worst(&self) -> f64 {
-        self[N - 1].0
-    }
+/// Where nearest target points are searched: along the scan if its points are in
+/// angular order (their slots are their indices), else in a k-d tree.
+enum Index {
+    Fan(Fan),
+    /// The tree, and the slot of each point (caller's order).
+    Tree(KdTree2, Vec<u32>),
 }
 
 /// The scatter matrix `[a, b, c]` = `[[a, b], [b, c]]` of `pts` about their mean (the
@@ -335,27 +167,23 @@ impl IcpTarget {
         if points.len() > u32::MAX as usize {
             return Err(Error::InvalidParameter { name: "target scan", reason: format!("{} points, at most 2^32 - 1", points.len()) });
         }
-        let tree = KdTree2::new(points);
         let k = neighbours.min(points.len());
-        let (mut found, mut near) = (Vec::with_capacity(k + 1), Vec::with_capacity(k));
-        // Two passes (neighbours and scatter, then the normals): the second's chains of
-        // square roots and divisions then overlap from one point to the next.
-        let scatters: Vec<[f64; 3]> = tree
-            .points
-            .iter()
-            .map(|&p| {
-                tree.nearest_k(p, k, &mut found);
-                near.clear();
-                near.extend(found.iter().map(|&(_, _, s)| tree.points[s]));
-                scatter(&near)
-            })
-            .collect();
-        let normals = scatters.into_iter().map(normal_of_scatter).collect();
-        let mut slot_of = vec![0; points.len()];
-        for (slot, &i) in tree.index.iter().enumerate() {
-            slot_of[i as usize] = slot as u32;
-        }
-        Ok(IcpTarget { points: points.to_vec(), tree, normals, slot_of })
+        let index = match Fan::new(points) {
+            Some(fan) => Index::Fan(fan),
+            None => {
+                let tree = KdTree2::new(points);
+                let mut slot_of = vec![0; points.len()];
+                for (slot, &i) in tree.index.iter().enumerate() {
+                    slot_of[i as usize] = slot as u32;
+                }
+                Index::Tree(tree, slot_of)
+            }
+        };
+        let normals = match &index {
+            Index::Fan(fan) => lines(fan, k),
+            Index::Tree(tree, _) => lines(tree, k),
+        };
+        Ok(IcpTarget { points: points.to_vec(), index, normals })
     }
 
     pub fn points(&self) -> &[[f64; 2]] {
@@ -364,8 +192,58 @@ impl IcpTarget {
 
     /// The unit normal of target point `i`'s line, if it has one.
     pub fn normal(&self, i: usize) -> Option<[f64; 2]> {
-        self.slot_of.get(i).and_then(|&s| self.normals[s as usize])
+        let slot = match &self.index {
+            Index::Fan(_) => i,
+            Index::Tree(_, slot_of) => *slot_of.get(i)? as usize,
+        };
+        self.normals.get(slot).copied().flatten()
     }
+
+    /// Are the points in angular order about the origin, as a scan is in its sensor frame
+    /// (strictly monotone, less than a full turn)? Then nearest points are searched along
+    /// the scan instead of in a k-d tree, which is faster; the lines and matches are the
+    /// same either way.
+    pub fn scan_ordered(&self) -> bool {
+        matches!(self.index, Index::Fan(_))
+    }
+}
+
+/// The line normal of each slot of `nn` from its `k` nearest points (`k` at most their
+/// number). Two passes (neighbours and scatter, then the normals): the second's chains
+/// of square roots and divisions then overlap from one point to the next.
+fn lines<T: Nearest>(nn: &T, k: usize) -> Vec<Option<[f64; 2]>> {
+    let scatters = match k {
+        2 => scatters::<T, 2>(nn),
+        3 => scatters::<T, 3>(nn),
+        4 => scatters::<T, 4>(nn),
+        5 => scatters::<T, 5>(nn),
+        6 => scatters::<T, 6>(nn),
+        7 => scatters::<T, 7>(nn),
+        8 => scatters::<T, 8>(nn),
+        _ => {
+            let (mut found, mut near) = (Vec::with_capacity(k), Vec::with_capacity(k));
+            (0..nn.points().len())
+                .map(|slot| {
+                    nn.nearest_k(nn.points()[slot], k, slot, &mut found);
+                    near.clear();
+                    near.extend(found.iter().map(|f| nn.points()[f.slot as usize]));
+                    scatter(&near)
+                })
+                .collect()
+        }
+    };
+    scatters.into_iter().map(normal_of_scatter).collect()
+}
+
+/// The scatter matrix of the `K` nearest points of each slot (`K` at most their number).
+fn scatters<T: Nearest, const K: usize>(nn: &T) -> Vec<[f64; 3]> {
+    let points = nn.points();
+    (0..points.len())
+        .map(|slot| {
+            let found = nn.nearest_n::<K>(points[slot], f64::INFINITY, slot);
+            scatter(&found.map(|f| points[f.slot as usize]))
+        })
+        .collect()
 }
 
 /// Target points kept per scan point by [`Correspondence`].
@@ -402,29 +280,31 @@ impl Correspondence {
     const MARGIN: f64 = 1.0 + 1e-9;
 
     /// The slot of the nearest target point to `q` if it is within `max_d` (squared:
-    /// `max_d2`); searches within `radius` (> `max_d`) when `q` moved too far.
-    fn nearest(&mut self, tree: &KdTree2, q: [f64; 2], max_d: f64, max_d2: f64, radius: f64) -> Option<usize> {
+    /// `max_d2`); searches within `radius` (> `max_d`) when `q` moved too far, from the
+    /// last nearest slot or else from `hint`.
+    fn nearest<T: Nearest>(&mut self, nn: &T, q: [f64; 2], max_d: f64, max_d2: f64, radius: f64, hint: usize) -> Option<usize> {
         let eps2 = (q[0] - self.q[0]) * (q[0] - self.q[0]) + (q[1] - self.q[1]) * (q[1] - self.q[1]);
         if eps2 >= self.reach2 {
-            let found = tree.nearest_n::<{ CANDIDATES + 1 }>(q, radius * radius);
+            let hint = if self.candidates[0].is_some() { self.candidates[0].slot as usize } else { hint };
+            let found = nn.nearest_n::<{ CANDIDATES + 1 }>(q, radius * radius, hint);
             self.q = q;
             self.candidates.copy_from_slice(&found[..CANDIDATES]);
-            let reach = if found[0].2 == usize::MAX {
+            let reach = if !found[0].is_some() {
                 radius / Self::MARGIN - max_d
             } else {
-                0.5 * (found[CANDIDATES].0.sqrt() / Self::MARGIN - found[0].0.sqrt())
+                0.5 * (found[CANDIDATES].d2.sqrt() / Self::MARGIN - found[0].d2.sqrt())
             };
             self.reach2 = if reach > 0.0 { reach * reach } else { -1.0 };
         }
         // The nearest candidate from q, if within max_d: as a search bounded by max_d2 decides.
         let mut best = none_within(max_d2);
-        for &(_, index, slot) in self.candidates.iter().filter(|c| c.2 != usize::MAX) {
-            let e = (tree.d2(slot, q), index, slot);
+        for c in self.candidates.iter().filter(|c| c.is_some()) {
+            let e = Found { d2: nn.d2(c.slot as usize, q), ..*c };
             if before(&e, &best) {
                 best = e;
             }
         }
-        (best.2 != usize::MAX).then_some(best.2)
+        best.is_some().then_some(best.slot as usize)
     }
 }
 
@@ -517,22 +397,34 @@ impl Icp {
         }
     }
 
-    /// Steps 2-4 at `pose`; `found` holds each scan point's last correspondence search.
-    fn linearise(&self, target: &IcpTarget, scan: &[[f64; 2]], pose: &Pose2, found: &mut [Correspondence]) -> Normal {
+    /// Steps 2-4 at `pose` against the points of `nn` and their `normals`; `found` holds
+    /// each scan point's last correspondence search.
+    fn linearise<T: Nearest>(
+        &self,
+        nn: &T,
+        normals: &[Option<[f64; 2]>],
+        scan: &[[f64; 2]],
+        pose: &Pose2,
+        found: &mut [Correspondence],
+    ) -> Normal {
         let max_d = self.options.max_correspondence_distance;
         let max_d2 = max_d.powi(2);
         let radius = 2.0 * max_d;
         let (s, c) = pose.theta.sin_cos();
         let mut ne = Normal { h: [[0.0; 3]; 3], g: [0.0; 3], chi2: 0.0, rows: 0, inliers: 0 };
+        // Where to search from for a scan point with no correspondence yet: the last
+        // scan point's nearest (neighbours in a scan are near each other).
+        let mut hint = 0;
         for (p, found) in scan.iter().zip(found.iter_mut()) {
             let r = [c * p[0] - s * p[1], s * p[0] + c * p[1]];
             let q = [r[0] + pose.x, r[1] + pose.y];
-            let Some(j) = found.nearest(&target.tree, q, max_d, max_d2, radius) else { continue };
+            let Some(j) = found.nearest(nn, q, max_d, max_d2, radius, hint) else { continue };
+            hint = j;
             ne.inliers += 1;
-            let m = target.tree.points[j];
+            let m = nn.points()[j];
             let d = [q[0] - m[0], q[1] - m[1]];
             let normal = match self.options.metric {
-                IcpMetric::PointToLine => target.normals[j],
+                IcpMetric::PointToLine => normals[j],
                 IcpMetric::PointToPoint => None,
             };
             match normal {
@@ -589,6 +481,22 @@ impl Icp {
         initial: &Pose2,
         prior: &Pose2,
     ) -> Result<MatchResult> {
+        match &target.index {
+            Index::Fan(fan) => self.run(fan, &target.normals, scan, initial, prior),
+            Index::Tree(tree, _) => self.run(tree, &target.normals, scan, initial, prior),
+        }
+    }
+
+    /// [`match_with_prior`](Self::match_with_prior) against the points of `nn` and their
+    /// line `normals`.
+    fn run<T: Nearest>(
+        &self,
+        nn: &T,
+        normals: &[Option<[f64; 2]>],
+        scan: &[[f64; 2]],
+        initial: &Pose2,
+        prior: &Pose2,
+    ) -> Result<MatchResult> {
         self.validate()?;
         finite_points("scan", scan)?;
         if scan.is_empty() {
@@ -604,7 +512,7 @@ impl Icp {
         let mut found = vec![Correspondence::UNKNOWN; scan.len()];
         let (mut iterations, mut converged) = (0, false);
         while iterations < o.max_iterations {
-            let mut ne = self.linearise(target, scan, &pose, &mut found);
+            let mut ne = self.linearise(nn, normals, scan, &pose, &mut found);
             if ne.rows < 3 {
                 break;
             }
@@ -634,7 +542,7 @@ impl Icp {
             }
         }
         // Step 7 at the final pose.
-        let ne = self.linearise(target, scan, &pose, &mut found);
+        let ne = self.linearise(nn, normals, scan, &pose, &mut found);
         let covariance = if ne.rows > 3 {
             factor(&ne.h).map(|l| {
                 let sigma2 = ne.chi2 / (ne.rows - 3) as f64;
@@ -664,87 +572,13 @@ mod tests {
         Icp { options: IcpOptions { metric, ..Default::default() } }
     }
 
-    /// Point sets for the k-d tree tests: uniform, on lines (like scans), on a coarse grid
-    /// (many equal distances) and with duplicates; sizes across the leaf size.
-    fn tree_cases() -> Vec<Vec<[f64; 2]>> {
-        let mut rng = Rng(77);
-        let mut cases = Vec::new();
-        for n in [1, 2, 7, 8, 9, 17, 100, 1000] {
-            cases.push((0..n).map(|_| [rng.uniform(-5.0, 5.0), rng.uniform(-3.0, 3.0)]).collect());
-        }
-        cases.push((0..300).map(|i| [0.01 * i as f64, 2.0 - 0.003 * i as f64]).collect());
-        cases.push(scan(&room(), &Pose2::new(0.3, -0.2, 0.4), 720, 20.0));
-        cases.push((0..400).map(|i| [(i % 20) as f64 * 0.1, (i / 20) as f64 * 0.1]).collect());
-        let mut dup: Vec<[f64; 2]> = (0..50).map(|i| [(i % 5) as f64, 0.5 * (i % 3) as f64]).collect();
-        dup.extend(vec![[1.0, 1.0]; 30]);
-        cases.push(dup);
-        cases
-    }
-
-    fn d2(a: [f64; 2], b: [f64; 2]) -> f64 {
-        (a[0] - b[0]) * (a[0] - b[0]) + (a[1] - b[1]) * (a[1] - b[1])
-    }
-
-    #[test]
-    fn tree_nearest_equals_brute_force() {
-        let mut rng = Rng(78);
-        for points in tree_cases() {
-            let tree = KdTree2::new(&points);
-            assert!(tree.index.iter().enumerate().all(|(s, &i)| tree.points[s] == points[i as usize]));
-            for _ in 0..200 {
-                let q = [rng.uniform(-6.0, 6.0), rng.uniform(-4.0, 4.0)];
-                // The nearest, ties to the lower index.
-                let (best, first) = points.iter().enumerate().fold((f64::INFINITY, 0), |b, (i, &p)| {
-                    if d2(q, p) < b.0 {
-                        (d2(q, p), i)
-                    } else {
-                        b
-                    }
-                });
-                let (d, s) = tree.nearest(q, f64::INFINITY).unwrap();
-                assert_eq!((d, tree.index[s] as usize), (best, first));
-                // The bound is inclusive.
-                assert_eq!(tree.nearest(q, best), Some((d, s)));
-                if best > 0.0 {
-                    assert_eq!(tree.nearest(q, f64::from_bits(best.to_bits() - 1)), None);
-                }
-            }
-        }
-    }
-
-    #[test]
-    fn tree_k_nearest_equals_brute_force() {
-        let mut rng = Rng(79);
-        let mut found = Vec::new();
-        for points in tree_cases() {
-            let tree = KdTree2::new(&points);
-            for k in [1, 2, 5, 9] {
-                let queries: Vec<[f64; 2]> = (0..100)
-                    .map(|_| [rng.uniform(-6.0, 6.0), rng.uniform(-4.0, 4.0)])
-                    .chain(points.iter().copied().take(100))
-                    .collect();
-                for q in queries {
-                    // Sorted by distance, then index (a stable sort of the index order).
-                    let mut all: Vec<(f64, u32)> = points.iter().enumerate().map(|(i, &p)| (d2(q, p), i as u32)).collect();
-                    all.sort_by(|a, b| a.0.total_cmp(&b.0));
-                    tree.nearest_k(q, k, &mut found);
-                    let got: Vec<(f64, u32)> = found.iter().map(|r| (r.0, r.1)).collect();
-                    assert_eq!(got, all[..k.min(points.len())], "k = {k}, q = {q:?}");
-                    assert!(found.iter().all(|&(d, i, s)| d2(q, tree.points[s]) == d && tree.index[s] == i));
-                }
-            }
-        }
-    }
-
     #[test]
     fn kept_correspondences_equal_fresh_searches() {
         // Random walks of a scan point over each point set, in steps from 0.1 mm to 20 cm,
         // every 7th step snapped to a 5 cm grid (exact ties on the grid case): at every step
         // the kept correspondence is what a fresh search bounded by max_d finds.
-        let mut rng = Rng(80);
-        let (mut searched, mut kept) = (0, 0);
-        for points in tree_cases() {
-            let tree = KdTree2::new(&points);
+        // Over k-d trees and fans (scans in sensor order).
+        fn walks<T: Nearest>(nn: &T, rng: &mut Rng, counts: &mut (usize, usize)) {
             for max_d in [0.05, 0.3, 1.0] {
                 for _ in 0..10 {
                     let mut c = Correspondence::UNKNOWN;
@@ -756,14 +590,84 @@ mod tests {
                             q = [(q[0] / 0.05).round() * 0.05, (q[1] / 0.05).round() * 0.05];
                         }
                         let before = c.q;
-                        let got = c.nearest(&tree, q, max_d, max_d * max_d, 2.0 * max_d);
-                        if c.q == before { kept += 1 } else { searched += 1 }
-                        assert_eq!(got, tree.nearest(q, max_d * max_d).map(|f| f.1), "q = {q:?}, max_d = {max_d}");
+                        let hint = (rng.next() * nn.points().len() as f64) as usize;
+                        let got = c.nearest(nn, q, max_d, max_d * max_d, 2.0 * max_d, hint);
+                        if c.q == before { counts.1 += 1 } else { counts.0 += 1 }
+                        let [fresh] = nn.nearest_n::<1>(q, max_d * max_d, 0);
+                        assert_eq!(got, fresh.is_some().then_some(fresh.slot as usize), "q = {q:?}, max_d = {max_d}");
                     }
                 }
             }
         }
-        assert!(kept > 1000 && searched > 1000, "kept {kept}, searched {searched}: both paths tested");
+        let mut rng = Rng(80);
+        let (mut trees, mut fans) = ((0, 0), (0, 0));
+        for points in nearest::tests::point_sets().into_iter().chain(nearest::tests::fans()) {
+            walks(&KdTree2::new(&points), &mut rng, &mut trees);
+            if let Some(fan) = Fan::new(&points) {
+                walks(&fan, &mut rng, &mut fans);
+            }
+        }
+        for (searched, kept) in [trees, fans] {
+            assert!(kept > 1000 && searched > 1000, "kept {kept}, searched {searched}: both paths tested");
+        }
+    }
+
+    /// The target of `points` on a k-d tree, even if they are a scan in sensor order.
+    fn tree_target(points: &[[f64; 2]], neighbours: usize) -> IcpTarget {
+        let tree = KdTree2::new(points);
+        let mut slot_of = vec![0; points.len()];
+        for (slot, &i) in tree.index.iter().enumerate() {
+            slot_of[i as usize] = slot as u32;
+        }
+        let normals = lines(&tree, neighbours.min(points.len()));
+        IcpTarget { points: points.to_vec(), index: Index::Tree(tree, slot_of), normals }
+    }
+
+    #[test]
+    fn scan_ordered_targets_have_the_tree_s_lines() {
+        // Every scan of the fan cases, each neighbour count, both ways of searching: the
+        // same line at every point, bit for bit (same neighbours in the same order).
+        for points in nearest::tests::fans() {
+            for k in [2, 3, 5, 8, 12] {
+                let fan = IcpTarget::new(&points, k).unwrap();
+                assert!(fan.scan_ordered());
+                let tree = tree_target(&points, k);
+                assert!(!tree.scan_ordered());
+                for i in 0..points.len() {
+                    assert_eq!(fan.normal(i), tree.normal(i), "k = {k}, point {i}");
+                }
+            }
+        }
+        // Not in order: the tree.
+        let scan = &nearest::tests::fans()[0];
+        let shuffled: Vec<[f64; 2]> = scan.iter().step_by(7).chain(scan.iter().skip(3).step_by(7)).copied().collect();
+        assert!(!IcpTarget::new(&shuffled, DEFAULT_NEIGHBOURS).unwrap().scan_ordered());
+    }
+
+    #[test]
+    fn scan_ordered_targets_match_as_the_tree_does() {
+        // Noisy scans of the room with whole-centimetre ranges, matched from the identity
+        // against a scan-ordered target and the same points on a tree: identical results.
+        let world = room();
+        let mut rng = Rng(81);
+        let cm = |p: &[[f64; 2]]| -> Vec<[f64; 2]> {
+            p.iter()
+                .map(|p| {
+                    let (r, a) = ((p[0].hypot(p[1]) * 100.0).round() / 100.0, p[1].atan2(p[0]));
+                    [r * a.cos(), r * a.sin()]
+                })
+                .collect()
+        };
+        let points = cm(&jitter(&mut rng, &scan(&world, &Pose2::IDENTITY, 360, 20.0), 0.01));
+        let (fan, tree) = (IcpTarget::new(&points, DEFAULT_NEIGHBOURS).unwrap(), tree_target(&points, DEFAULT_NEIGHBOURS));
+        assert!(fan.scan_ordered());
+        for metric in [IcpMetric::PointToLine, IcpMetric::PointToPoint] {
+            for truth in random_cases(5) {
+                let s = cm(&jitter(&mut rng, &scan(&world, &truth, 360, 20.0), 0.01));
+                let m = icp(metric);
+                assert_eq!(m.match_scan(&fan, &s, &Pose2::IDENTITY).unwrap(), m.match_scan(&tree, &s, &Pose2::IDENTITY).unwrap());
+            }
+        }
     }
 
     #[test]
