@@ -63,6 +63,21 @@ def test_prebuilt_target_equals_points_target():
     assert (a.pose, a.score, a.iterations, a.converged) == (b.pose, b.score, b.iterations, b.converged)
 
 
+def test_scan_ordered_target_matches_as_a_shuffled_one():
+    # A scan in sensor order is searched along the scan, the same points shuffled in a
+    # k-d tree: the same result (exactly, barring equal distances, which break ties by
+    # index; the simulated ranges have none).
+    points = _scan(ORIGIN)
+    order = np.random.default_rng(5).permutation(len(points))
+    ordered, shuffled = _core.IcpTarget(points), _core.IcpTarget(points[order])
+    assert ordered.scan_ordered and not shuffled.scan_ordered
+    assert _core.IcpTarget(np.ascontiguousarray(points[::-1])).scan_ordered  # clockwise
+    for dx in (0.0, 0.1, -0.2):
+        scan = _scan((ORIGIN[0] + dx, ORIGIN[1] + 0.05, ORIGIN[2] - 0.04))
+        a, b = _core.icp_match(ordered, scan), _core.icp_match(shuffled, scan)
+        assert (a.pose, a.score, a.iterations, a.converged) == (b.pose, b.score, b.iterations, b.converged)
+
+
 def test_point_to_point_and_kernels_run():
     target, scan = _scan(ORIGIN), _scan((ORIGIN[0] + 0.05, ORIGIN[1], ORIGIN[2]))
     truth = _relative((ORIGIN[0] + 0.05, ORIGIN[1], ORIGIN[2]))

@@ -54,6 +54,10 @@ class IcpTarget:
 
     def __init__(self, points: npt.NDArray[np.float64], neighbours: int = 5) -> None: ...
     def __len__(self) -> int: ...
+    @property
+    def scan_ordered(self) -> bool:
+        """Points in angular order about the origin (a scan in its sensor frame): searched
+        along the scan instead of in a k-d tree; faster, same lines and matches."""
 
 def icp_match(
     target: IcpTarget | npt.NDArray[np.float64],

@@ -400,6 +400,14 @@ impl PyIcpTarget {
     fn __len__(&self) -> usize {
         self.inner.points().len()
     }
+
+    /// Are the points in angular order about the origin (a scan in its sensor frame)?
+    /// Then nearest points are searched along the scan instead of in a k-d tree: faster,
+    /// same lines and same matches.
+    #[getter]
+    fn scan_ordered(&self) -> bool {
+        self.inner.scan_ordered()
+    }
 }
 
 /// The ICP target argument: points (built on the call) or an `IcpTarget` built before.
