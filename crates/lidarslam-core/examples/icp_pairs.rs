@@ -1,7 +1,7 @@
 //! Point-to-line ICP on consecutive scan pairs of a real log: build + match time per
 //! pair, for profiling (`perf record`) and for checking that a change keeps every result.
 //!
-//! `cargo run --release -p lidarslam-core --example icp_pairs -- SCANS.bin [--repeat N] [--inner N] [--out POSES.txt] [--loose]`
+//! `cargo run --release -p lidarslam-core --example icp_pairs -- SCANS.bin [--repeat N] [--inner N] [--out POSES.txt] [--loose] [--shuffle]`
 //!
 //! SCANS.bin: a little-endian `u32` scan count, then per scan a `u32` point count and
 //! that many `(x, y)` `f64` pairs. Intel's scans as `benchmarks/icp_peers.py` makes them:
@@ -15,8 +15,9 @@
 //!
 //! Pair k is (scan k = target, scan k + 1), matched from the identity with
 //! the defaults of `IcpOptions` (`--loose`: small_gicp's tolerances, 1e-3 m and 0.1 deg).
-//! Prints the median and mean build and match times (with `--inner N`, the fastest of N
-//! runs of each pair); `--out` writes one line per pair
+//! `--shuffle`: each target's points in a seeded random order, as a submap's are (no scan
+//! order: the k-d tree). Prints the median and mean build and match times (with
+//! `--inner N`, the fastest of N runs of each pair); `--out` writes one line per pair
 //! (`x y theta iterations`, the pose as exact bit patterns) to diff two builds.
 
 use std::io::Write;
@@ -62,6 +63,7 @@ fn main() {
     let repeat: usize = opt("--repeat").map_or(1, |v| v.parse().unwrap());
     let inner: usize = opt("--inner").map_or(1, |v| v.parse().unwrap());
     let loose = args.iter().any(|a| a == "--loose");
+    let shuffle = args.iter().any(|a| a == "--shuffle");
     let scans = read_scans(path);
     let mut options = IcpOptions::default();
     if loose {
@@ -73,16 +75,27 @@ fn main() {
     let mut out = Vec::new();
     for rep in 0..repeat {
         for k in 0..scans.len() - 1 {
-            let (a, b) = (&scans[k], &scans[k + 1]);
+            let (mut a, b) = (scans[k].clone(), &scans[k + 1]);
             if a.is_empty() || b.is_empty() {
                 continue;
+            }
+            if shuffle {
+                // Fisher-Yates with SplitMix64, seeded by the pair.
+                let mut state = k as u64;
+                for i in (1..a.len()).rev() {
+                    state = state.wrapping_add(0x9E3779B97F4A7C15);
+                    let mut z = state;
+                    z = (z ^ (z >> 30)).wrapping_mul(0xBF58476D1CE4E5B9);
+                    z = (z ^ (z >> 27)).wrapping_mul(0x94D049BB133111EB);
+                    a.swap(i, ((z ^ (z >> 31)) % (i as u64 + 1)) as usize);
+                }
             }
             // The fastest of `inner` runs of each (robust to other jobs on the machine).
             let (mut tb, mut tm) = (f64::INFINITY, f64::INFINITY);
             let mut result = None;
             for _ in 0..inner {
                 let t0 = Instant::now();
-                let target = IcpTarget::new(a, DEFAULT_NEIGHBOURS).unwrap();
+                let target = IcpTarget::new(&a, DEFAULT_NEIGHBOURS).unwrap();
                 let t1 = Instant::now();
                 let r = icp.match_scan(&target, b, &Pose2::IDENTITY).unwrap();
                 let t2 = Instant::now();
