@@ -110,6 +110,17 @@ enum Index {
     Tree(KdTree2, Vec<u32>),
 }
 
+impl Index {
+    fn tree(points: &[[f64; 2]]) -> Index {
+        let tree = KdTree2::new(points);
+        let mut slot_of = vec![0; points.len()];
+        for (slot, &i) in tree.index.iter().enumerate() {
+            slot_of[i as usize] = slot as u32;
+        }
+        Index::Tree(tree, slot_of)
+    }
+}
+
 /// The scatter matrix `[a, b, c]` = `[[a, b], [b, c]]` of `pts` about their mean (the
 /// normal of their best-fit line, by PCA, is [`normal_of_scatter`] of it).
 fn scatter(pts: &[[f64; 2]]) -> [f64; 3] {
@@ -167,23 +178,18 @@ impl IcpTarget {
         if points.len() > u32::MAX as usize {
             return Err(Error::InvalidParameter { name: "target scan", reason: format!("{} points, at most 2^32 - 1", points.len()) });
         }
+        let index = Fan::new(points).map_or_else(|| Index::tree(points), Index::Fan);
+        Ok(IcpTarget::with_index(points, neighbours, index))
+    }
+
+    /// The target of valid `points` searched with `index`, lines to `neighbours` points.
+    fn with_index(points: &[[f64; 2]], neighbours: usize, index: Index) -> IcpTarget {
         let k = neighbours.min(points.len());
-        let index = match Fan::new(points) {
-            Some(fan) => Index::Fan(fan),
-            None => {
-                let tree = KdTree2::new(points);
-                let mut slot_of = vec![0; points.len()];
-                for (slot, &i) in tree.index.iter().enumerate() {
-                    slot_of[i as usize] = slot as u32;
-                }
-                Index::Tree(tree, slot_of)
-            }
-        };
         let normals = match &index {
             Index::Fan(fan) => lines(fan, k),
             Index::Tree(tree, _) => lines(tree, k),
         };
-        Ok(IcpTarget { points: points.to_vec(), index, normals })
+        IcpTarget { points: points.to_vec(), index, normals }
     }
 
     pub fn points(&self) -> &[[f64; 2]] {
@@ -614,13 +620,7 @@ mod tests {
 
     /// The target of `points` on a k-d tree, even if they are a scan in sensor order.
     fn tree_target(points: &[[f64; 2]], neighbours: usize) -> IcpTarget {
-        let tree = KdTree2::new(points);
-        let mut slot_of = vec![0; points.len()];
-        for (slot, &i) in tree.index.iter().enumerate() {
-            slot_of[i as usize] = slot as u32;
-        }
-        let normals = lines(&tree, neighbours.min(points.len()));
-        IcpTarget { points: points.to_vec(), index: Index::Tree(tree, slot_of), normals }
+        IcpTarget::with_index(points, neighbours, Index::tree(points))
     }
 
     #[test]

@@ -274,9 +274,9 @@ impl Fan {
     /// The fan of `points` if they are in strictly monotone angular order about the
     /// origin (each step turning clearly more than nothing and less than a half-turn, all
     /// the same way) and turn less than a full circle from the first to the last; at least
-    /// three points, none at the origin.
+    /// three points, none at the origin, coordinates below 1e150 (their products finite).
     pub fn new(points: &[[f64; 2]]) -> Option<Fan> {
-        if points.len() < 3 {
+        if points.len() < 3 || !points.iter().all(|p| p[0].abs() < 1e150 && p[1].abs() < 1e150) {
             return None;
         }
         let cross = |a: [f64; 2], b: [f64; 2]| a[0] * b[1] - a[1] * b[0];
@@ -287,7 +287,7 @@ impl Fan {
         for w in points.windows(2) {
             let (a, b) = (w[0], w[1]);
             // A clear step the same way (a thousand times the margin of the searches).
-            if turn * cross(a, b) <= 1e3 * FAN_EPSILON * l1(a) * l1(b) {
+            if !(turn * cross(a, b) > 1e3 * FAN_EPSILON * l1(a) * l1(b)) {
                 return None;
             }
             // The angle from the first point: up to a half-turn (cross > 0 or about 0 at
@@ -563,6 +563,8 @@ pub(super) mod tests {
         let mut fan = fans()[0].clone();
         fan.insert(11, fan[10]); // a repeated point
         assert!(Fan::new(&fan).is_none());
+        let huge: Vec<[f64; 2]> = fans()[0].iter().map(|p| [p[0] * 1e150, p[1] * 1e150]).collect();
+        assert!(Fan::new(&huge).is_none(), "products would overflow");
         // A circle of points closed on itself (the last point at the first's angle).
         let mut circle: Vec<[f64; 2]> = (0..36).map(|i| [(i as f64 * 0.1745).cos(), (i as f64 * 0.1745).sin()]).collect();
         assert!(Fan::new(&circle).is_some());
