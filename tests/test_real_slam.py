@@ -69,7 +69,8 @@ def test_intel_whole_log_meets_the_benchmark_targets(shared_data):
 def test_freiburg_079_look_alike_offices_do_not_bend_the_map(shared_data):
     """Twice the loop searches (every 5th node) on the whole Freiburg 079 log. Its rows of
     identical offices then give four closures 2.4-3.7 m off that agree with each other, so
-    confirmation passes them; the drift limit (``loop_max_drift_rate``) refuses them."""
+    confirmation passes them; beyond the drift limit (``loop_max_drift_rate``) they need a
+    closure to another pass, which look-alike offices of one corridor do not give."""
     bag = read_bag(shared_data / "fr079" / "fr079.orig.bag", odometry=False)
     cfg = Config()
     cfg = dataclasses.replace(cfg, slam=dataclasses.replace(cfg.slam, loop_every=5))
@@ -77,6 +78,6 @@ def test_freiburg_079_look_alike_offices_do_not_bend_the_map(shared_data):
     e = metrics.relations_error(
         metrics.at_offset(r.trajectory, bag.info.laser_offset), read_relations(shared_data / "fr079" / "fr079.relations")
     )
-    print(f"\nfr079, loop search every 5th node: {e['trans_abs_mean']:.4f} m, {r.stats['closures_beyond_drift']} refused")
+    print(f"\nfr079, loop search every 5th node: {e['trans_abs_mean']:.4f} m, {r.stats['closures_beyond_drift']} beyond the drift")
     assert r.stats["closures_beyond_drift"] > 0
     assert e["trans_abs_mean"] < FR079_ALIASED_BOUND, e

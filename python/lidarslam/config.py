@@ -107,7 +107,7 @@ class SlamConfig:
     loop_confirm_all: bool = True  # every closure that moves the estimate needs that confirmation
     loop_confirm_linear: float = 0.3  # agreement tolerance, metres
     loop_confirm_angular_deg: float = 3.0  # agreement tolerance, degrees
-    loop_max_drift_rate: float = 0.05  # a closure may move its node at most 0.3 m + this x the path since the last closure (0 = no limit)
+    loop_max_drift_rate: float = 0.05  # a closure moving its node over 0.3 m + this x the path since the last closure needs one to another pass (0 = off)
     loop_window_growth: float = 0.0  # window growth per metre travelled without a closure (up to the wide window)
     weak_tracking_score: float = 0.5  # frontend score below which the wide window is used
     loop_min_score: float = 0.65  # minimum branch-and-bound score of a closure

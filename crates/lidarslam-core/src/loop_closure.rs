@@ -13,10 +13,11 @@
 //!    nearly isotropic (the ratio of the axes' standard deviations at most
 //!    `max_anisotropy`). This rejects the closures that slide along a corridor, where
 //!    branch and bound finds many equally good shifts.
-//! 4. The pipeline then checks the closure against its current estimate: it may not
-//!    move the node farther than the drift the path since the last closure allows
-//!    (`max_drift_rate`), and a closure that moves it more than `confirm_tolerance`
-//!    waits for a second one that agrees (`confirm_all`, `confirm_within`).
+//! 4. The pipeline then checks the closure against its current estimate: one that moves
+//!    the node more than `confirm_tolerance` waits for a second one that agrees
+//!    (`confirm_all`, `confirm_within`), and one that moves it farther than the drift
+//!    the path since the last closure allows (`max_drift_rate`) for a second one to
+//!    another pass through the place.
 //! 5. The constraint enters the pose graph with a robust (Huber) kernel, so that a
 //!    false closure that passed 2-4 has bounded influence instead of bending the map.
 
@@ -57,14 +58,15 @@ pub struct LoopClosureOptions {
     /// Every closure that disagrees with the current estimate by more than the
     /// tolerance waits for confirmation, not only those from grown windows.
     pub confirm_all: bool,
-    /// A closure may move its node away from the current estimate by at most
+    /// A closure that moves its node away from the current estimate by more than
     /// `confirm_tolerance[0] + max_drift_rate * path` metres, `path` being the distance
-    /// travelled that no closure ties to the submap yet (see `Slam`): tracking drifts
-    /// by at most a few percent of the distance travelled, so a larger correction is a
-    /// look-alike place (Freiburg 079's rows of identical offices give mutually
-    /// consistent closures 2-4 m off, which confirmation cannot catch). Not applied
-    /// when tracking is weak (the wide window is searched because the estimate may
-    /// have jumped). 0 = no limit.
+    /// travelled that no closure ties to the submap yet (see `Slam`), is accepted only
+    /// once a closure to another pass through the place (a submap anchored at least
+    /// `min_node_gap` nodes away) agrees with it. Tracking drifts by a few percent of
+    /// the distance travelled; a larger correction is a look-alike place (Freiburg 079's
+    /// rows of identical offices give closures 2-4 m off that agree with each other,
+    /// all to submaps of one pass) or a jump of the tracking (which every pass shows).
+    /// Not applied when tracking is weak. 0 = no limit.
     pub max_drift_rate: f64,
     /// Minimum ICP inlier fraction after refinement.
     pub min_icp_score: f64,

@@ -79,7 +79,8 @@ pub struct SlamStats {
     pub loop_closures: usize,
     /// Closures removed as outliers by the final optimization.
     pub closures_removed: usize,
-    /// Closures found but refused for moving their node beyond the drift allowed.
+    /// Closures found that move their node beyond the drift allowed (accepted only once
+    /// a closure to another pass through the place agrees with them).
     pub closures_beyond_drift: usize,
     pub optimizations: usize,
     pub correlative_runs: usize,
@@ -100,6 +101,8 @@ struct Tentative {
     anchor: usize,
     pose: Pose2,
     accepted: bool,
+    /// It moves its node beyond the drift allowed (see `within_drift`).
+    beyond: bool,
 }
 
 struct ScanRecord {
@@ -269,23 +272,27 @@ impl Slam {
             self.stats.loop_searches += 1;
             let Some(c) = result? else { continue };
             let anchor = self.frontend.submaps[s].anchor;
-            if !weak && !self.within_drift(anchor, node, &c.pose) {
-                self.stats.closures_beyond_drift += 1;
-                continue;
-            }
+            let beyond = !weak && !self.within_drift(anchor, node, &c.pose);
+            self.stats.closures_beyond_drift += beyond as usize;
             let checked = lc.is_grown(&window) || lc.confirm_all;
-            if !checked || lc.confirm_within == 0 || self.agrees_with_estimate(anchor, node, &c.pose) {
+            if !beyond && (!checked || lc.confirm_within == 0 || self.agrees_with_estimate(anchor, node, &c.pose)) {
                 self.accept_closure(anchor, node, c.pose)?;
                 continue;
             }
             // A closure that moves the node (one found in a grown window, or any with
             // `confirm_all`) waits for a second one, from another node, that agrees with it
-            // through the tracking between the two nodes.
+            // through the tracking between the two nodes. One that moves it beyond the
+            // drift allowed needs that second closure to be to another pass through the
+            // place (anchors at least `min_node_gap` apart): a look-alike place repeats
+            // within one pass (Freiburg 079's offices), a tracking error shows from every pass.
             self.tentative.retain(|t| t.node + lc.confirm_within >= node);
             let mut confirmed = false;
             for k in 0..self.tentative.len() {
                 let t = self.tentative[k];
                 if t.node == node || !self.agrees(&t, anchor, node, &c.pose) {
+                    continue;
+                }
+                if (beyond || t.beyond) && t.anchor.abs_diff(anchor) < lc.min_node_gap {
                     continue;
                 }
                 confirmed = true;
@@ -297,7 +304,7 @@ impl Slam {
             if confirmed {
                 self.accept_closure(anchor, node, c.pose)?;
             }
-            self.tentative.push(Tentative { node, anchor, pose: c.pose, accepted: confirmed });
+            self.tentative.push(Tentative { node, anchor, pose: c.pose, accepted: confirmed, beyond });
         }
         self.stats.loop_seconds += t0.elapsed().as_secs_f64();
         Ok(())
@@ -506,7 +513,7 @@ mod tests {
             slam.graph.add_node(local).unwrap();
             slam.frontend.nodes_local.push(local);
         }
-        let t = Tentative { node: 2, anchor: 0, pose: truth[0].between(&truth[2]), accepted: false };
+        let t = Tentative { node: 2, anchor: 0, pose: truth[0].between(&truth[2]), accepted: false, beyond: false };
         assert!(slam.agrees(&t, 1, 3, &truth[1].between(&truth[3])));
         let off = truth[1].between(&truth[3]).compose(&Pose2::new(0.4, 0.0, 0.0));
         assert!(!slam.agrees(&t, 1, 3, &off));
