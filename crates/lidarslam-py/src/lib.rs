@@ -8,8 +8,7 @@ use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArra
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
-use lidarslam_core::grid::occupancy::{map_pixels, OccupancyGrid};
-use lidarslam_core::grid::GridGeometry;
+use lidarslam_core::grid::occupancy::{map_geometry, map_pixels, OccupancyGrid};
 use lidarslam_core::matching::pattern::{self, PatternOptions};
 use lidarslam_core::matching::study_icp::{self, StudyIcpOptions};
 use lidarslam_core::matching::MatchResult as CoreMatch;
@@ -197,15 +196,11 @@ fn occupancy_map<'py>(
     let (poses, points, ranges) = map_scans(&poses, &points, &offsets)?;
     let (probs, geometry) = py
         .detach(|| -> Result<_, Error> {
-            let world: Vec<[f64; 2]> = poses
-                .iter()
-                .zip(&ranges)
-                .flat_map(|(pose, r)| std::iter::once([pose.x, pose.y]).chain(pose.transform_points(&points[r.clone()])))
-                .collect();
-            let geometry = GridGeometry::covering(world, resolution, margin)?;
+            let scans: Vec<&[[f64; 2]]> = ranges.iter().map(|r| &points[r.clone()]).collect();
+            let geometry = map_geometry(&poses, &scans, resolution, margin)?;
             let mut grid = OccupancyGrid::new(geometry, p_hit, p_miss, p_clamp)?;
-            for (pose, r) in poses.iter().zip(&ranges) {
-                grid.insert(pose, &points[r.clone()])?;
+            for (pose, scan) in poses.iter().zip(&scans) {
+                grid.insert(pose, scan)?;
             }
             Ok((grid.probabilities(), geometry))
         })

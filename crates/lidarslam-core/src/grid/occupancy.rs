@@ -183,8 +183,18 @@ fn pixel(p: f32) -> u8 {
 /// Cells per band of [`map_pixels`] (9 bytes of state each: about 36 MB).
 const BAND_CELLS: usize = 1 << 22;
 
+/// The geometry of a map of scans `points[k]` (sensor frame) taken at `poses[k]`: the grid
+/// [`GridGeometry::covering`] every pose and return, `margin` metres around them.
+pub fn map_geometry(poses: &[Pose2], points: &[&[[f64; 2]]], resolution: f64, margin: f64) -> Result<GridGeometry> {
+    if poses.len() != points.len() {
+        return Err(Error::InvalidParameter { name: "points", reason: format!("{} scans for {} poses", points.len(), poses.len()) });
+    }
+    let world = poses.iter().zip(points).flat_map(|(pose, scan)| std::iter::once([pose.x, pose.y]).chain(pose.transform_points(scan)));
+    GridGeometry::covering(world, resolution, margin)
+}
+
 /// The occupancy map of scans `points[k]` (sensor frame) taken at `poses[k]`, as
-/// [`OccupancyGrid::pixels`] of the grid over [`GridGeometry::covering`] all poses and
+/// [`OccupancyGrid::pixels`] of the grid of [`map_geometry`] over all poses and
 /// returns (`resolution` cells per metre, `margin` metres), with that geometry. Built band
 /// by band (module docs): the same pixels as one full grid, with memory for a band of
 /// about [`BAND_CELLS`] cells and one byte per cell of the map.
@@ -197,11 +207,7 @@ pub fn map_pixels(
     p_miss: f64,
     p_clamp: f64,
 ) -> Result<(Vec<u8>, GridGeometry)> {
-    if poses.len() != points.len() {
-        return Err(Error::InvalidParameter { name: "points", reason: format!("{} scans for {} poses", points.len(), poses.len()) });
-    }
-    let world = poses.iter().zip(points).flat_map(|(pose, scan)| std::iter::once([pose.x, pose.y]).chain(pose.transform_points(scan)));
-    let geometry = GridGeometry::covering(world, resolution, margin)?;
+    let geometry = map_geometry(poses, points, resolution, margin)?;
     // Each scan's rows (sensor and returns), to skip the scans that miss a band.
     let spans: Vec<(i64, i64)> = poses
         .iter()
