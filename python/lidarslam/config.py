@@ -73,7 +73,8 @@ class MapConfig:
 class SlamConfig:
     """The full SLAM pipeline (frontend tracking, submaps, loop closure, pose graph)."""
 
-    max_range: float = 30.0  # returns beyond this many metres are not used
+    max_range: float = 80.0  # returns beyond this many metres are not used
+    grid_range: float = 30.0  # only returns within this range (metres) enter the grids (submaps, loop closure, the map); farther ones only ICP
     voxel: float = 0.05  # scans and submaps keep one point per voxel of this size, metres
     submap_resolution: float = 0.05  # submap grid cell, metres
     submap_sigma: float = 0.05  # blur of submap hits, metres

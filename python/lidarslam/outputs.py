@@ -75,7 +75,8 @@ def write_outputs(
     """
     out.mkdir(parents=True, exist_ok=True)
     traj = result.trajectory
-    max_range = config.slam.max_range if result.matcher == "slam" else float("inf")
+    # The map is a grid too: it holds the returns the SLAM's grids hold.
+    max_range = min(config.slam.max_range, config.slam.grid_range) if result.matcher == "slam" else float("inf")
     peak_before_map = peak_memory_mb()  # reading and matching, without the map's grids and images
     pixels, origin = build_map_pixels(traj.poses, scans, config.map, laser_offset=laser_offset, max_range=max_range)
     timed = result.seconds_per_scan[1:] if len(scans) > 1 else result.seconds_per_scan

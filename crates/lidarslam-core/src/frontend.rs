@@ -185,10 +185,11 @@ impl Frontend {
         self.correlative_runs += 1;
         let submap = &self.submaps[target];
         let grid = submap.grid().ok_or(crate::Error::EmptyScan { what: "active submap grid" })?;
-        // The search uses the returns within `search_range`: far points would shrink its
-        // angular step (Hess et al. 2016, eq. 7) and multiply its cost; ICP uses them all.
-        let near_points: Vec<[f64; 2]> =
-            points.iter().copied().filter(|p| p[0].hypot(p[1]) <= o.search_range).collect();
+        // The search uses the returns within `search_range` (and the grid's range: no
+        // farther one is in the grid): far points would shrink its angular step (Hess et
+        // al. 2016, eq. 7) and multiply its cost; ICP uses them all.
+        let range = o.search_range.min(submap.grid_range());
+        let near_points: Vec<[f64; 2]> = points.iter().copied().filter(|p| p[0].hypot(p[1]) <= range).collect();
         let search_points = if near_points.len() >= 20 { &near_points[..] } else { points };
         let icp_target = submap.built_icp_target().ok_or(crate::Error::EmptyScan { what: "active submap points" })?;
         // Correlative search in `window`, then ICP held toward the prediction; the

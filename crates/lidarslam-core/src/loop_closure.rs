@@ -161,7 +161,17 @@ pub fn search(
     let bnb = BranchAndBoundMatcher {
         options: BranchAndBoundOptions { window, min_score, prune_below_min_score: true },
     };
-    let coarse = bnb.match_scan(target, points, initial)?;
+    // The grid holds only returns within the submap's grid range: farther points would
+    // only lower the score. ICP uses them all.
+    let r2 = submap.grid_range() * submap.grid_range();
+    let near: Vec<[f64; 2]>;
+    let search_points = if points.iter().all(|p| p[0] * p[0] + p[1] * p[1] <= r2) {
+        points
+    } else {
+        near = points.iter().copied().filter(|p| p[0] * p[0] + p[1] * p[1] <= r2).collect();
+        &near[..]
+    };
+    let coarse = bnb.match_scan(target, search_points, initial)?;
     if !coarse.converged {
         return Ok(None);
     }

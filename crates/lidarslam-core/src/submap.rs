@@ -33,6 +33,11 @@ pub struct SubmapOptions {
     pub neighbours: usize,
     /// Depth of the branch-and-bound pyramid.
     pub pyramid_depth: usize,
+    /// Returns farther than this from the robot (metres) enter only the fused points
+    /// for ICP, not the grid (nor the grids rebuilt for loop closure). A grid covers
+    /// every return it holds, so long outdoor returns would make each one hundreds of
+    /// megabytes, while ICP gains most from exactly those far, sparse walls.
+    pub grid_range: f64,
 }
 
 impl Default for SubmapOptions {
@@ -43,6 +48,7 @@ impl Default for SubmapOptions {
             voxel: 0.05,
             neighbours: 5,
             pyramid_depth: 7,
+            grid_range: 30.0,
         }
     }
 }
@@ -59,8 +65,14 @@ pub struct Submap {
     grid: Option<ProbabilityGrid>,
     grid_options: crate::grid::probability::ProbabilityOptions,
     resolution: f64,
+    /// Fused points within `grid_range` of the robot that inserted them...
     points: Vec<[f64; 2]>,
+    /// ...and beyond it (ICP only).
+    far_points: Vec<[f64; 2]>,
+    /// Once finished: how many of the ICP target's points are near ones.
+    near: usize,
     voxels: HashSet<(i64, i64)>,
+    grid_range: f64,
     voxel: f64,
     neighbours: usize,
     icp: Option<IcpTarget>,
@@ -83,7 +95,10 @@ impl Submap {
             grid_options: options.grid,
             resolution: res,
             points: Vec::new(),
+            far_points: Vec::new(),
+            near: 0,
             voxels: HashSet::new(),
+            grid_range: options.grid_range,
             voxel: options.voxel,
             neighbours: options.neighbours,
             icp: None,
@@ -97,10 +112,17 @@ impl Submap {
         let Some(grid) = self.grid.as_mut() else {
             return Ok(()); // finished: frozen
         };
-        grid.insert_points(pose, points)?;
-        for p in pose.transform_points(points) {
+        let r2 = self.grid_range * self.grid_range;
+        let near = |p: &[f64; 2]| p[0] * p[0] + p[1] * p[1] <= r2;
+        if points.iter().all(near) {
+            grid.insert_points(pose, points)?;
+        } else {
+            let near_points: Vec<[f64; 2]> = points.iter().copied().filter(near).collect();
+            grid.insert_points(pose, &near_points)?;
+        }
+        for (q, p) in points.iter().zip(pose.transform_points(points)) {
             if self.voxels.insert(((p[0] / self.voxel).floor() as i64, (p[1] / self.voxel).floor() as i64)) {
-                self.points.push(p);
+                if near(q) { self.points.push(p) } else { self.far_points.push(p) }
             }
         }
         self.scans += 1;
@@ -113,11 +135,11 @@ impl Submap {
         self.grid.as_ref()
     }
 
-    /// The fused points, in the order they were added (a finished submap's are kept by
-    /// its ICP target only).
+    /// The fused points within `grid_range`, in the order they were added (a finished
+    /// submap's are kept by its ICP target only, ahead of the far ones).
     pub fn points(&self) -> &[[f64; 2]] {
         match (&self.icp, self.finished) {
-            (Some(icp), true) => icp.points(),
+            (Some(icp), true) => &icp.points()[..self.near],
             _ => &self.points,
         }
     }
@@ -125,7 +147,11 @@ impl Submap {
     /// The ICP target of the fused points (rebuilt after an insert).
     pub fn icp_target(&mut self) -> Result<&IcpTarget> {
         if self.icp.is_none() {
-            self.icp = Some(IcpTarget::new(&self.points, self.neighbours)?);
+            self.icp = Some(if self.far_points.is_empty() {
+                IcpTarget::new(&self.points, self.neighbours)?
+            } else {
+                IcpTarget::new(&[&self.points[..], &self.far_points[..]].concat(), self.neighbours)?
+            });
         }
         Ok(self.icp.as_ref().expect("just built"))
     }
@@ -136,7 +162,9 @@ impl Submap {
             self.icp_target()?;
             self.grid = None;
             self.voxels = HashSet::new();
+            self.near = self.points.len();
             self.points = Vec::new(); // the ICP target holds a copy, in the same order
+            self.far_points = Vec::new();
             self.finished = true;
         }
         Ok(())
@@ -152,8 +180,45 @@ impl Submap {
         BranchAndBoundTarget::new(grid, self.depth)
     }
 
+    /// Returns farther than this from the robot are not in the grid (see [`SubmapOptions`]).
+    pub fn grid_range(&self) -> f64 {
+        self.grid_range
+    }
+
     /// The ICP target if it is built (finished submaps always have one).
     pub fn built_icp_target(&self) -> Option<&IcpTarget> {
         self.icp.as_ref()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Returns beyond `grid_range` reach ICP's points, never a grid: neither the active
+    /// submap's nor the one rebuilt for loop closure, which stay the size of the near
+    /// returns.
+    #[test]
+    fn far_returns_enter_icp_only() {
+        let options = SubmapOptions { grid_range: 10.0, ..SubmapOptions::default() };
+        let mut submap = Submap::new(0, Pose2::IDENTITY, &options).unwrap();
+        let near: Vec<[f64; 2]> = (0..40).map(|k| [3.0, -1.0 + 0.05 * k as f64]).collect();
+        let far = [[40.0, 0.0], [0.0, -35.0]];
+        let scan: Vec<[f64; 2]> = near.iter().chain(far.iter()).copied().collect();
+        let pose = Pose2::new(0.5, 0.0, 0.0);
+        submap.insert(&pose, &scan).unwrap();
+        let extent = |g: &ProbabilityGrid| {
+            let g = g.geometry();
+            (g.width.max(g.height) as f64) / g.resolution
+        };
+        assert!(extent(submap.grid().unwrap()) < 10.0, "{}", extent(submap.grid().unwrap()));
+        assert_eq!(submap.points().len(), near.len());
+        submap.finish().unwrap();
+        assert_eq!(submap.points().len(), near.len());
+        let icp = submap.built_icp_target().unwrap().points();
+        assert_eq!(icp.len(), near.len() + far.len());
+        assert!(icp.contains(&[40.5, 0.0]) && icp.contains(&[0.5, -35.0]));
+        let target = submap.bnb_target().unwrap();
+        assert!(extent(target.grid()) < 10.0, "{}", extent(target.grid()));
     }
 }

@@ -267,6 +267,7 @@ fn set_option(o: &mut SlamOptions, name: &str, v: &Bound<'_, PyAny>) -> PyResult
         }
         "window_linear" => fe.window.linear = f()?,
         "search_range" => fe.search_range = f()?,
+        "grid_range" => fe.submap.grid_range = f()?,
         "window_angular_deg" => fe.window.angular = deg()?,
         "icp_max_distance" => fe.icp.max_correspondence_distance = f()?,
         "icp_kernel_scale" => fe.icp.kernel_scale = f()?,
