@@ -19,6 +19,7 @@ from lidarslam.pipeline import run_slam
 # the figures are printed with `pytest -s`.
 FR079_BOUND_TRANS, FR079_BOUND_ROT = 0.04, 0.42  # laser frame, first 1500 scans; measured 0.0300 m, 0.325 deg
 INTEL_BOUND_TRANS, INTEL_BOUND_ROT = 0.02, 0.30  # the benchmark's targets; measured 0.0159 m, 0.241 deg
+HOSPITAL_BOUND_TRANS, HOSPITAL_BOUND_ROT = 0.10, 0.78  # first 2700 scans; measured 0.0766 m, 0.625 deg (0.43 m with 30 m returns)
 FR079_ALIASED_BOUND = 0.05  # laser frame, whole log, twice the loop searches; measured 0.0411 m (0.45 m without the drift limit)
 
 
@@ -81,3 +82,22 @@ def test_freiburg_079_look_alike_offices_do_not_bend_the_map(shared_data):
     print(f"\nfr079, loop search every 5th node: {e['trans_abs_mean']:.4f} m, {r.stats['closures_beyond_drift']} beyond the drift")
     assert r.stats["closures_beyond_drift"] > 0
     assert e["trans_abs_mean"] < FR079_ALIASED_BOUND, e
+
+
+def test_hospital_far_returns_hold_the_tracking_outdoors(shared_data):
+    """The first 2700 scans of the Freiburg hospital (two of its outdoor stretches, and a
+    return), default config. Its walls outdoors are often beyond 30 m: using returns up
+    to 80 m for ICP (while the grids keep those within ``grid_range``) keeps the turns
+    there right; with 30 m this part measured 0.43 m."""
+    bag = read_bag(shared_data / "fr-clinic" / "fr-clinic_robotlaser.orig.bag", odometry=False)
+    scans = list(itertools.islice(bag, 2700))
+    r = run_slam(scans, Config(), laser_offset=bag.info.laser_offset)
+    rel = read_relations(shared_data / "fr-clinic" / "fr-clinic.relations")
+    last = scans[-1].timestamp
+    keep = (rel.t1 <= last) & (rel.t2 <= last)
+    sub = Relations(rel.t1[keep], rel.t2[keep], rel.x[keep], rel.y[keep], rel.yaw[keep])
+    e = metrics.relations_error(r.trajectory, sub)  # the hospital's relations are of the base
+    print(f"\nhospital first 2700 scans: {e['trans_abs_mean']:.4f} m, {e['rot_abs_mean']:.3f} deg")
+    assert e["n"] > 1000
+    assert e["trans_abs_mean"] < HOSPITAL_BOUND_TRANS, e
+    assert e["rot_abs_mean"] < HOSPITAL_BOUND_ROT, e
