@@ -19,7 +19,9 @@ from lidarslam.pipeline import run_slam
 # the figures are printed with `pytest -s`.
 FR079_BOUND_TRANS, FR079_BOUND_ROT = 0.04, 0.42  # laser frame, first 1500 scans; measured 0.0300 m, 0.325 deg
 INTEL_BOUND_TRANS, INTEL_BOUND_ROT = 0.02, 0.30  # the benchmark's targets; measured 0.0159 m, 0.241 deg
-HOSPITAL_BOUND_TRANS, HOSPITAL_BOUND_ROT = 0.10, 0.78  # first 2700 scans; measured 0.0766 m, 0.625 deg (0.43 m with 30 m returns)
+# First 2700 scans; measured 0.0766 m, 0.625 deg (0.43 m with 30 m returns). The hospital is
+# chaotic: ranges perturbed by 1e-9 give 0.076-0.37 m here (median 0.084; 0.11-0.45 with 30 m).
+HOSPITAL_BOUND_TRANS, HOSPITAL_BOUND_ROT = 0.10, 0.78
 FR079_ALIASED_BOUND = 0.05  # laser frame, whole log, twice the loop searches; measured 0.0411 m (0.45 m without the drift limit)
 
 
