@@ -139,6 +139,7 @@ impl Slam {
         crate::error::non_negative("loop_window_growth", options.loop_closure.window_growth)?;
         crate::error::non_negative("closure_outlier", options.closure_outlier)?;
         crate::error::non_negative("loop_max_drift_rate", options.loop_closure.max_drift_rate)?;
+        crate::error::positive("grid_range", options.frontend.submap.grid_range)?;
         Ok(Slam {
             options,
             frontend: Frontend::new(options.frontend)?,
