@@ -56,6 +56,36 @@ pub fn quantize(v: f32) -> f32 {
     ((v as f64 / VALUE_QUANTUM).round() * VALUE_QUANTUM) as f32
 }
 
+/// `v.floor()` for a cell index, inline (baseline x86-64 has no rounding instruction, so
+/// `f64::floor` is a libm call, which showed in profiles of the searches' scan rotation).
+/// Equal to `v.floor()` for every `v` except that `-0.0` gives `+0.0`: the same `i64` and
+/// the same comparisons. NaN and infinities pass through; `|v| >= 2^52` is integral already.
+#[inline(always)]
+fn floor_index(v: f64) -> f64 {
+    const INTEGRAL: f64 = (1u64 << 52) as f64;
+    if v.abs() < INTEGRAL {
+        let t = v as i64 as f64; // toward zero, exact for |v| < 2^52
+        if t > v {
+            t - 1.0
+        } else {
+            t
+        }
+    } else {
+        v
+    }
+}
+
+/// The error of [`ProbabilityGrid::lattice_cell`] (kept out of the hot path).
+#[cold]
+#[inline(never)]
+fn far_point_error(p: [f64; 2], x: f64, y: f64) -> Error {
+    if x.is_nan() || y.is_nan() {
+        Error::NonFinite { what: "point" }
+    } else {
+        Error::TooLarge { what: format!("a point {p:?} far outside any sensible map") }
+    }
+}
+
 /// Options of a probability grid.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ProbabilityOptions {
@@ -330,21 +360,19 @@ impl ProbabilityGrid {
 
     /// The lattice cell (relative to the anchor) holding `p`, or an error for points
     /// absurdly far away (or non-finite).
+    #[inline]
     fn lattice_cell(&self, p: [f64; 2]) -> Result<(i64, i64)> {
-        let x = ((p[0] - self.anchor[0]) * self.resolution).floor();
-        let y = ((p[1] - self.anchor[1]) * self.resolution).floor();
+        let x = floor_index((p[0] - self.anchor[0]) * self.resolution);
+        let y = floor_index((p[1] - self.anchor[1]) * self.resolution);
         if !(x.abs() <= MAX_CELL_COORD && y.abs() <= MAX_CELL_COORD) {
-            return Err(if x.is_nan() || y.is_nan() {
-                Error::NonFinite { what: "point" }
-            } else {
-                Error::TooLarge { what: format!("a point {p:?} far outside any sensible map") }
-            });
+            return Err(far_point_error(p, x, y));
         }
         Ok((x as i64, y as i64))
     }
 
     /// The grid cell holding `p` (may lie outside the grid); errors for non-finite
     /// points or points more than 2^40 cells away.
+    #[inline]
     pub fn cell_of(&self, p: [f64; 2]) -> Result<(i64, i64)> {
         let (x, y) = self.lattice_cell(p)?;
         Ok((x - self.offset[0], y - self.offset[1]))
