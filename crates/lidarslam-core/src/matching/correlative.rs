@@ -74,17 +74,18 @@ fn best_at_angle(view: &CellView<'_>, scan: &RotatedScan, w: i64) -> Candidate {
     let n = scan.cells.len() as f64;
     let side = (2 * w + 1) as usize;
     let mut acc = vec![0.0f64; side * side];
-    let (x_min, x_max) = (view.x0, view.x0 + view.width as i64);
-    for &(x, y) in &scan.cells {
-        let x_lo = x - w;
-        let inside = x_lo >= x_min && x + w < x_max;
-        for (sums, dy) in acc.chunks_exact_mut(side).zip(-w..=w) {
-            match view.row(y + dy) {
-                Some(row) if inside => {
-                    let start = (x_lo - x_min) as usize;
-                    sums.iter_mut().zip(&row[start..start + side]).for_each(|(a, v)| *a += *v as f64);
-                }
-                _ => accumulate_row(view, y + dy, x_lo, sums),
+    // The common window sizes with their row length known at compile time (unrolled
+    // adds, no loop per row); the same sums in the same order as the general loop.
+    match side {
+        3 => add_points::<3>(view, scan, w, &mut acc),
+        5 => add_points::<5>(view, scan, w, &mut acc),
+        7 => add_points::<7>(view, scan, w, &mut acc),
+        9 => add_points::<9>(view, scan, w, &mut acc),
+        11 => add_points::<11>(view, scan, w, &mut acc),
+        13 => add_points::<13>(view, scan, w, &mut acc),
+        _ => {
+            for &(x, y) in &scan.cells {
+                add_point(view, x, y, w, side, &mut acc);
             }
         }
     }
@@ -98,6 +99,43 @@ fn best_at_angle(view: &CellView<'_>, scan: &RotatedScan, w: i64) -> Candidate {
         }
     }
     best.unwrap_or(Candidate { angle: scan.angle, dx: 0, dy: 0, score: 0.0 })
+}
+
+/// Adds the `(2w + 1)^2` cells around `(x, y)` to `acc` (row `dy + w`, column `dx + w`).
+#[inline]
+fn add_point(view: &CellView<'_>, x: i64, y: i64, w: i64, side: usize, acc: &mut [f64]) {
+    let (x_min, x_max) = (view.x0, view.x0 + view.width as i64);
+    let x_lo = x - w;
+    let inside = x_lo >= x_min && x + w < x_max;
+    for (sums, dy) in acc.chunks_exact_mut(side).zip(-w..=w) {
+        match view.row(y + dy) {
+            Some(row) if inside => {
+                let start = (x_lo - x_min) as usize;
+                sums.iter_mut().zip(&row[start..start + side]).for_each(|(a, v)| *a += *v as f64);
+            }
+            _ => accumulate_row(view, y + dy, x_lo, sums),
+        }
+    }
+}
+
+/// [`add_point`] for every cell of `scan`, with `S = 2w + 1` fixed: a point whose whole
+/// block lies inside the grid adds `S` contiguous slices of `S` values, one row apart.
+fn add_points<const S: usize>(view: &CellView<'_>, scan: &RotatedScan, w: i64, acc: &mut [f64]) {
+    debug_assert_eq!(S as i64, 2 * w + 1);
+    let (x_min, y_min) = (view.x0, view.y0);
+    let (x_max, y_max) = (x_min + view.width as i64, y_min + view.height as i64);
+    for &(x, y) in &scan.cells {
+        if x - w >= x_min && x + w < x_max && y - w >= y_min && y + w < y_max {
+            let mut start = (y - w - y_min) as usize * view.width + (x - w - x_min) as usize;
+            for sums in acc.chunks_exact_mut(S) {
+                let block = &view.data[start..start + S];
+                sums.iter_mut().zip(block).for_each(|(a, v)| *a += *v as f64);
+                start += view.width;
+            }
+        } else {
+            add_point(view, x, y, w, S, acc);
+        }
+    }
 }
 
 impl ScanMatcher for CorrelativeMatcher {
