@@ -378,6 +378,38 @@ impl ProbabilityGrid {
         Ok((x - self.offset[0], y - self.offset[1]))
     }
 
+    /// The cells of `points` rotated by `(sin, cos)` and translated by `t`: the same as
+    /// [`ProbabilityGrid::cell_of`] of `[t[0] + cos p[0] - sin p[1], t[1] + sin p[0] + cos p[1]]`
+    /// for each point, and the same error for the first point it refuses. The searches
+    /// discretise a scan at every angle of their window through this (`matching/search.rs`).
+    pub fn cells_of_rotated(&self, t: [f64; 2], sin: f64, cos: f64, points: &[[f64; 2]]) -> Result<Vec<(i64, i64)>> {
+        // floor(v) for |v| < 2^51 without a branch or a libm call, so that the loop
+        // vectorises: adding 1.5 * 2^52 rounds v to the nearest integer r (exactly: the
+        // sum has no fractional bits), floor(v) is r or r - 1, and the integer sits in the
+        // low bits of (floor(v) + 1.5 * 2^52).
+        const MAGIC: f64 = 6_755_399_441_055_744.0;
+        let floor = |v: f64| -> i64 {
+            let r = (v + MAGIC) - MAGIC;
+            let f = r - if r > v { 1.0 } else { 0.0 };
+            (f + MAGIC).to_bits() as i64 - MAGIC.to_bits() as i64
+        };
+        let (anchor, res, offset) = (self.anchor, self.resolution, self.offset);
+        let mut cells = vec![(0i64, 0i64); points.len()];
+        let mut usable = true;
+        for (cell, p) in cells.iter_mut().zip(points) {
+            let vx = ((t[0] + cos * p[0] - sin * p[1]) - anchor[0]) * res;
+            let vy = ((t[1] + sin * p[0] + cos * p[1]) - anchor[1]) * res;
+            // Strictly inside the lattice bound (NaN fails): then floor is exact above.
+            usable &= vx.abs() < MAX_CELL_COORD && vy.abs() < MAX_CELL_COORD;
+            *cell = (floor(vx) - offset[0], floor(vy) - offset[1]);
+        }
+        if usable {
+            return Ok(cells);
+        }
+        // Some point is at or beyond the bound: the exact check (and error) of cell_of.
+        points.iter().map(|p| self.cell_of([t[0] + cos * p[0] - sin * p[1], t[1] + sin * p[0] + cos * p[1]])).collect()
+    }
+
     /// The value of grid cell `c` (`unknown` outside).
     pub fn value(&self, c: (i64, i64)) -> f32 {
         self.view().get(c.0, c.1)
@@ -594,6 +626,37 @@ mod tests {
         assert!((expect - expect_wall_side).abs() < 1e-6);
         assert_eq!(blurred.value((20, 6)), expect_wall_side);
         assert_eq!(blurred.value((20, 5)), wall);
+    }
+
+    #[test]
+    fn rotated_cells_are_cell_of_every_point() {
+        // Against cell_of point by point: random points and angles, points on cell
+        // borders (exact and one ulp off), negative zero, and the lattice bound.
+        let mut rng = crate::matching::search::scenes::Rng(11);
+        let mut grid = ProbabilityGrid::new(GridGeometry::new([-3.3, 1.7], 20.0, 40, 30).unwrap(), opts(0.05)).unwrap();
+        grid.insert_points(&Pose2::IDENTITY, &[[-9.0, -4.0], [8.0, 6.0]]).unwrap(); // grown: offset != 0
+        let mut points: Vec<[f64; 2]> = (0..500).map(|_| [rng.uniform(-40.0, 40.0), rng.uniform(-40.0, 40.0)]).collect();
+        for k in -60..60 {
+            let v = k as f64 * 0.05 - 3.3;
+            points.extend([[v, 1.7], [f64::from_bits(v.to_bits() + 1), 0.0], [f64::from_bits(v.to_bits() - 1), -0.0]]);
+        }
+        points.extend([[0.0, -0.0], [-0.0, 0.0], [1e-300, -1e-300], [-0.025, 0.025]]);
+        let check = |t: [f64; 2], theta: f64, pts: &[[f64; 2]]| {
+            let (s, c) = theta.sin_cos();
+            let expected: Result<Vec<_>> = pts.iter().map(|p| grid.cell_of([t[0] + c * p[0] - s * p[1], t[1] + s * p[0] + c * p[1]])).collect();
+            let got = grid.cells_of_rotated(t, s, c, pts);
+            assert_eq!(format!("{got:?}"), format!("{expected:?}"), "t {t:?} theta {theta}");
+        };
+        check([0.0, 0.0], 0.0, &points);
+        for _ in 0..50 {
+            check([rng.uniform(-5.0, 5.0), rng.uniform(-5.0, 5.0)], rng.uniform(-3.2, 3.2), &points);
+        }
+        // At and beyond the bound of 2^40 cells, non-finite points: the errors of cell_of.
+        let edge = MAX_CELL_COORD / 20.0 - 3.3;
+        for bad in [[edge, 0.0], [edge + 0.01, 0.0], [-edge - 6.6, 0.0], [1e300, 0.0], [f64::NAN, 0.0], [0.0, f64::INFINITY]] {
+            check([0.0, 0.0], 0.0, &[[1.0, 1.0], bad, [f64::NAN, 0.0]]);
+        }
+        check([0.0, 0.0], 0.3, &[]);
     }
 
     #[test]

@@ -214,12 +214,7 @@ pub fn prepare_space(grid: &ProbabilityGrid, scan: &[[f64; 2]], initial: &Pose2,
 pub fn rotate(grid: &ProbabilityGrid, scan: &[[f64; 2]], space: &SearchSpace, k: i64) -> Result<RotatedScan> {
     let (x, y) = (space.initial.x, space.initial.y);
     let (s, c) = space.theta(k).sin_cos();
-    // A plain loop: `collect::<Result<Vec<_>>>` compiled to a call per point here.
-    let mut cells = Vec::with_capacity(scan.len());
-    for p in scan {
-        cells.push(grid.cell_of([x + c * p[0] - s * p[1], y + s * p[0] + c * p[1]])?);
-    }
-    Ok(RotatedScan { angle: k, cells })
+    Ok(RotatedScan { angle: k, cells: grid.cells_of_rotated([x, y], s, c, scan)? })
 }
 
 /// The shared result: the best candidate's pose and score; `converged` if it reaches `min_score`.
