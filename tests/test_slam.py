@@ -9,7 +9,7 @@ import pytest
 
 from lidarslam import _core, metrics
 from lidarslam.config import Config
-from lidarslam.pipeline import run_slam
+from lidarslam.pipeline import build_map_pixels, build_map_pixels_from_points, read_ahead, run_slam
 from lidarslam.sim import simulate
 
 
@@ -39,6 +39,64 @@ def test_slam_is_deterministic(office):
     a = run_slam(sim.scans[:400], cfg)
     b = run_slam(sim.scans[:400], cfg)
     assert np.array_equal(a.trajectory.poses, b.trajectory.poses)
+
+
+def test_reading_ahead_and_kept_map_points_change_nothing(office):
+    cfg, sim = office
+    scans = sim.scans[:300]
+    plain = run_slam(iter(scans), cfg, laser_offset=(0.1, 0.0, 0.05))
+    seen = []
+    ahead = run_slam(iter(scans), cfg, laser_offset=(0.1, 0.0, 0.05), read_ahead_scans=8, map_range=10.0, progress=seen.append)
+    assert seen == list(range(1, len(scans) + 1))
+    assert np.array_equal(plain.trajectory.poses, ahead.trajectory.poses)
+    assert plain.graph_g2o == ahead.graph_g2o and plain.map_points is None
+    assert ahead.map_key == (10.0, (0.1, 0.0, 0.05)) and len(ahead.map_points) == len(scans)
+    pixels, origin = build_map_pixels(ahead.trajectory.poses, scans, cfg.map, laser_offset=(0.1, 0.0, 0.05), max_range=10.0)
+    kept = build_map_pixels_from_points(ahead.trajectory.poses, ahead.map_points, cfg.map)
+    assert kept[1] == origin and np.array_equal(kept[0], pixels)
+    assert ahead.map_points == []  # consumed by the map
+
+
+def test_read_ahead_keeps_order_raises_errors_in_place_and_stops():
+    assert list(read_ahead(range(1000), 4)) == list(range(1000))
+    assert list(read_ahead([], 4)) == []
+
+    def failing():
+        yield 1
+        yield 2
+        raise OSError("damaged at item 3")
+
+    got = []
+    with pytest.raises(OSError, match="item 3"):
+        for v in read_ahead(failing(), 16):
+            got.append(v)
+    assert got == [1, 2]
+    closed = []
+
+    def endless():
+        try:
+            k = 0
+            while True:
+                yield k
+                k += 1
+        finally:
+            closed.append(True)
+
+    it = read_ahead(endless(), 4)
+    assert [next(it) for _ in range(10)] == list(range(10))
+    it.close()  # joins the thread, which closed the generator
+    assert closed == [True]
+
+
+def test_a_failing_input_fails_run_slam_with_its_error(office):
+    cfg, sim = office
+
+    def damaged():
+        yield from sim.scans[:20]
+        raise OSError("bad chunk")
+
+    with pytest.raises(OSError, match="bad chunk"):
+        run_slam(damaged(), cfg, read_ahead_scans=4)
 
 
 def test_match_times_are_reported(office):

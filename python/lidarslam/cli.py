@@ -29,6 +29,7 @@ app = typer.Typer(
 )
 out_console = Console()
 err_console = Console(stderr=True)
+READ_AHEAD_SCANS = 64  # `run`: scans read and prepared ahead of the SLAM by a background thread
 
 def command(name: str | None = None) -> Callable[[Callable[..., None]], Callable[..., None]]:
     """Registers a subcommand whose bad input ends in one line on stderr and exit status 2."""
@@ -212,7 +213,7 @@ def _check_slam_options(cfg: Config, source: Path | None) -> None:
 
 
 def _run_matcher(inp: _Input, matcher: str, cfg: Config, label: str, odometry: bool = False):
-    from lidarslam.pipeline import MATCHERS, run_slam, track
+    from lidarslam.pipeline import MATCHERS, map_range, run_slam, track
 
     if matcher not in MATCHERS:
         raise InputError(f"unknown matcher {matcher!r} (known: {', '.join(MATCHERS)})")
@@ -220,7 +221,17 @@ def _run_matcher(inp: _Input, matcher: str, cfg: Config, label: str, odometry: b
         task = progress.add_task(label, total=inp.count)
         update = lambda k: progress.update(task, completed=k)  # noqa: E731
         if matcher == "slam":
-            return run_slam(inp.scans, cfg, laser_offset=inp.laser_offset, progress=update, odometry=odometry)
+            # Reading overlaps tracking, and the returns for the map are kept (no second
+            # pass over the input when the map is built).
+            return run_slam(
+                inp.scans,
+                cfg,
+                laser_offset=inp.laser_offset,
+                progress=update,
+                odometry=odometry,
+                read_ahead_scans=READ_AHEAD_SCANS,
+                map_range=map_range(cfg, "slam"),
+            )
         if odometry:
             raise InputError("--odometry works with the slam matcher only")
         return track(list(inp.scans), matcher, cfg, progress=update)

@@ -15,7 +15,7 @@ from lidarslam import metrics
 from lidarslam.config import Config
 from lidarslam.io import write_map_pixels, write_tum
 from lidarslam.io._files import atomic_write
-from lidarslam.pipeline import RunResult, build_map_pixels
+from lidarslam.pipeline import RunResult, build_map_pixels, build_map_pixels_from_points, map_range
 from lidarslam.plot import render_map_pixels_png
 from lidarslam.se2 import compose, inverse
 from lidarslam.types import Scan, Trajectory
@@ -76,9 +76,15 @@ def write_outputs(
     out.mkdir(parents=True, exist_ok=True)
     traj = result.trajectory
     # The map is a grid too: it holds the returns the SLAM's grids hold.
-    max_range = min(config.slam.max_range, config.slam.grid_range) if result.matcher == "slam" else float("inf")
+    max_range = map_range(config, result.matcher)
     peak_before_map = peak_memory_mb()  # reading and matching, without the map's grids and images
-    pixels, origin = build_map_pixels(traj.poses, scans, config.map, laser_offset=laser_offset, max_range=max_range)
+    kept = result.map_points
+    if kept is not None and result.map_key == (max_range, tuple(laser_offset)) and len(kept) == len(traj):
+        # The returns run_slam kept for the map: no second pass over the input.
+        result.map_points, result.map_key = None, None  # consumed (emptied) by the map
+        pixels, origin = build_map_pixels_from_points(traj.poses, kept, config.map)
+    else:
+        pixels, origin = build_map_pixels(traj.poses, scans, config.map, laser_offset=laser_offset, max_range=max_range)
     timed = result.seconds_per_scan[1:] if len(scans) > 1 else result.seconds_per_scan
     timing = metrics.timing_stats(timed)
     # Growth of the cost with the map: the same per-scan times (after the first scan) in

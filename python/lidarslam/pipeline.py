@@ -8,9 +8,12 @@ matched against the previous one and the estimated motion is added to the last p
 from __future__ import annotations
 
 import dataclasses
+import queue
+import threading
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
+from typing import TypeVar
 
 import numpy as np
 
@@ -35,6 +38,10 @@ class RunResult:
     stats: dict = field(default_factory=dict)  # what the SLAM backend did (nodes, closures, ...)
     graph_g2o: str | None = None  # the pose graph, for `graph.g2o`
     finish_seconds: float = 0.0  # the final optimization (also counted in the last scan's time)
+    # With run_slam's ``map_range``: each scan's returns for the map (base frame, within
+    # ``map_key = (map_range, laser_offset)``), so that the map needs no second pass.
+    map_points: list[np.ndarray] | None = None
+    map_key: tuple[float, tuple[float, float, float]] | None = None
 
 
 def _match_function(matcher: str, config: Config) -> Callable[[np.ndarray, np.ndarray], _core.MatchResult]:
@@ -72,6 +79,74 @@ def base_points(scan: Scan, laser_offset: tuple[float, float, float], max_range:
     return np.ascontiguousarray(p, dtype=np.float64)
 
 
+def map_range(config: Config, matcher: str) -> float:
+    """The range within which a run's returns enter its map: the SLAM's grids hold the
+    returns within ``grid_range``, the study's matchers' maps all of them."""
+    return min(config.slam.max_range, config.slam.grid_range) if matcher == "slam" else float("inf")
+
+
+T = TypeVar("T")
+_END = object()
+READ_AHEAD_BATCH = 16  # scans handed from the reading thread to the SLAM at once
+
+
+def _batched(items: Iterable[T], n: int) -> Iterator[list[T]]:
+    batch: list[T] = []
+    for item in items:
+        batch.append(item)
+        if len(batch) == n:
+            yield batch
+            batch = []
+    if batch:
+        yield batch
+
+
+def read_ahead(items: Iterable[T], depth: int) -> Iterator[T]:
+    """``items`` in order, produced by a background thread that stays at most ``depth``
+    items ahead of the consumer. An exception of ``items`` is raised here, where the
+    consumer reaches it. Closing this iterator (or leaving its loop) stops the thread,
+    which closes ``items``' iterator."""
+    q: queue.Queue = queue.Queue(maxsize=max(1, depth))
+    stop = threading.Event()
+
+    def put(item: object) -> bool:
+        while not stop.is_set():
+            try:
+                q.put(item, timeout=0.05)
+                return True
+            except queue.Full:
+                pass
+        return False
+
+    def work() -> None:
+        it = iter(items)
+        try:
+            for item in it:
+                if not put((True, item)):
+                    return
+            put((True, _END))
+        except BaseException as e:  # handed to the consumer, raised there
+            put((False, e))
+        finally:
+            close = getattr(it, "close", None)
+            if close is not None:
+                close()
+
+    thread = threading.Thread(target=work, name="lidarslam-read-ahead", daemon=True)
+    thread.start()
+    try:
+        while True:
+            ok, item = q.get()
+            if not ok:
+                raise item
+            if item is _END:
+                return
+            yield item
+    finally:
+        stop.set()
+        thread.join()
+
+
 def run_slam(
     scans: Iterable[Scan],
     config: Config,
@@ -79,22 +154,49 @@ def run_slam(
     laser_offset: tuple[float, float, float] = (0.0, 0.0, 0.0),
     progress: Callable[[int], None] | None = None,
     odometry: bool = False,
+    read_ahead_scans: int = 0,
+    map_range: float | None = None,
 ) -> RunResult:
     """The full SLAM pipeline over ``scans`` (streamed); one pose per scan, of the robot base.
     With ``odometry`` each scan's ``Scan.odometry`` (where present) predicts its motion
-    instead of the constant-velocity model."""
+    instead of the constant-velocity model.
+
+    ``read_ahead_scans > 0``: a background thread reads ``scans`` and prepares their points
+    while the core tracks (it releases the GIL), at most that many scans ahead; ``progress``
+    is still called as each scan is tracked. The results are the same either way.
+    ``map_range``: also keep each scan's returns within it for the map
+    (``RunResult.map_points``), for :func:`build_map_pixels_from_points`."""
     slam = _core.Slam(**slam_options(config))
     seconds: list[float] = []
+    map_points: list[np.ndarray] | None = [] if map_range is not None else None
     empty = 0
-    start = time.perf_counter()
-    for k, scan in enumerate(scans):
+
+    def prepared(scan: Scan) -> tuple[Scan, np.ndarray, np.ndarray | None]:
         pts = base_points(scan, laser_offset, config.slam.max_range)
-        empty += len(pts) == 0
-        t0 = time.perf_counter()
-        slam.add_scan(float(scan.timestamp), pts, scan.odometry if odometry else None)
-        seconds.append(time.perf_counter() - t0)
-        if progress is not None:
-            progress(k + 1)
+        mpts = base_points(scan, laser_offset, map_range) if map_range is not None else None
+        return scan, pts, mpts
+
+    start = time.perf_counter()
+    items: Iterator[tuple[Scan, np.ndarray, np.ndarray | None]] = (prepared(s) for s in scans)
+    if read_ahead_scans > 0:
+        # Handed over in batches: one wake-up of the reader per batch, not per scan.
+        batch = max(1, min(READ_AHEAD_BATCH, read_ahead_scans))
+        batches = read_ahead(_batched(items, batch), max(1, read_ahead_scans // batch))
+        items = (item for b in batches for item in b)
+    try:
+        for k, (scan, pts, mpts) in enumerate(items):
+            empty += len(pts) == 0
+            if map_points is not None:
+                map_points.append(mpts)
+            t0 = time.perf_counter()
+            slam.add_scan(float(scan.timestamp), pts, scan.odometry if odometry else None)
+            seconds.append(time.perf_counter() - t0)
+            if progress is not None:
+                progress(k + 1)
+    finally:
+        items.close()
+        if read_ahead_scans > 0:
+            batches.close()
     if not seconds:
         raise ValueError("no scans to track")
     t0 = time.perf_counter()
@@ -112,6 +214,8 @@ def run_slam(
         stats=dict(slam.stats()),
         graph_g2o=slam.graph_g2o(),
         finish_seconds=finish,
+        map_points=map_points,
+        map_key=(map_range, tuple(laser_offset)) if map_range is not None else None,
     )
     # The system's memory (submaps, loop-closure grids) is freed now; hand it back, so
     # that what comes next (the map) does not add to it.
@@ -193,6 +297,15 @@ def build_map_pixels(
     return _core.occupancy_pixels(*_map_input(poses, scans, cfg, laser_offset, max_range), *_map_options(cfg))
 
 
+def build_map_pixels_from_points(
+    poses: np.ndarray, points: list[np.ndarray], cfg: MapConfig
+) -> tuple[np.ndarray, tuple[float, float]]:
+    """:func:`build_map_pixels` from each scan's returns already in the base frame and
+    within range (``RunResult.map_points``). Empties ``points`` as it goes (its arrays
+    are copied into one)."""
+    return _core.occupancy_pixels(*_points_input(poses, points, cfg), *_map_options(cfg))
+
+
 def _map_options(cfg: MapConfig) -> tuple[float, float, float, float, float]:
     if cfg.resolution <= 0:
         raise ValueError(f"map resolution must be > 0, got {cfg.resolution}")
@@ -208,13 +321,18 @@ def _map_input(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Poses, every scan's returns (base frame) in one array, and each scan's offsets in it."""
     _map_options(cfg)
-    pts = [base_points(s, laser_offset, max_range) for s in scans]
+    return _points_input(poses, [base_points(s, laser_offset, max_range) for s in scans], cfg)
+
+
+def _points_input(poses: np.ndarray, pts: list[np.ndarray], cfg: MapConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_map_input` from the scans' returns; empties ``pts``."""
+    _map_options(cfg)
     if len(pts) != len(poses):
         raise ValueError(f"{len(poses)} poses for {len(pts)} scans")
     offsets = np.zeros(len(pts) + 1, dtype=np.int64)
     offsets[1:] = np.cumsum([len(p) for p in pts])
     allpts = np.concatenate(pts) if pts else np.zeros((0, 2))
-    del pts
+    pts.clear()
     return (
         np.ascontiguousarray(poses, dtype=np.float64),
         np.ascontiguousarray(allpts, dtype=np.float64).reshape(-1, 2),
