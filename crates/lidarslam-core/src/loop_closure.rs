@@ -27,7 +27,7 @@ use crate::matching::branch_and_bound::{BranchAndBoundMatcher, BranchAndBoundOpt
 use crate::matching::icp::{Icp, IcpOptions};
 use crate::matching::search::SearchWindow;
 use crate::matching::ScanMatcher;
-use crate::submap::Submap;
+use crate::submap::LoopTarget;
 
 /// Options of the loop-closure search.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -143,27 +143,26 @@ pub struct Closure {
     pub icp_score: f64,
 }
 
-/// Steps 1-3 for one node (`points` in the robot frame) and one finished submap,
-/// given its branch-and-bound target (see [`Submap::bnb_target`]), searching `window`
-/// (see [`LoopClosureOptions::window_for`]) around `initial`.
+/// Steps 1-3 for one node (`points` in the robot frame) and one finished submap
+/// (see [`crate::submap::Submap::loop_target`]), given its branch-and-bound target
+/// ([`LoopTarget::build_bnb`]), searching `window` (see
+/// [`LoopClosureOptions::window_for`]) around `initial`.
 pub fn search(
     options: &LoopClosureOptions,
-    submap: &Submap,
+    submap: &LoopTarget,
     target: &BranchAndBoundTarget,
     points: &[[f64; 2]],
     initial: &Pose2,
     window: SearchWindow,
 ) -> Result<Option<Closure>> {
-    let Some(icp_target) = submap.built_icp_target() else {
-        return Ok(None);
-    };
+    let icp_target = &*submap.icp;
     let min_score = if options.is_grown(&window) { options.wide_min_score.max(options.min_score) } else { options.min_score };
     let bnb = BranchAndBoundMatcher {
         options: BranchAndBoundOptions { window, min_score, prune_below_min_score: true },
     };
     // The grid holds only returns within the submap's grid range: farther points would
     // only lower the score. ICP uses them all.
-    let r2 = submap.grid_range() * submap.grid_range();
+    let r2 = submap.grid_range * submap.grid_range;
     let near: Vec<[f64; 2]>;
     let search_points = if points.iter().all(|p| p[0] * p[0] + p[1] * p[1] <= r2) {
         points

@@ -6,6 +6,17 @@
 //! `optimize_every` nodes once new closures have arrived, and once more by
 //! [`Slam::finish`]. Every scan keeps its pose relative to the node before it, so the
 //! final trajectory has one optimized pose per input scan.
+//!
+//! With two or more threads, a node's loop-closure searches and the periodic
+//! optimizations run on a background thread while the frontend tracks the next scans
+//! (Cartographer's split, Hess et al. 2016, Sec. V). What they deliver enters the graph
+//! at later search nodes fixed by the node count, never "when ready": the output is the
+//! same for any timing and any thread count (with one thread the work is done at once
+//! and held until that point).
+
+use std::sync::{Arc, OnceLock};
+use std::sync::mpsc::{Receiver, Sender};
+use std::time::Instant;
 
 use rayon::prelude::*;
 
@@ -64,6 +75,59 @@ impl Default for SlamOptions {
 /// Branch-and-bound targets kept at once (each a grid and its pyramid).
 const BNB_CACHE: usize = 4;
 
+/// A background optimization's poses enter the graph this many search rounds after it started.
+const OPTIMIZATION_LAG: usize = 2;
+
+/// A submap's branch-and-bound target, built by the first search that needs it.
+type BnbCell = Arc<OnceLock<Result<BranchAndBoundTarget>>>;
+/// Work for the loop-closure thread.
+type Job = Box<dyn FnOnce() + Send>;
+/// What one node's searches found, in candidate order.
+type Found = Vec<Result<Option<loop_closure::Closure>>>;
+
+/// The loop-closure searches of one node. They run on a background thread while the
+/// frontend tracks the next scans, and what they found enters the graph when the next
+/// search node arrives (or at `finish`): a point fixed by the node count, so the result
+/// does not depend on the threads' timing, and is the same with one thread (where the
+/// searches run at once and wait).
+struct LoopSearch {
+    node: usize,
+    weak: bool,
+    /// (submap, window) of each search.
+    jobs: Vec<(usize, SearchWindow)>,
+    pending: Pending<(Found, f64)>,
+}
+
+/// Work handed to the background thread: its result, once waited for.
+enum Pending<T> {
+    /// The result (or the work's panic) arrives here. (In a mutex only so that `Slam`
+    /// is `Sync`, as Python's bindings need.)
+    Running(std::sync::Mutex<Receiver<std::thread::Result<T>>>),
+    /// Done on the caller's thread (one thread, or no background thread to be had).
+    Done(T),
+}
+
+impl<T> Pending<T> {
+    fn wait(self) -> Result<T> {
+        match self {
+            Pending::Done(v) => Ok(v),
+            Pending::Running(rx) => match rx.into_inner().map_err(|_| ()).and_then(|rx| rx.recv().map_err(|_| ())) {
+                Ok(Ok(v)) => Ok(v),
+                Ok(Err(panic)) => std::panic::resume_unwind(panic),
+                Err(()) => Err(crate::Error::Numerical { what: "the SLAM's background thread has ended".into() }),
+            },
+        }
+    }
+}
+
+/// A periodic optimization of a copy of the graph, running in the background; its
+/// poses replace the graph's at search node `apply_at` (or at `finish`).
+struct Optimization {
+    apply_at: usize,
+    /// The optimized poses of the copy's nodes, and the optimizer's seconds.
+    pending: Pending<Result<(Vec<Pose2>, f64)>>,
+}
+
 fn information(sigma: [f64; 2]) -> [[f64; 3]; 3] {
     let (t, r) = (1.0 / (sigma[0] * sigma[0]), 1.0 / (sigma[1] * sigma[1]));
     [[t, 0.0, 0.0], [0.0, t, 0.0], [0.0, 0.0, r]]
@@ -86,8 +150,16 @@ pub struct SlamStats {
     pub correlative_runs: usize,
     /// Scans the frontend searched again in its retry window.
     pub retries: usize,
+    /// Time optimization took from tracking (copying the graph, waiting for a
+    /// background optimization, the final optimizations)...
     pub optimize_seconds: f64,
+    /// ...and the optimizer's own time (in the background with 2+ threads).
+    pub optimize_run_seconds: f64,
+    /// Time loop closure took from tracking: choosing candidates, waiting for the
+    /// searches, adding what they found.
     pub loop_seconds: f64,
+    /// Time of the searches themselves (on a background thread with 2+ threads).
+    pub loop_search_seconds: f64,
     /// Median and 90th percentile of the scan-to-submap match time (the frontend's
     /// search and refinement of one scan), milliseconds; 0 before the second scan.
     pub match_ms_median: f64,
@@ -122,7 +194,14 @@ pub struct Slam {
     node_scores: Vec<f64>,
     scans: Vec<ScanRecord>,
     /// Branch-and-bound targets of recently searched submaps, least recently used first.
-    bnb_cache: Vec<(usize, BranchAndBoundTarget)>,
+    bnb_cache: Vec<(usize, BnbCell)>,
+    /// The searches of the last search node, until the next one (or `finish`).
+    loop_search: Option<LoopSearch>,
+    /// The background thread that runs the searches (started with the first search;
+    /// ends when the `Slam` is dropped).
+    worker: Option<Sender<Job>>,
+    /// The periodic optimization running in the background, if any.
+    optimization: Option<Optimization>,
     pending_closures: usize,
     nodes_since_optimize: usize,
     /// Path length (metres, along the nodes) from the first node to each node.
@@ -148,6 +227,9 @@ impl Slam {
             node_scores: Vec::new(),
             scans: Vec::new(),
             bnb_cache: Vec::new(),
+            loop_search: None,
+            worker: None,
+            optimization: None,
             pending_closures: 0,
             nodes_since_optimize: 0,
             node_path: Vec::new(),
@@ -181,6 +263,10 @@ impl Slam {
         if !stamp.is_finite() {
             return Err(crate::Error::NonFinite { what: "scan timestamp" });
         }
+        // Checked here, once: a NaN is neither near nor far (see `SubmapOptions::grid_range`).
+        if points.iter().flatten().any(|v| !v.is_finite()) {
+            return Err(crate::Error::NonFinite { what: "scan point" });
+        }
         let tracked = self.frontend.add(stamp, points, odometry.as_ref())?;
         self.stats.scans += 1;
         if let Some(node) = tracked.node {
@@ -201,9 +287,6 @@ impl Slam {
             if self.options.loop_closure_enabled && node % self.options.loop_closure.every.max(1) == 0 {
                 self.close_loops(node)?;
             }
-            if self.pending_closures > 0 && self.nodes_since_optimize >= self.options.optimize_every {
-                self.optimize(self.options.iterations)?;
-            }
         }
         let node = self.frontend.nodes_local.len().saturating_sub(1);
         let relative = match self.frontend.nodes_local.get(node) {
@@ -214,9 +297,72 @@ impl Slam {
         Ok(self.to_global(&tracked.local))
     }
 
-    /// Searches the finished submaps near `node` for closures.
+    /// Loop closure at search node `node`: the previous search node's results enter the
+    /// graph, then `node`'s searches start (in the background when there is more than
+    /// one thread).
+    ///
+    /// Re-optimization too happens at search nodes: once closures have arrived and
+    /// `optimize_every` nodes have passed, a copy of the graph is optimized in the
+    /// background, and its poses replace the graph's two search nodes later (nodes added
+    /// meanwhile move with the copy's last node). Both the searches and the optimization
+    /// deliver at points fixed by the node count: the result never depends on timing.
     fn close_loops(&mut self, node: usize) -> Result<()> {
-        let t0 = std::time::Instant::now();
+        if self.optimization.as_ref().is_some_and(|o| node >= o.apply_at) {
+            let done = self.optimization.take().expect("checked");
+            self.apply_optimization(done)?;
+        }
+        if let Some(previous) = self.loop_search.take() {
+            self.collect_loops(previous)?;
+        }
+        let search = self.start_loops(node)?;
+        self.loop_search = Some(search);
+        if self.optimization.is_none() && self.pending_closures > 0 && self.nodes_since_optimize >= self.options.optimize_every {
+            self.start_optimization(node + OPTIMIZATION_LAG * self.options.loop_closure.every.max(1));
+        }
+        Ok(())
+    }
+
+    /// Starts the optimization of a copy of the graph (see [`Slam::close_loops`]).
+    fn start_optimization(&mut self, apply_at: usize) {
+        let t0 = Instant::now();
+        let mut copy = self.graph.clone();
+        let options = LmOptions { max_iterations: self.options.iterations, ..LmOptions::default() };
+        let pending = self.submit(move || -> Result<(Vec<Pose2>, f64)> {
+            let report = LevenbergMarquardt::new(options)?.optimize(&mut copy)?;
+            Ok((copy.nodes().to_vec(), report.seconds))
+        });
+        self.optimization = Some(Optimization { apply_at, pending });
+        self.pending_closures = 0;
+        self.nodes_since_optimize = 0;
+        self.stats.optimize_seconds += t0.elapsed().as_secs_f64();
+    }
+
+    /// Waits for a background optimization and puts its poses into the graph: the
+    /// copy's nodes take its optimized poses, and nodes added since move rigidly with
+    /// the copy's last node.
+    fn apply_optimization(&mut self, optimization: Optimization) -> Result<()> {
+        let t0 = Instant::now();
+        let (poses, seconds) = optimization.pending.wait()??;
+        let n = poses.len();
+        let nodes = self.graph.nodes_mut();
+        if n > 0 && n <= nodes.len() {
+            let correction = poses[n - 1].compose(&nodes[n - 1].inverse());
+            nodes[..n].copy_from_slice(&poses);
+            for p in &mut nodes[n..] {
+                *p = correction.compose(p);
+            }
+        }
+        self.stats.optimizations += 1;
+        self.stats.optimize_run_seconds += seconds;
+        self.stats.optimize_seconds += t0.elapsed().as_secs_f64();
+        Ok(())
+    }
+
+    /// Starts the searches of the finished submaps near `node`: candidates and windows
+    /// from the current estimate, the searches themselves on a background thread that
+    /// owns (shares) all it reads.
+    fn start_loops(&mut self, node: usize) -> Result<LoopSearch> {
+        let t0 = Instant::now();
         let lc = self.options.loop_closure;
         let here = self.graph.nodes()[node];
         let weak = self.node_scores[node] < lc.weak_tracking_score;
@@ -253,22 +399,70 @@ impl Slam {
                 jobs.push((s, window));
             }
         }
-        for &(s, _) in &jobs {
-            self.cache_target(s)?;
+        let mut work = Vec::with_capacity(jobs.len());
+        for &(s, window) in &jobs {
+            let submap = &self.frontend.submaps[s];
+            let target = submap.loop_target().ok_or(crate::Error::EmptyScan { what: "finished submap points" })?;
+            let initial = self.graph.nodes()[submap.anchor].between(&here);
+            work.push((target, self.cache_target(s), initial, window));
         }
-        // The searches are independent: run them in parallel, add what they found in
-        // candidate order (the same graph whatever the thread count).
-        let found: Vec<Result<Option<loop_closure::Closure>>> = jobs
-            .par_iter()
-            .map(|&(s, window)| {
-                let Some((_, target)) = self.bnb_cache.iter().find(|(k, _)| *k == s) else {
-                    return Ok(None);
-                };
-                let submap = &self.frontend.submaps[s];
-                let initial = self.graph.nodes()[submap.anchor].between(&here);
-                loop_closure::search(&lc, submap, target, &self.node_points[node], &initial, window)
-            })
-            .collect();
+        let points = self.node_points[node].clone();
+        // The searches are independent: run them in parallel; what they found is added
+        // in candidate order (the same graph whatever the thread count and timing).
+        let run = move || {
+            let t0 = Instant::now();
+            let found: Found = work
+                .par_iter()
+                .map(|(target, bnb, initial, window)| {
+                    let bnb = bnb.get_or_init(|| target.build_bnb()).as_ref().map_err(Clone::clone)?;
+                    loop_closure::search(&lc, target, bnb, &points, initial, *window)
+                })
+                .collect();
+            (found, t0.elapsed().as_secs_f64())
+        };
+        let pending = self.submit(run);
+        self.stats.loop_seconds += t0.elapsed().as_secs_f64();
+        Ok(LoopSearch { node, weak, jobs, pending })
+    }
+
+    /// Runs `work` on the background thread (started the first time; it ends when the
+    /// `Slam` is dropped), or here with one thread or if no thread can be had.
+    fn submit<T: Send + 'static>(&mut self, work: impl FnOnce() -> T + Send + 'static) -> Pending<T> {
+        if rayon::current_num_threads() > 1 && self.worker.is_none() {
+            let (tx, rx) = std::sync::mpsc::channel::<Job>();
+            let spawned = std::thread::Builder::new().name("lidarslam-background".into()).spawn(move || {
+                for job in rx {
+                    job();
+                }
+            });
+            self.worker = spawned.ok().map(|_| tx);
+        }
+        let Some(worker) = self.worker.as_ref().filter(|_| rayon::current_num_threads() > 1) else {
+            return Pending::Done(work());
+        };
+        let (tx, rx) = std::sync::mpsc::sync_channel(1);
+        let slot = Arc::new(std::sync::Mutex::new(Some(work)));
+        let theirs = Arc::clone(&slot);
+        let job: Job = Box::new(move || {
+            if let Some(work) = theirs.lock().ok().and_then(|mut w| w.take()) {
+                let _ = tx.send(std::panic::catch_unwind(std::panic::AssertUnwindSafe(work)));
+            }
+        });
+        if worker.send(job).is_ok() {
+            return Pending::Running(std::sync::Mutex::new(rx));
+        }
+        // The thread has ended (it never does while the `Slam` lives): work here.
+        let work = slot.lock().ok().and_then(|mut w| w.take()).expect("the work was not taken");
+        Pending::Done(work())
+    }
+
+    /// Waits for a search started by [`Slam::start_loops`] and adds what it found.
+    fn collect_loops(&mut self, search: LoopSearch) -> Result<()> {
+        let t0 = Instant::now();
+        let LoopSearch { node, weak, jobs, pending } = search;
+        let (found, seconds) = pending.wait()?;
+        self.stats.loop_search_seconds += seconds;
+        let lc = self.options.loop_closure;
         for ((s, window), result) in jobs.into_iter().zip(found) {
             self.stats.loop_searches += 1;
             let Some(c) = result? else { continue };
@@ -375,21 +569,20 @@ impl Slam {
         }
     }
 
-    /// Puts submap `s`'s branch-and-bound target in the cache (most recently used last),
-    /// building it if needed; the least recently used one is evicted beyond the capacity.
-    fn cache_target(&mut self, s: usize) -> Result<()> {
+    /// Submap `s`'s branch-and-bound target from the cache (most recently used last),
+    /// a new empty cell if it is not there (the search that needs it builds it); the
+    /// least recently used one is evicted beyond the capacity (a search holding it keeps it).
+    fn cache_target(&mut self, s: usize) -> BnbCell {
         if let Some(i) = self.bnb_cache.iter().position(|(k, _)| *k == s) {
             let entry = self.bnb_cache.remove(i);
             self.bnb_cache.push(entry);
         } else {
-            let target = self.frontend.submaps[s].bnb_target()?;
-            // Room for every candidate of one search, which must all be cached at once.
             if self.bnb_cache.len() >= BNB_CACHE.max(self.options.loop_closure.max_candidates) {
                 self.bnb_cache.remove(0);
             }
-            self.bnb_cache.push((s, target));
+            self.bnb_cache.push((s, Arc::new(OnceLock::new())));
         }
-        Ok(())
+        Arc::clone(&self.bnb_cache.last().expect("just pushed").1)
     }
 
     fn optimize(&mut self, iterations: usize) -> Result<()> {
@@ -402,6 +595,7 @@ impl Slam {
         let report = lm.optimize(&mut self.graph)?;
         self.stats.optimizations += 1;
         self.stats.optimize_seconds += report.seconds;
+        self.stats.optimize_run_seconds += report.seconds;
         self.pending_closures = 0;
         self.nodes_since_optimize = 0;
         Ok(())
@@ -409,11 +603,18 @@ impl Slam {
 
     /// Final optimization; call once after the last scan.
     pub fn finish(&mut self) -> Result<()> {
+        if let Some(running) = self.optimization.take() {
+            self.apply_optimization(running)?;
+        }
         // The last node closes its loop even off the `every` rhythm: a log often ends
         // where it began, after a stretch that nothing else corrects.
+        if let Some(previous) = self.loop_search.take() {
+            self.collect_loops(previous)?;
+        }
         let n = self.graph.nodes().len();
         if self.options.loop_closure_enabled && n > 0 && (n - 1) % self.options.loop_closure.every.max(1) != 0 {
-            self.close_loops(n - 1)?;
+            let last = self.start_loops(n - 1)?;
+            self.collect_loops(last)?;
         }
         if self.stats.loop_closures > 0 {
             self.optimize(self.options.final_iterations)?;
@@ -470,6 +671,42 @@ impl Slam {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Two laps of a circle in a furnished room, scans every 3 cm: loops close.
+    fn two_laps(options: SlamOptions) -> (Vec<(f64, Pose2)>, SlamStats) {
+        use crate::sim::{scan_points, World};
+        let walls = vec![[0.0, 0.0, 12.0, 0.0], [12.0, 0.0, 12.0, 9.0], [12.0, 9.0, 0.0, 9.0], [0.0, 9.0, 0.0, 0.0], [4.0, 0.0, 4.0, 2.5], [8.0, 9.0, 8.5, 6.0], [0.0, 5.0, 1.5, 5.5]];
+        let world = World::new(walls, vec![[6.0, 4.5, 0.6], [10.0, 2.0, 0.3], [2.5, 7.5, 0.4]]).unwrap();
+        let mut slam = Slam::new(options).unwrap();
+        let steps = 2 * 1000;
+        for k in 0..steps {
+            let a = k as f64 * std::f64::consts::TAU / 1000.0;
+            let pose = Pose2::new(6.0 + 3.5 * a.cos(), 4.5 + 2.5 * a.sin(), a + std::f64::consts::FRAC_PI_2);
+            slam.add_scan(k as f64 * 0.1, &scan_points(&world, &pose, 360, 20.0)).unwrap();
+        }
+        slam.finish().unwrap();
+        (slam.trajectory(), slam.stats())
+    }
+
+    #[test]
+    fn the_same_result_with_one_thread_and_with_background_searches() {
+        let pool = |n| rayon::ThreadPoolBuilder::new().num_threads(n).build().unwrap();
+        let (one, stats_one) = pool(1).install(|| two_laps(SlamOptions::default()));
+        let (two, stats_two) = pool(2).install(|| two_laps(SlamOptions::default()));
+        assert!(stats_one.loop_closures > 5 && stats_one.optimizations > 2, "{stats_one:?}");
+        assert_eq!(format!("{one:?}"), format!("{two:?}"));
+        assert_eq!((stats_one.loop_closures, stats_one.loop_searches), (stats_two.loop_closures, stats_two.loop_searches));
+    }
+
+    #[test]
+    fn non_finite_points_are_errors_near_or_far() {
+        let mut slam = Slam::new(SlamOptions::default()).unwrap();
+        for bad in [[f64::NAN, 0.0], [0.0, f64::INFINITY], [1e300 * 1e300, 1.0]] {
+            let scan = [[1.0, 0.0], [0.0, 1.0], bad];
+            assert_eq!(slam.add_scan(0.0, &scan), Err(crate::Error::NonFinite { what: "scan point" }));
+        }
+        assert_eq!(slam.stats().scans, 0);
+    }
 
     #[test]
     fn unclosed_path_starts_after_the_last_closure_at_or_before_the_anchor() {

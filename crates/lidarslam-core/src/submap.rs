@@ -12,6 +12,7 @@
 //! gigabytes on an hour-long log.
 
 use std::collections::HashSet;
+use std::sync::Arc;
 
 use crate::error::Result;
 use crate::geometry::Pose2;
@@ -75,7 +76,8 @@ pub struct Submap {
     grid_range: f64,
     voxel: f64,
     neighbours: usize,
-    icp: Option<IcpTarget>,
+    /// Shared with the loop-closure searches running in the background (see `Slam`).
+    icp: Option<Arc<IcpTarget>>,
     finished: bool,
     depth: usize,
 }
@@ -147,11 +149,11 @@ impl Submap {
     /// The ICP target of the fused points (rebuilt after an insert).
     pub fn icp_target(&mut self) -> Result<&IcpTarget> {
         if self.icp.is_none() {
-            self.icp = Some(if self.far_points.is_empty() {
+            self.icp = Some(Arc::new(if self.far_points.is_empty() {
                 IcpTarget::new(&self.points, self.neighbours)?
             } else {
                 IcpTarget::new(&[&self.points[..], &self.far_points[..]].concat(), self.neighbours)?
-            });
+            }));
         }
         Ok(self.icp.as_ref().expect("just built"))
     }
@@ -176,8 +178,24 @@ impl Submap {
 
     /// A branch-and-bound target (grid from the fused points, and its pyramid).
     pub fn bnb_target(&self) -> Result<BranchAndBoundTarget> {
-        let grid = ProbabilityGrid::from_points(self.points(), 1.0 / self.resolution, self.grid_options)?;
-        BranchAndBoundTarget::new(grid, self.depth)
+        bnb_from_points(self.points(), self.resolution, self.grid_options, self.depth)
+    }
+
+    /// What a loop-closure search of this finished submap needs, shareable with another
+    /// thread (`None` while the submap is active): its ICP target, grid range, and the
+    /// recipe of its branch-and-bound target (see [`LoopTarget::build_bnb`]).
+    pub fn loop_target(&self) -> Option<LoopTarget> {
+        match (&self.icp, self.finished) {
+            (Some(icp), true) => Some(LoopTarget {
+                icp: Arc::clone(icp),
+                near: self.near,
+                resolution: self.resolution,
+                grid_options: self.grid_options,
+                depth: self.depth,
+                grid_range: self.grid_range,
+            }),
+            _ => None,
+        }
     }
 
     /// Returns farther than this from the robot are not in the grid (see [`SubmapOptions`]).
@@ -187,8 +205,36 @@ impl Submap {
 
     /// The ICP target if it is built (finished submaps always have one).
     pub fn built_icp_target(&self) -> Option<&IcpTarget> {
-        self.icp.as_ref()
+        self.icp.as_deref()
     }
+}
+
+/// A finished submap's data for loop closure, owned (cheap to clone: the points are
+/// shared), so that searches can run on another thread while tracking goes on.
+#[derive(Clone)]
+pub struct LoopTarget {
+    pub icp: Arc<IcpTarget>,
+    near: usize,
+    resolution: f64,
+    grid_options: ProbabilityOptions,
+    depth: usize,
+    pub grid_range: f64,
+}
+
+impl LoopTarget {
+    /// The submap's fused points within its grid range.
+    pub fn points(&self) -> &[[f64; 2]] {
+        &self.icp.points()[..self.near]
+    }
+
+    /// The same branch-and-bound target as [`Submap::bnb_target`].
+    pub fn build_bnb(&self) -> Result<BranchAndBoundTarget> {
+        bnb_from_points(self.points(), self.resolution, self.grid_options, self.depth)
+    }
+}
+
+fn bnb_from_points(points: &[[f64; 2]], resolution: f64, options: ProbabilityOptions, depth: usize) -> Result<BranchAndBoundTarget> {
+    BranchAndBoundTarget::new(ProbabilityGrid::from_points(points, 1.0 / resolution, options)?, depth)
 }
 
 #[cfg(test)]
@@ -216,6 +262,9 @@ mod tests {
         submap.finish().unwrap();
         assert_eq!(submap.points().len(), near.len());
         let icp = submap.built_icp_target().unwrap().points();
+        let shared = submap.loop_target().unwrap();
+        assert_eq!(shared.points(), submap.points());
+        assert_eq!(format!("{:?}", shared.build_bnb().unwrap().grid().geometry()), format!("{:?}", submap.bnb_target().unwrap().grid().geometry()));
         assert_eq!(icp.len(), near.len() + far.len());
         assert!(icp.contains(&[40.5, 0.0]) && icp.contains(&[0.5, -35.0]));
         let target = submap.bnb_target().unwrap();

@@ -386,7 +386,9 @@ impl Slam {
         d.set_item("correlative_runs", s.correlative_runs)?;
         d.set_item("retries", s.retries)?;
         d.set_item("optimize_seconds", s.optimize_seconds)?;
+        d.set_item("optimize_run_seconds", s.optimize_run_seconds)?;
         d.set_item("loop_seconds", s.loop_seconds)?;
+        d.set_item("loop_search_seconds", s.loop_search_seconds)?;
         d.set_item("match_ms_median", s.match_ms_median)?;
         d.set_item("match_ms_p90", s.match_ms_p90)?;
         Ok(d)
