@@ -13,10 +13,11 @@ that is skipped keeps its last table):
   resident memory of the child (``ru_maxrss``), and from the run's ``metrics.json``
   the milliseconds per scan (mean, median, p95, and the mean in each quarter of the
   log: ``ms_per_scan_quarters``) and where the time went: frontend tracking, loop
-  closure and pose-graph optimization (the core's ``loop_seconds`` and
-  ``optimize_seconds``), reading the bag and Python inside the SLAM loop, and
-  everything outside it (start-up, the second pass over the bag that builds the
-  map, writing the files). With ``--repeats N`` every figure is the median of N runs.
+  closure and pose-graph optimization on the tracking thread (the core's
+  ``loop_seconds`` and ``optimize_seconds``) and on the background thread
+  (``loop_search_seconds``, ``optimize_run_seconds``), Python inside the SLAM loop,
+  and everything outside it (start-up, the map, writing the files). With
+  ``--repeats N`` every figure is the median of N runs.
 - ``profile``: one more run under ``perf record`` (if ``perf`` is installed), its CPU
   samples attributed to phases and operations by their call stacks.
 - ``criterion``: ``cargo bench -p lidarslam-core`` (all benches, short measurement
@@ -148,6 +149,8 @@ def run_slam_once(bag: Path, threads: int, out: Path) -> dict[str, Any]:
         frontend=add_total - loop - optimize,
         loop_closure=loop,
         optimization=optimize,
+        loop_search=slam.get("loop_search_seconds", loop),
+        optimizer=slam.get("optimize_run_seconds", optimize),
         in_loop_other=m["wall_seconds"] - add_total,
         outside_loop=r["wall"] - m["wall_seconds"],
         real_time_factor=m.get("real_time_factor"),
@@ -240,20 +243,26 @@ def slam_part(args: argparse.Namespace, raw: Path) -> tuple[str, dict[str, Any]]
 
     srows = []
     for key, by_t in results.items():
-        r = by_t[t1]
-        parts = [r["frontend"], r["loop_closure"], r["optimization"], r["in_loop_other"], r["outside_loop"]]
-        srows.append(
-            [LOGS[key][0], f"{r['wall']:.1f}"] + [f"{v:.1f} ({100 * v / r['wall']:.0f}%)" for v in parts] + [str(r["closures"])]
-        )
+        for t in threads:
+            r = by_t[t]
+            parts = [r["frontend"], r["loop_closure"], r["optimization"], r["in_loop_other"], r["outside_loop"]]
+            srows.append(
+                [LOGS[key][0], str(t), f"{r['wall']:.1f}"]
+                + [f"{v:.1f} ({100 * v / r['wall']:.0f}%)" for v in parts]
+                + [f"{r['loop_search']:.1f}", f"{r['optimizer']:.1f}", str(r["closures"])]
+            )
     split = table(
         [
             "log",
-            f"wall {t1}t (s)",
+            "threads",
+            "wall (s)",
             "frontend tracking",
-            "loop closure",
-            "pose-graph optimization",
+            "loop closure, on the tracking thread",
+            "optimization, on the tracking thread",
             "bag reading + Python, in the SLAM loop",
             "outside the SLAM loop",
+            "loop searches' own time (s)",
+            "optimizer's own time (s)",
             "closures",
         ],
         srows,
@@ -276,11 +285,15 @@ search and refinement, `metrics.json` `slam.match_ms_median` and `match_ms_p90`)
 
 {quarters}
 
-Where the wall time goes ({t1} thread(s); `metrics.json`: frontend = the `add_scan` time
-minus the core's `loop_seconds` and `optimize_seconds`; "in the SLAM loop" = reading and
-decoding the bag, range filtering and Python between `add_scan` calls; "outside" =
-interpreter start-up, opening the bag, the second pass over it that builds the map, and
-writing map.pgm/png, trajectory and graph):
+Where the wall time goes (`metrics.json`: frontend = the `add_scan` time minus the
+core's `loop_seconds` and `optimize_seconds`, the time loop closure and optimization took
+from the tracking thread; with 2+ threads the searches and the periodic optimizations run
+on a background thread, their own times in the last columns but one, so that on the
+tracking thread only choosing candidates, copying the graph and any wait for the
+background remain; "in the SLAM loop" = Python between `add_scan` calls, and any wait
+for the thread that reads and decodes the bag ahead; "outside" = interpreter start-up,
+opening the bag, building the map from the returns kept during the SLAM, and writing
+map.pgm/png, trajectory and graph):
 
 {split}"""
     raw_json = {k: {t: {kk: vv for kk, vv in r.items() if kk != "trajectory"} for t, r in v.items()} for k, v in results.items()}
