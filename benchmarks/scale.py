@@ -272,8 +272,9 @@ process's `ru_maxrss` then (transient allocations between two samples show only 
 
 ATE RMSE {ev['ate_rmse']:.3f} m (max {ev['ate_max']:.3f} m); {st.get('nodes')} nodes, {st.get('submaps')} submaps,
 {st.get('loop_closures')} loop closures of {st.get('loop_searches')} searches; SLAM loop {result.wall_seconds:.0f} s
-(loop closure {st.get('loop_seconds', 0):.1f} s, optimization {st.get('optimize_seconds', 0):.1f} s, final
-optimization {result.finish_seconds:.2f} s); peak RSS {peak_slam:.0f} MiB when the SLAM had finished. From the first tenth to the last,
+(on the tracking thread: loop closure {st.get('loop_seconds', 0):.1f} s, optimization {st.get('optimize_seconds', 0):.1f} s, final
+optimization {result.finish_seconds:.2f} s; the loop-closure searches' own time {st.get('loop_search_seconds', 0):.1f} s and the
+optimizer's {st.get('optimize_run_seconds', 0):.1f} s, on a background thread with 2+ threads); peak RSS {peak_slam:.0f} MiB when the SLAM had finished. From the first tenth to the last,
 ms per scan {parts_ms[-1] / parts_ms[0]:.2f}x (largest tenth / smallest {max(parts_ms) / min(parts_ms):.2f}x),
 mapped area {growth_area:.1f}x, memory growth {growth_mem:.1f}x."""
     block = f"{_report.provenance(load_start)} ({time.perf_counter() - t_start:.0f} s)\n\n{text}"
