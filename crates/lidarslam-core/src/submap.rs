@@ -78,6 +78,10 @@ pub struct Submap {
     neighbours: usize,
     /// Shared with the loop-closure searches running in the background (see `Slam`).
     icp: Option<Arc<IcpTarget>>,
+    /// The last target built, and how many near and far points it had: the next one
+    /// reuses its lines away from the points added since ([`IcpTarget::extended`]).
+    previous: Option<(Arc<IcpTarget>, usize, usize)>,
+    built_counts: (usize, usize),
     finished: bool,
     depth: usize,
 }
@@ -104,6 +108,8 @@ impl Submap {
             voxel: options.voxel,
             neighbours: options.neighbours,
             icp: None,
+            previous: None,
+            built_counts: (0, 0),
             finished: false,
             depth: options.pyramid_depth,
         })
@@ -128,7 +134,9 @@ impl Submap {
             }
         }
         self.scans += 1;
-        self.icp = None;
+        if let Some(icp) = self.icp.take() {
+            self.previous = Some((icp, self.built_counts.0, self.built_counts.1));
+        }
         Ok(())
     }
 
@@ -149,11 +157,25 @@ impl Submap {
     /// The ICP target of the fused points (rebuilt after an insert).
     pub fn icp_target(&mut self) -> Result<&IcpTarget> {
         if self.icp.is_none() {
-            self.icp = Some(Arc::new(if self.far_points.is_empty() {
-                IcpTarget::new(&self.points, self.neighbours)?
-            } else {
-                IcpTarget::new(&[&self.points[..], &self.far_points[..]].concat(), self.neighbours)?
-            }));
+            let (near, far) = (self.points.len(), self.far_points.len());
+            let all: std::borrow::Cow<[[f64; 2]]> =
+                if far == 0 { (&self.points[..]).into() } else { [&self.points[..], &self.far_points[..]].concat().into() };
+            let target = match &self.previous {
+                // Near points, then far ones, each list only ever appended to.
+                Some((previous, old_near, old_far)) => previous.extended(&all, self.neighbours, |i| {
+                    if i < *old_near {
+                        Some(i)
+                    } else if i >= near && i < near + old_far {
+                        Some(old_near + (i - near))
+                    } else {
+                        None
+                    }
+                })?,
+                None => IcpTarget::new(&all, self.neighbours)?,
+            };
+            self.icp = Some(Arc::new(target));
+            self.previous = None;
+            self.built_counts = (near, far);
         }
         Ok(self.icp.as_ref().expect("just built"))
     }
@@ -162,6 +184,7 @@ impl Submap {
     pub fn finish(&mut self) -> Result<()> {
         if !self.finished {
             self.icp_target()?;
+            self.previous = None;
             self.grid = None;
             self.voxels = HashSet::new();
             self.near = self.points.len();

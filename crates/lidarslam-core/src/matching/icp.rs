@@ -100,6 +100,10 @@ pub struct IcpTarget {
     index: Index,
     /// The line normal of each slot (the index's order, next to its points).
     normals: Vec<Option<[f64; 2]>>,
+    /// Points each line is fitted to, and per slot the squared distance of the farthest
+    /// of them (see [`IcpTarget::extended`]).
+    k: usize,
+    kth_d2: Vec<f64>,
 }
 
 /// Where nearest target points are searched: along the scan if its points are in
@@ -185,11 +189,47 @@ impl IcpTarget {
     /// The target of valid `points` searched with `index`, lines to `neighbours` points.
     fn with_index(points: &[[f64; 2]], neighbours: usize, index: Index) -> IcpTarget {
         let k = neighbours.min(points.len());
-        let normals = match &index {
-            Index::Fan(fan) => lines(fan, k),
-            Index::Tree(tree, _) => lines(tree, k),
+        let (normals, kth_d2) = match &index {
+            Index::Fan(fan) => lines(fan, k, |_| None),
+            Index::Tree(tree, _) => lines(tree, k, |_| None),
         };
-        IcpTarget { points: points.to_vec(), index, normals }
+        IcpTarget { points: points.to_vec(), index, normals, k, kth_d2 }
+    }
+
+    /// The same target as `IcpTarget::new(points, neighbours)`, with the lines of this
+    /// target's points reused where they cannot have changed: `old_index(i)` is the index
+    /// here of `points[i]` if it was among this target's points (None for a new point),
+    /// and points kept must keep their relative order. A point's line is fitted to its
+    /// `k` nearest points, ordered by distance and then index; unless a new point lies
+    /// at most as far from it as the farthest of those, they are the same points in the
+    /// same order, so the line is the same to the bit. A submap's target is rebuilt
+    /// after every scan that adds a few points to thousands; this refits only the lines
+    /// near the new points.
+    pub fn extended(&self, points: &[[f64; 2]], neighbours: usize, old_index: impl Fn(usize) -> Option<usize>) -> Result<IcpTarget> {
+        let fresh = || IcpTarget::new(points, neighbours);
+        let k = neighbours.min(points.len());
+        let Index::Tree(_, old_slot_of) = &self.index else { return fresh() };
+        if k != self.k || neighbours < 2 || points.is_empty() || points.len() > u32::MAX as usize {
+            return fresh();
+        }
+        finite_points("target scan", points)?;
+        if Fan::new(points).is_some() {
+            return fresh();
+        }
+        // The new points, in a tree of their own: is one of them within r2 of p?
+        let added: Vec<[f64; 2]> = (0..points.len()).filter(|&i| old_index(i).is_none()).map(|i| points[i]).collect();
+        let added_tree = KdTree2::new(&added);
+        let any_added_within = |p: &[f64; 2], r2: f64| !added.is_empty() && added_tree.nearest_n::<1>(*p, r2, usize::MAX)[0].is_some();
+        let index = Index::tree(points);
+        let Index::Tree(tree, _) = &index else { unreachable!("just built a tree") };
+        let reuse = |slot: usize| -> Option<(Option<[f64; 2]>, f64)> {
+            let i = tree.index[slot] as usize;
+            let old = old_slot_of[old_index(i)?] as usize;
+            let r2 = self.kth_d2[old];
+            (!any_added_within(&points[i], r2)).then(|| (self.normals[old], r2))
+        };
+        let (normals, kth_d2) = lines(tree, k, reuse);
+        Ok(IcpTarget { points: points.to_vec(), index, normals, k, kth_d2 })
     }
 
     pub fn points(&self) -> &[[f64; 2]] {
@@ -215,39 +255,64 @@ impl IcpTarget {
 }
 
 /// The line normal of each slot of `nn` from its `k` nearest points (`k` at most their
-/// number). Two passes (neighbours and scatter, then the normals): the second's chains
-/// of square roots and divisions then overlap from one point to the next.
-fn lines<T: Nearest>(nn: &T, k: usize) -> Vec<Option<[f64; 2]>> {
-    let scatters = match k {
-        2 => scatters::<T, 2>(nn),
-        3 => scatters::<T, 3>(nn),
-        4 => scatters::<T, 4>(nn),
-        5 => scatters::<T, 5>(nn),
-        6 => scatters::<T, 6>(nn),
-        7 => scatters::<T, 7>(nn),
-        8 => scatters::<T, 8>(nn),
+/// number), and the squared distance of the farthest of them; `reuse(slot)` may give
+/// both instead (see [`IcpTarget::extended`]). Two passes (neighbours and scatter, then
+/// the normals): the second's chains of square roots and divisions then overlap from
+/// one point to the next.
+fn lines<T: Nearest>(nn: &T, k: usize, reuse: impl FnMut(usize) -> Option<(Option<[f64; 2]>, f64)>) -> (Vec<Option<[f64; 2]>>, Vec<f64>) {
+    let fits = match k {
+        2 => fits::<T, 2>(nn, reuse),
+        3 => fits::<T, 3>(nn, reuse),
+        4 => fits::<T, 4>(nn, reuse),
+        5 => fits::<T, 5>(nn, reuse),
+        6 => fits::<T, 6>(nn, reuse),
+        7 => fits::<T, 7>(nn, reuse),
+        8 => fits::<T, 8>(nn, reuse),
         _ => {
             let (mut found, mut near) = (Vec::with_capacity(k), Vec::with_capacity(k));
-            (0..nn.points().len())
-                .map(|slot| {
-                    nn.nearest_k(nn.points()[slot], k, slot, &mut found);
-                    near.clear();
-                    near.extend(found.iter().map(|f| nn.points()[f.slot as usize]));
-                    scatter(&near)
-                })
-                .collect()
+            fits_with(nn, reuse, |slot| {
+                nn.nearest_k(nn.points()[slot], k, slot, &mut found);
+                near.clear();
+                near.extend(found.iter().map(|f| nn.points()[f.slot as usize]));
+                (scatter(&near), found.last().map_or(f64::INFINITY, |f| f.d2))
+            })
         }
     };
-    scatters.into_iter().map(normal_of_scatter).collect()
+    fits.into_iter()
+        .map(|(fit, d2)| match fit {
+            Fit::Scatter(s) => (normal_of_scatter(s), d2),
+            Fit::Reused(normal) => (normal, d2),
+        })
+        .unzip()
+}
+
+/// A slot's line: the scatter of its neighbours (its normal to be computed), or a normal reused.
+enum Fit {
+    Scatter([f64; 3]),
+    Reused(Option<[f64; 2]>),
 }
 
 /// The scatter matrix of the `K` nearest points of each slot (`K` at most their number).
-fn scatters<T: Nearest, const K: usize>(nn: &T) -> Vec<[f64; 3]> {
+fn fits<T: Nearest, const K: usize>(nn: &T, reuse: impl FnMut(usize) -> Option<(Option<[f64; 2]>, f64)>) -> Vec<(Fit, f64)> {
     let points = nn.points();
-    (0..points.len())
-        .map(|slot| {
-            let found = nn.nearest_n::<K>(points[slot], f64::INFINITY, slot);
-            scatter(&found.map(|f| points[f.slot as usize]))
+    fits_with(nn, reuse, |slot| {
+        let found = nn.nearest_n::<K>(points[slot], f64::INFINITY, slot);
+        (scatter(&found.map(|f| points[f.slot as usize])), found[K - 1].d2)
+    })
+}
+
+fn fits_with<T: Nearest>(
+    nn: &T,
+    mut reuse: impl FnMut(usize) -> Option<(Option<[f64; 2]>, f64)>,
+    mut fit: impl FnMut(usize) -> ([f64; 3], f64),
+) -> Vec<(Fit, f64)> {
+    (0..nn.points().len())
+        .map(|slot| match reuse(slot) {
+            Some((normal, d2)) => (Fit::Reused(normal), d2),
+            None => {
+                let (s, d2) = fit(slot);
+                (Fit::Scatter(s), d2)
+            }
         })
         .collect()
 }
@@ -615,6 +680,50 @@ mod tests {
         }
         for (searched, kept) in [trees, fans] {
             assert!(kept > 1000 && searched > 1000, "kept {kept}, searched {searched}: both paths tested");
+        }
+    }
+
+    /// A target extended by new points (some among the old ones' order, some after) has
+    /// the lines, to the bit, of one built afresh: random points, points on a 5 cm
+    /// lattice (many exactly equal distances), and far sparse ones, several rounds.
+    #[test]
+    fn extended_targets_equal_fresh_ones() {
+        let mut rng = Rng(12);
+        for case in 0..6 {
+            let point = |rng: &mut Rng| {
+                let p = [rng.uniform(-4.0, 4.0), rng.uniform(-3.0, 3.0)];
+                match case % 3 {
+                    0 => p,
+                    1 => [(p[0] / 0.05).round() * 0.05, (p[1] / 0.05).round() * 0.05],
+                    _ => [p[0] * 8.0, p[1] * 8.0],
+                }
+            };
+            let neighbours = [5, 3, 9][case % 3];
+            let (mut near, mut far): (Vec<[f64; 2]>, Vec<[f64; 2]>) = ((0..300).map(|_| point(&mut rng)).collect(), (0..40).map(|_| point(&mut rng)).collect());
+            let all = |near: &[[f64; 2]], far: &[[f64; 2]]| [near, far].concat();
+            let mut target = IcpTarget::new(&all(&near, &far), neighbours).unwrap();
+            for _ in 0..5 {
+                let (on, of) = (near.len(), far.len());
+                near.extend((0..25).map(|_| point(&mut rng)));
+                far.extend((0..3).map(|_| point(&mut rng)));
+                let points = all(&near, &far);
+                let n = near.len();
+                let extended = target
+                    .extended(&points, neighbours, |i| match i {
+                        _ if i < on => Some(i),
+                        _ if i >= n && i < n + of => Some(on + i - n),
+                        _ => None,
+                    })
+                    .unwrap();
+                let fresh = IcpTarget::new(&points, neighbours).unwrap();
+                assert_eq!(extended.points(), fresh.points());
+                for i in 0..points.len() {
+                    let (a, b) = (extended.normal(i), fresh.normal(i));
+                    assert_eq!(a.map(|v| v.map(f64::to_bits)), b.map(|v| v.map(f64::to_bits)), "case {case}, point {i}");
+                }
+                assert_eq!(extended.kth_d2, fresh.kth_d2);
+                target = extended;
+            }
         }
     }
 
