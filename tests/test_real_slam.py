@@ -41,14 +41,20 @@ def test_run_on_the_ccny_bag(shared_data, tmp_path):
     assert steps.max() < 0.3 and np.hypot(*traj.poses[-1, :2]) > 0.5
 
 
-def test_freiburg_079_first_1500_scans_accuracy(shared_data):
-    bag = read_bag(shared_data / "fr079" / "fr079.orig.bag", odometry=False)
-    scans = list(itertools.islice(bag, 1500))
+def slam_on_first_scans(bag_path, relations_path, n):
+    """The default SLAM on a bag's first ``n`` scans (no odometry): the bag, the result,
+    and the relations among those scans."""
+    bag = read_bag(bag_path, odometry=False)
+    scans = list(itertools.islice(bag, n))
     r = run_slam(scans, Config(), laser_offset=bag.info.laser_offset)
-    rel = read_relations(shared_data / "fr079" / "fr079.relations")
+    rel = read_relations(relations_path)
     last = scans[-1].timestamp
     keep = (rel.t1 <= last) & (rel.t2 <= last)
-    sub = Relations(rel.t1[keep], rel.t2[keep], rel.x[keep], rel.y[keep], rel.yaw[keep])
+    return bag, r, Relations(rel.t1[keep], rel.t2[keep], rel.x[keep], rel.y[keep], rel.yaw[keep])
+
+
+def test_freiburg_079_first_1500_scans_accuracy(shared_data):
+    bag, r, sub = slam_on_first_scans(shared_data / "fr079" / "fr079.orig.bag", shared_data / "fr079" / "fr079.relations", 1500)
     # Freiburg 079's relations are of the laser's poses (BENCHMARKS.md)
     e = metrics.relations_error(metrics.at_offset(r.trajectory, bag.info.laser_offset), sub)
     print(f"\nfr079 first 1500 scans: {e['trans_abs_mean']:.4f} m, {e['rot_abs_mean']:.3f} deg")
@@ -91,13 +97,9 @@ def test_hospital_far_returns_hold_the_tracking_outdoors(shared_data):
     return), default config. Its walls outdoors are often beyond 30 m: using returns up
     to 80 m for ICP (while the grids keep those within ``grid_range``) keeps the turns
     there right; with 30 m this part measured 0.43 m."""
-    bag = read_bag(shared_data / "fr-clinic" / "fr-clinic_robotlaser.orig.bag", odometry=False)
-    scans = list(itertools.islice(bag, 2700))
-    r = run_slam(scans, Config(), laser_offset=bag.info.laser_offset)
-    rel = read_relations(shared_data / "fr-clinic" / "fr-clinic.relations")
-    last = scans[-1].timestamp
-    keep = (rel.t1 <= last) & (rel.t2 <= last)
-    sub = Relations(rel.t1[keep], rel.t2[keep], rel.x[keep], rel.y[keep], rel.yaw[keep])
+    _, r, sub = slam_on_first_scans(
+        shared_data / "fr-clinic" / "fr-clinic_robotlaser.orig.bag", shared_data / "fr-clinic" / "fr-clinic.relations", 2700
+    )
     e = metrics.relations_error(r.trajectory, sub)  # the hospital's relations are of the base
     print(f"\nhospital first 2700 scans: {e['trans_abs_mean']:.4f} m, {e['rot_abs_mean']:.3f} deg")
     assert e["n"] > 1000

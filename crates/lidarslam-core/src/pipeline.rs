@@ -428,7 +428,10 @@ impl Slam {
     /// Runs `work` on the background thread (started the first time; it ends when the
     /// `Slam` is dropped), or here with one thread or if no thread can be had.
     fn submit<T: Send + 'static>(&mut self, work: impl FnOnce() -> T + Send + 'static) -> Pending<T> {
-        if rayon::current_num_threads() > 1 && self.worker.is_none() {
+        if rayon::current_num_threads() <= 1 {
+            return Pending::Done(work());
+        }
+        if self.worker.is_none() {
             let (tx, rx) = std::sync::mpsc::channel::<Job>();
             let spawned = std::thread::Builder::new().name("lidarslam-background".into()).spawn(move || {
                 for job in rx {
@@ -437,23 +440,17 @@ impl Slam {
             });
             self.worker = spawned.ok().map(|_| tx);
         }
-        let Some(worker) = self.worker.as_ref().filter(|_| rayon::current_num_threads() > 1) else {
+        let Some(worker) = &self.worker else {
             return Pending::Done(work());
         };
         let (tx, rx) = std::sync::mpsc::sync_channel(1);
-        let slot = Arc::new(std::sync::Mutex::new(Some(work)));
-        let theirs = Arc::clone(&slot);
-        let job: Job = Box::new(move || {
-            if let Some(work) = theirs.lock().ok().and_then(|mut w| w.take()) {
-                let _ = tx.send(std::panic::catch_unwind(std::panic::AssertUnwindSafe(work)));
-            }
-        });
-        if worker.send(job).is_ok() {
-            return Pending::Running(std::sync::Mutex::new(rx));
-        }
-        // The thread has ended (it never does while the `Slam` lives): work here.
-        let work = slot.lock().ok().and_then(|mut w| w.take()).expect("the work was not taken");
-        Pending::Done(work())
+        // The thread lives as long as `worker` and catches the work's panics, so the send
+        // cannot fail; if it did, the work would be dropped with its sender and `wait`
+        // would report that the thread has ended.
+        let _ = worker.send(Box::new(move || {
+            let _ = tx.send(std::panic::catch_unwind(std::panic::AssertUnwindSafe(work)));
+        }));
+        Pending::Running(std::sync::Mutex::new(rx))
     }
 
     /// Waits for a search started by [`Slam::start_loops`] and adds what it found.

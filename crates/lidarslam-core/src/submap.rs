@@ -70,18 +70,18 @@ pub struct Submap {
     points: Vec<[f64; 2]>,
     /// ...and beyond it (ICP only).
     far_points: Vec<[f64; 2]>,
-    /// Once finished: how many of the ICP target's points are near ones.
-    near: usize,
     voxels: HashSet<(i64, i64)>,
     grid_range: f64,
     voxel: f64,
     neighbours: usize,
     /// Shared with the loop-closure searches running in the background (see `Slam`).
     icp: Option<Arc<IcpTarget>>,
-    /// The last target built, and how many near and far points it had: the next one
-    /// reuses its lines away from the points added since ([`IcpTarget::extended`]).
-    previous: Option<(Arc<IcpTarget>, usize, usize)>,
-    built_counts: (usize, usize),
+    /// The target an insert made stale: the next one reuses its lines away from the
+    /// points added since ([`IcpTarget::extended`]).
+    previous: Option<Arc<IcpTarget>>,
+    /// How many near and far points the last target built (`icp` or `previous`) holds,
+    /// near ones first; once finished, `built.0` of the target's points are near ones.
+    built: (usize, usize),
     finished: bool,
     depth: usize,
 }
@@ -102,14 +102,13 @@ impl Submap {
             resolution: res,
             points: Vec::new(),
             far_points: Vec::new(),
-            near: 0,
             voxels: HashSet::new(),
             grid_range: options.grid_range,
             voxel: options.voxel,
             neighbours: options.neighbours,
             icp: None,
             previous: None,
-            built_counts: (0, 0),
+            built: (0, 0),
             finished: false,
             depth: options.pyramid_depth,
         })
@@ -135,7 +134,7 @@ impl Submap {
         }
         self.scans += 1;
         if let Some(icp) = self.icp.take() {
-            self.previous = Some((icp, self.built_counts.0, self.built_counts.1));
+            self.previous = Some(icp);
         }
         Ok(())
     }
@@ -149,7 +148,7 @@ impl Submap {
     /// submap's are kept by its ICP target only, ahead of the far ones).
     pub fn points(&self) -> &[[f64; 2]] {
         match (&self.icp, self.finished) {
-            (Some(icp), true) => &icp.points()[..self.near],
+            (Some(icp), true) => &icp.points()[..self.built.0],
             _ => &self.points,
         }
     }
@@ -160,10 +159,11 @@ impl Submap {
             let (near, far) = (self.points.len(), self.far_points.len());
             let all: std::borrow::Cow<[[f64; 2]]> =
                 if far == 0 { (&self.points[..]).into() } else { [&self.points[..], &self.far_points[..]].concat().into() };
+            let (old_near, old_far) = self.built;
             let target = match &self.previous {
                 // Near points, then far ones, each list only ever appended to.
-                Some((previous, old_near, old_far)) => previous.extended(&all, self.neighbours, |i| {
-                    if i < *old_near {
+                Some(previous) => previous.extended(&all, self.neighbours, |i| {
+                    if i < old_near {
                         Some(i)
                     } else if i >= near && i < near + old_far {
                         Some(old_near + (i - near))
@@ -175,7 +175,7 @@ impl Submap {
             };
             self.icp = Some(Arc::new(target));
             self.previous = None;
-            self.built_counts = (near, far);
+            self.built = (near, far);
         }
         Ok(self.icp.as_ref().expect("just built"))
     }
@@ -184,10 +184,8 @@ impl Submap {
     pub fn finish(&mut self) -> Result<()> {
         if !self.finished {
             self.icp_target()?;
-            self.previous = None;
             self.grid = None;
             self.voxels = HashSet::new();
-            self.near = self.points.len();
             self.points = Vec::new(); // the ICP target holds a copy, in the same order
             self.far_points = Vec::new();
             self.finished = true;
@@ -211,7 +209,7 @@ impl Submap {
         match (&self.icp, self.finished) {
             (Some(icp), true) => Some(LoopTarget {
                 icp: Arc::clone(icp),
-                near: self.near,
+                near: self.built.0,
                 resolution: self.resolution,
                 grid_options: self.grid_options,
                 depth: self.depth,
