@@ -25,7 +25,11 @@ fn path(n: usize) -> Vec<Pose2> {
     (0..n)
         .map(|k| {
             let t = 2.0 * std::f64::consts::PI * k as f64 / n as f64;
-            Pose2::new(3.8 * t.cos(), 1.0 * t.sin(), t + std::f64::consts::FRAC_PI_2)
+            Pose2::new(
+                3.8 * t.cos(),
+                1.0 * t.sin(),
+                t + std::f64::consts::FRAC_PI_2,
+            )
         })
         .collect()
 }
@@ -40,17 +44,39 @@ fn grids(c: &mut Criterion) {
 
     let mut g = c.benchmark_group("grid_insert_360_beams");
     // Steady state: the grid already covers the scan (no growth).
-    let world_points: Vec<[f64; 2]> = poses.iter().zip(&scans).flat_map(|(p, s)| p.transform_points(s)).collect();
+    let world_points: Vec<[f64; 2]> = poses
+        .iter()
+        .zip(&scans)
+        .flat_map(|(p, s)| p.transform_points(s))
+        .collect();
     let mut covering = ProbabilityGrid::from_points(&world_points, res, options.grid).unwrap();
-    g.bench_function("probability", |b| b.iter(|| covering.insert_points(&pose, black_box(points)).unwrap()));
+    g.bench_function("probability", |b| {
+        b.iter(|| covering.insert_points(&pose, black_box(points)).unwrap())
+    });
     // A fresh 4 m x 4 m submap grid that has to grow to hold the scan.
     let n = (4.0 * res).ceil() as usize;
-    let small = ProbabilityGrid::new(GridGeometry::new([-2.0, -2.0], res, n, n).unwrap(), options.grid).unwrap();
+    let small = ProbabilityGrid::new(
+        GridGeometry::new([-2.0, -2.0], res, n, n).unwrap(),
+        options.grid,
+    )
+    .unwrap();
     g.bench_function("probability_growing", |b| {
-        b.iter_batched(|| small.clone(), |mut grid| grid.insert_points(&pose, black_box(points)).unwrap(), BatchSize::LargeInput)
+        b.iter_batched(
+            || small.clone(),
+            |mut grid| grid.insert_points(&pose, black_box(points)).unwrap(),
+            BatchSize::LargeInput,
+        )
     });
-    let mut occupancy = OccupancyGrid::new(GridGeometry::covering(world_points.iter().copied(), res, 1.0).unwrap(), 0.7, 0.4, 0.98).unwrap();
-    g.bench_function("occupancy_ray_casting", |b| b.iter(|| occupancy.insert(&pose, black_box(points)).unwrap()));
+    let mut occupancy = OccupancyGrid::new(
+        GridGeometry::covering(world_points.iter().copied(), res, 1.0).unwrap(),
+        0.7,
+        0.4,
+        0.98,
+    )
+    .unwrap();
+    g.bench_function("occupancy_ray_casting", |b| {
+        b.iter(|| occupancy.insert(&pose, black_box(points)).unwrap())
+    });
     g.finish();
 
     let mut g = c.benchmark_group("submap");
@@ -70,15 +96,23 @@ fn grids(c: &mut Criterion) {
         finished.insert(p, pts).unwrap();
     }
     finished.finish().unwrap();
-    g.bench_function("bnb_target_rebuild", |b| b.iter(|| black_box(finished.bnb_target().unwrap())));
+    g.bench_function("bnb_target_rebuild", |b| {
+        b.iter(|| black_box(finished.bnb_target().unwrap()))
+    });
     g.finish();
 
     // Pyramids over the room's grid and over a 40 m x 40 m one (a large submap).
     let mut g = c.benchmark_group("pyramid_build_7_levels");
     g.sample_size(20);
-    let big_points: Vec<[f64; 2]> =
-        (0..4).flat_map(|k| world_points.iter().map(move |p| [p[0] * 4.0 + k as f64 * 0.01, p[1] * 5.0])).collect();
-    let big = ProbabilityGrid::from_points(&big_points, res, ProbabilityOptions::default()).unwrap();
+    let big_points: Vec<[f64; 2]> = (0..4)
+        .flat_map(|k| {
+            world_points
+                .iter()
+                .map(move |p| [p[0] * 4.0 + k as f64 * 0.01, p[1] * 5.0])
+        })
+        .collect();
+    let big =
+        ProbabilityGrid::from_points(&big_points, res, ProbabilityOptions::default()).unwrap();
     for (name, grid) in [("room", &covering), ("40m", &big)] {
         g.bench_function(format!("{name}_{}x{}", grid.width(), grid.height()), |b| {
             b.iter(|| black_box(MaxPyramid::new(black_box(grid), DEFAULT_DEPTH).unwrap()))

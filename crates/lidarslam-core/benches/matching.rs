@@ -23,18 +23,30 @@ fn pattern(c: &mut Criterion) {
     let mut g = c.benchmark_group("pattern");
     g.sample_size(10);
     for res in [50.0, 100.0, 200.0, 300.0, 500.0] {
-        let opts = PatternOptions { resolution: res, search_distance: scenes::PATTERN_SEARCH_DISTANCE };
-        g.bench_function(format!("fast/{res}"), |b| b.iter(|| pattern_match(&opts, black_box(&prev), black_box(&cur), &Pose2::IDENTITY)));
+        let opts = PatternOptions {
+            resolution: res,
+            search_distance: scenes::PATTERN_SEARCH_DISTANCE,
+        };
+        g.bench_function(format!("fast/{res}"), |b| {
+            b.iter(|| pattern_match(&opts, black_box(&prev), black_box(&cur), &Pose2::IDENTITY))
+        });
         if res <= 200.0 {
             let fast = pattern_match(&opts, &prev, &cur, &Pose2::IDENTITY).expect("fast");
             let naive = naive_match(&opts, &prev, &cur, &Pose2::IDENTITY).expect("naive");
             assert_eq!(fast, naive, "fast and naive differ at {res} cells/m");
-            g.bench_function(format!("naive/{res}"), |b| b.iter(|| naive_match(&opts, black_box(&prev), black_box(&cur), &Pose2::IDENTITY)));
+            g.bench_function(format!("naive/{res}"), |b| {
+                b.iter(|| naive_match(&opts, black_box(&prev), black_box(&cur), &Pose2::IDENTITY))
+            });
         }
     }
     g.finish();
-    let opts = StudyIcpOptions { bin_size: 0.01, top_bins: 5 };
-    c.bench_function("study_icp/3600", |b| b.iter(|| study_icp(&opts, black_box(&prev), black_box(&cur), &Pose2::IDENTITY)));
+    let opts = StudyIcpOptions {
+        bin_size: 0.01,
+        top_bins: 5,
+    };
+    c.bench_function("study_icp/3600", |b| {
+        b.iter(|| study_icp(&opts, black_box(&prev), black_box(&cur), &Pose2::IDENTITY))
+    });
 }
 
 criterion_group!(benches, pattern);

@@ -11,7 +11,10 @@ use std::time::Duration;
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
 use lidarslam_core::pose_graph::{g2o, LevenbergMarquardt, LmOptions};
 
-const GRAPHS: [(&str, &str); 2] = [("intel", "se-sync/intel.g2o"), ("m3500", "carlone/input_M3500_g2o.g2o")];
+const GRAPHS: [(&str, &str); 2] = [
+    ("intel", "se-sync/intel.g2o"),
+    ("m3500", "carlone/input_M3500_g2o.g2o"),
+];
 
 fn data_dir() -> PathBuf {
     std::env::var_os("LIDARSLAM_DATA")
@@ -21,7 +24,10 @@ fn data_dir() -> PathBuf {
 
 fn bench(c: &mut Criterion) {
     let mut group = c.benchmark_group("pose_graph");
-    group.sample_size(10).warm_up_time(Duration::from_secs(1)).measurement_time(Duration::from_secs(5));
+    group
+        .sample_size(10)
+        .warm_up_time(Duration::from_secs(1))
+        .measurement_time(Duration::from_secs(5));
     for (name, rel) in GRAPHS {
         let path = data_dir().join("posegraphs").join(rel);
         let file = match g2o::read(&path) {

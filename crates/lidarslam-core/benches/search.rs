@@ -40,14 +40,36 @@ fn searches(c: &mut Criterion) {
     let truth = Pose2::new(0.4, -0.3, 0.2);
     let s = scan(&world, &truth, 360, 20.0);
     let initial = Pose2::new(-0.2, 0.3, 0.2 + 25f64.to_radians());
-    let window = SearchWindow { linear: 1.0, angular: 30f64.to_radians() };
-    let exhaustive = CorrelativeMatcher { options: CorrelativeOptions { window, min_score: 0.5 } };
-    let bnb = BranchAndBoundMatcher { options: BranchAndBoundOptions { window, min_score: 0.5, prune_below_min_score: false } };
+    let window = SearchWindow {
+        linear: 1.0,
+        angular: 30f64.to_radians(),
+    };
+    let exhaustive = CorrelativeMatcher {
+        options: CorrelativeOptions {
+            window,
+            min_score: 0.5,
+        },
+    };
+    let bnb = BranchAndBoundMatcher {
+        options: BranchAndBoundOptions {
+            window,
+            min_score: 0.5,
+            prune_below_min_score: false,
+        },
+    };
     // As loop closure runs it: nodes whose bound is below the minimum score are pruned
     // (the optimum is the same whenever it reaches that score, as here).
-    let pruned = BranchAndBoundMatcher { options: BranchAndBoundOptions { prune_below_min_score: true, ..bnb.options } };
+    let pruned = BranchAndBoundMatcher {
+        options: BranchAndBoundOptions {
+            prune_below_min_score: true,
+            ..bnb.options
+        },
+    };
     let target = BranchAndBoundTarget::new(grid.clone(), DEFAULT_DEPTH).unwrap();
-    let (a, b) = (exhaustive.match_scan(&grid, &s, &initial).unwrap(), bnb.match_scan(&target, &s, &initial).unwrap());
+    let (a, b) = (
+        exhaustive.match_scan(&grid, &s, &initial).unwrap(),
+        bnb.match_scan(&target, &s, &initial).unwrap(),
+    );
     assert_eq!((a.pose, a.score), (b.pose, b.score));
     let p = pruned.match_scan(&target, &s, &initial).unwrap();
     assert_eq!((a.pose, a.score), (p.pose, p.score));
@@ -63,13 +85,24 @@ fn searches(c: &mut Criterion) {
     let mut g = c.benchmark_group("search_1m_30deg_5cm");
     g.sample_size(10);
     g.bench_function("correlative", |bench| {
-        bench.iter(|| exhaustive.match_scan(black_box(&grid), black_box(&s), &initial).unwrap())
+        bench.iter(|| {
+            exhaustive
+                .match_scan(black_box(&grid), black_box(&s), &initial)
+                .unwrap()
+        })
     });
     g.bench_function("branch_and_bound", |bench| {
-        bench.iter(|| bnb.match_scan(black_box(&target), black_box(&s), &initial).unwrap())
+        bench.iter(|| {
+            bnb.match_scan(black_box(&target), black_box(&s), &initial)
+                .unwrap()
+        })
     });
     g.bench_function("branch_and_bound_pruned_below_min_score", |bench| {
-        bench.iter(|| pruned.match_scan(black_box(&target), black_box(&s), &initial).unwrap())
+        bench.iter(|| {
+            pruned
+                .match_scan(black_box(&target), black_box(&s), &initial)
+                .unwrap()
+        })
     });
     g.bench_function("pyramid_build", |bench| {
         bench.iter(|| BranchAndBoundTarget::new(black_box(grid.clone()), DEFAULT_DEPTH).unwrap())
@@ -77,13 +110,27 @@ fn searches(c: &mut Criterion) {
     g.finish();
     // The frontend's search: a small window around a good prediction.
     let frontend = CorrelativeMatcher {
-        options: CorrelativeOptions { window: SearchWindow { linear: 0.15, angular: 10f64.to_radians() }, min_score: 0.5 },
+        options: CorrelativeOptions {
+            window: SearchWindow {
+                linear: 0.15,
+                angular: 10f64.to_radians(),
+            },
+            min_score: 0.5,
+        },
     };
-    let near = Pose2::new(truth.x + 0.06, truth.y - 0.04, truth.theta + 3f64.to_radians());
+    let near = Pose2::new(
+        truth.x + 0.06,
+        truth.y - 0.04,
+        truth.theta + 3f64.to_radians(),
+    );
     let mut g = c.benchmark_group("search_0.15m_10deg_5cm");
     g.sample_size(20);
     g.bench_function("correlative", |bench| {
-        bench.iter(|| frontend.match_scan(black_box(&grid), black_box(&s), &near).unwrap())
+        bench.iter(|| {
+            frontend
+                .match_scan(black_box(&grid), black_box(&s), &near)
+                .unwrap()
+        })
     });
     g.finish();
 }
@@ -95,11 +142,19 @@ fn icp(c: &mut Criterion) {
     let target = IcpTarget::new(&target_points, DEFAULT_NEIGHBOURS).unwrap();
     let mut g = c.benchmark_group("icp_720_beams");
     for metric in [IcpMetric::PointToLine, IcpMetric::PointToPoint] {
-        let m = Icp { options: IcpOptions { metric, ..Default::default() } };
+        let m = Icp {
+            options: IcpOptions {
+                metric,
+                ..Default::default()
+            },
+        };
         let r = m.match_scan(&target, &s, &Pose2::IDENTITY).unwrap();
         eprintln!("{metric:?}: {} iterations, pose {:?}", r.iterations, r.pose);
         g.bench_function(format!("{metric:?}"), |bench| {
-            bench.iter(|| m.match_scan(&target, black_box(&s), &Pose2::IDENTITY).unwrap())
+            bench.iter(|| {
+                m.match_scan(&target, black_box(&s), &Pose2::IDENTITY)
+                    .unwrap()
+            })
         });
     }
     g.bench_function("target_build", |bench| {

@@ -42,7 +42,10 @@ fn read_scans(path: &str) -> Vec<Vec<[f64; 2]>> {
         let pts = (0..m)
             .map(|i| {
                 let o = at + 16 * i;
-                [f64::from_le_bytes(bytes[o..o + 8].try_into().unwrap()), f64::from_le_bytes(bytes[o + 8..o + 16].try_into().unwrap())]
+                [
+                    f64::from_le_bytes(bytes[o..o + 8].try_into().unwrap()),
+                    f64::from_le_bytes(bytes[o + 8..o + 16].try_into().unwrap()),
+                ]
             })
             .collect();
         at += 16 * m;
@@ -58,8 +61,14 @@ fn median(v: &mut [f64]) -> f64 {
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let path = args.first().expect("usage: icp_pairs SCANS.bin [--repeat N] [--inner N] [--out FILE] [--loose]");
-    let opt = |name: &str| args.iter().position(|a| a == name).map(|i| args[i + 1].clone());
+    let path = args
+        .first()
+        .expect("usage: icp_pairs SCANS.bin [--repeat N] [--inner N] [--out FILE] [--loose]");
+    let opt = |name: &str| {
+        args.iter()
+            .position(|a| a == name)
+            .map(|i| args[i + 1].clone())
+    };
     let repeat: usize = opt("--repeat").map_or(1, |v| v.parse().unwrap());
     let inner: usize = opt("--inner").map_or(1, |v| v.parse().unwrap());
     let loose = args.iter().any(|a| a == "--loose");
@@ -71,7 +80,8 @@ fn main() {
         options.rotation_tolerance = 0.1f64.to_radians();
     }
     let icp = Icp { options };
-    let (mut build, mut matching, mut iters, mut ordered) = (Vec::new(), Vec::new(), 0usize, 0usize);
+    let (mut build, mut matching, mut iters, mut ordered) =
+        (Vec::new(), Vec::new(), 0usize, 0usize);
     let mut out = Vec::new();
     for rep in 0..repeat {
         for k in 0..scans.len() - 1 {
@@ -110,7 +120,15 @@ fn main() {
             iters += r.iterations;
             if rep == 0 {
                 let p = r.pose;
-                writeln!(out, "{:016x} {:016x} {:016x} {}", p.x.to_bits(), p.y.to_bits(), p.theta.to_bits(), r.iterations).unwrap();
+                writeln!(
+                    out,
+                    "{:016x} {:016x} {:016x} {}",
+                    p.x.to_bits(),
+                    p.y.to_bits(),
+                    p.theta.to_bits(),
+                    r.iterations
+                )
+                .unwrap();
             }
         }
     }

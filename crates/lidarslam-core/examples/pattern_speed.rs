@@ -40,7 +40,11 @@ fn parse_args() -> Result<(Vec<f64>, usize, bool), String> {
                 let v = args.next().ok_or("--resolutions needs a value")?;
                 resolutions = v
                     .split(',')
-                    .map(|s| s.trim().parse::<f64>().map_err(|e| format!("--resolutions: {s:?}: {e}")))
+                    .map(|s| {
+                        s.trim()
+                            .parse::<f64>()
+                            .map_err(|e| format!("--resolutions: {s:?}: {e}"))
+                    })
                     .collect::<Result<_, _>>()?;
             }
             "--fast-runs" => {
@@ -79,7 +83,10 @@ fn main() {
     let (prev, cur) = scenes::pattern_scans();
     let mut rows = Vec::new();
     for &resolution in &resolutions {
-        let opts = PatternOptions { resolution, search_distance: scenes::PATTERN_SEARCH_DISTANCE };
+        let opts = PatternOptions {
+            resolution,
+            search_distance: scenes::PATTERN_SEARCH_DISTANCE,
+        };
         let mut times = Vec::with_capacity(runs);
         let mut fast = None;
         for _ in 0..runs {
@@ -88,16 +95,26 @@ fn main() {
             times.push(t0.elapsed().as_secs_f64() * 1e3);
             fast = Some(r);
         }
-        let fast = fast.expect("at least one run").unwrap_or_else(|e| panic!("fast match at {resolution}: {e}"));
+        let fast = fast
+            .expect("at least one run")
+            .unwrap_or_else(|e| panic!("fast match at {resolution}: {e}"));
         eprintln!("{resolution} cells/m: fast done, running the naive loops once ...");
         let t0 = Instant::now();
-        let naive = naive_match(&opts, &prev, &cur, &Pose2::IDENTITY).unwrap_or_else(|e| panic!("naive match at {resolution}: {e}"));
+        let naive = naive_match(&opts, &prev, &cur, &Pose2::IDENTITY)
+            .unwrap_or_else(|e| panic!("naive match at {resolution}: {e}"));
         let naive_ms = t0.elapsed().as_secs_f64() * 1e3;
         let identical = fast == naive;
         if !identical {
             eprintln!("{resolution} cells/m: results differ: fast {fast:?}, naive {naive:?}");
         }
-        rows.push(Row { resolution, fast_ms: median(times), naive_ms, identical, dx: fast.pose.x, dy: fast.pose.y });
+        rows.push(Row {
+            resolution,
+            fast_ms: median(times),
+            naive_ms,
+            identical,
+            dx: fast.pose.x,
+            dy: fast.pose.y,
+        });
     }
     let threads = rayon::current_num_threads();
     if json {
@@ -116,7 +133,10 @@ fn main() {
                 )
             })
             .collect();
-        println!("{{\"threads\": {threads}, \"fast_runs\": {runs}, \"rows\": [{}]}}", items.join(", "));
+        println!(
+            "{{\"threads\": {threads}, \"fast_runs\": {runs}, \"rows\": [{}]}}",
+            items.join(", ")
+        );
     } else {
         println!("pattern match, fast (median of {runs}) vs naive (once), {threads} rayon threads; truth (0.04, 0.013)");
         println!();

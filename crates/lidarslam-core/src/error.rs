@@ -35,7 +35,10 @@ pub(crate) fn positive(name: &'static str, value: f64) -> Result<f64> {
     if value.is_finite() && value > 0.0 {
         Ok(value)
     } else {
-        Err(Error::InvalidParameter { name, reason: format!("must be a finite number > 0, got {value}") })
+        Err(Error::InvalidParameter {
+            name,
+            reason: format!("must be a finite number > 0, got {value}"),
+        })
     }
 }
 
@@ -44,7 +47,10 @@ pub(crate) fn non_negative(name: &'static str, value: f64) -> Result<f64> {
     if value.is_finite() && value >= 0.0 {
         Ok(value)
     } else {
-        Err(Error::InvalidParameter { name, reason: format!("must be a finite number >= 0, got {value}") })
+        Err(Error::InvalidParameter {
+            name,
+            reason: format!("must be a finite number >= 0, got {value}"),
+        })
     }
 }
 

@@ -15,7 +15,11 @@
 //!    when ICP from the prediction scores below `icp_min_score`. A match scoring below
 //!    `retry_below_score` is searched again in the wider `retry_window` (a sudden turn
 //!    the prediction missed: the hospital log turns up to 21 degrees between scans) and
-//!    the better-scoring match is kept.
+//!    the better-scoring match is kept. With odometry, a match scoring below
+//!    `retry_below_score` whose odometry prediction lies outside `window` of the
+//!    constant-velocity one is tracked again from the latter, which wins if it scores
+//!    clearly better: a log's odometry can be attached at a wrong stamp (the Intel
+//!    bag's bursty IPC stamps), and the ICP prior would hold a corridor's axis to it.
 //! 3. Motion filter: the scan becomes a pose-graph node only if it moved or turned
 //!    enough since the last node (or enough time passed); nodes are inserted into the
 //!    active submaps. A new submap starts when the newest holds half its scans; the
@@ -28,6 +32,12 @@ use crate::matching::icp::{Icp, IcpOptions};
 use crate::matching::search::SearchWindow;
 use crate::matching::ScanMatcher;
 use crate::submap::{Submap, SubmapOptions};
+
+/// How much better (in score) the match from the constant-velocity prediction must be
+/// to replace the one from the odometry's. Measured on the three logs with odometry,
+/// three runs each (BENCHMARKS.md): a margin of 0 swapped good odometry away on the
+/// hospital (3.2-6.7 m against 1.2-2.4 m without the fallback); 0.05 improved every run there.
+const ODOMETRY_FALLBACK_MARGIN: f64 = 0.05;
 
 /// When the frontend runs its correlative search.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -81,7 +91,10 @@ impl Default for FrontendOptions {
             scans_per_submap: 40,
             correlative: Correlative::Always,
             prediction: Prediction::PerScan,
-            window: SearchWindow { linear: 0.15, angular: 10f64.to_radians() },
+            window: SearchWindow {
+                linear: 0.15,
+                angular: 10f64.to_radians(),
+            },
             search_range: 1000.0,
             icp: IcpOptions {
                 max_correspondence_distance: 0.3,
@@ -91,7 +104,10 @@ impl Default for FrontendOptions {
             },
             icp_min_score: 0.7,
             retry_below_score: 0.9,
-            retry_window: SearchWindow { linear: 0.3, angular: 25f64.to_radians() },
+            retry_window: SearchWindow {
+                linear: 0.3,
+                angular: 25f64.to_radians(),
+            },
             min_translation: 0.1,
             min_rotation: 2f64.to_radians(),
             max_interval: 5.0,
@@ -129,6 +145,8 @@ pub struct Frontend {
     pub correlative_runs: usize,
     /// Scans searched again in the retry window.
     pub retries: usize,
+    /// Scans (with odometry) tracked again from the constant-velocity prediction.
+    pub odometry_fallbacks: usize,
     /// Wall time of each scan-to-submap match (step 2), seconds.
     pub match_seconds: Vec<f32>,
 }
@@ -140,7 +158,10 @@ fn scale(v: [f64; 3], dt: f64) -> Pose2 {
 impl Frontend {
     pub fn new(options: FrontendOptions) -> Result<Frontend> {
         if options.scans_per_submap < 2 {
-            return Err(crate::Error::InvalidParameter { name: "scans_per_submap", reason: "must be >= 2".into() });
+            return Err(crate::Error::InvalidParameter {
+                name: "scans_per_submap",
+                reason: "must be >= 2".into(),
+            });
         }
         positive("min_translation", options.min_translation.max(1e-12))?;
         Ok(Frontend {
@@ -154,6 +175,7 @@ impl Frontend {
             last_odometry: None,
             correlative_runs: 0,
             retries: 0,
+            odometry_fallbacks: 0,
             match_seconds: Vec::new(),
         })
     }
@@ -184,18 +206,35 @@ impl Frontend {
         }
         self.correlative_runs += 1;
         let submap = &self.submaps[target];
-        let grid = submap.grid().ok_or(crate::Error::EmptyScan { what: "active submap grid" })?;
+        let grid = submap.grid().ok_or(crate::Error::EmptyScan {
+            what: "active submap grid",
+        })?;
         // The search uses the returns within `search_range` (and the grid's range: no
         // farther one is in the grid): far points would shrink its angular step (Hess et
         // al. 2016, eq. 7) and multiply its cost; ICP uses them all.
         let range = o.search_range.min(submap.grid_range());
-        let near_points: Vec<[f64; 2]> = points.iter().copied().filter(|p| p[0].hypot(p[1]) <= range).collect();
-        let search_points = if near_points.len() >= 20 { &near_points[..] } else { points };
-        let icp_target = submap.built_icp_target().ok_or(crate::Error::EmptyScan { what: "active submap points" })?;
+        let near_points: Vec<[f64; 2]> = points
+            .iter()
+            .copied()
+            .filter(|p| p[0].hypot(p[1]) <= range)
+            .collect();
+        let search_points = if near_points.len() >= 20 {
+            &near_points[..]
+        } else {
+            points
+        };
+        let icp_target = submap.built_icp_target().ok_or(crate::Error::EmptyScan {
+            what: "active submap points",
+        })?;
         // Correlative search in `window`, then ICP held toward the prediction; the
         // refinement may not leave the cell and angular step the search resolved.
         let search_and_refine = |window: SearchWindow| -> Result<(Pose2, f64)> {
-            let search = CorrelativeMatcher { options: CorrelativeOptions { window, min_score: 0.0 } };
+            let search = CorrelativeMatcher {
+                options: CorrelativeOptions {
+                    window,
+                    min_score: 0.0,
+                },
+            };
             let coarse = search.match_scan(grid, search_points, &initial)?;
             let refined = icp.match_with_prior(icp_target, points, &coarse.pose, &initial)?;
             let cell = 2.0 * o.submap.resolution;
@@ -207,7 +246,11 @@ impl Frontend {
         };
         let (best, refined_score) = search_and_refine(o.window)?;
         let mut score = refined_score.max(if direct_ok { direct.score } else { 0.0 });
-        let mut pose = if direct_ok && direct.score > refined_score { direct.pose } else { best };
+        let mut pose = if direct_ok && direct.score > refined_score {
+            direct.pose
+        } else {
+            best
+        };
         let retry = score < o.retry_below_score;
         if retry {
             let (wide, wide_score) = search_and_refine(o.retry_window)?;
@@ -234,11 +277,25 @@ impl Frontend {
 
     /// Tracks one scan (`points` in the robot frame, already filtered); `odometry` is
     /// the robot's odometry pose at the scan, if it is to be used for the prediction.
-    pub fn add(&mut self, stamp: f64, points: &[[f64; 2]], odometry: Option<&Pose2>) -> Result<Tracked> {
+    pub fn add(
+        &mut self,
+        stamp: f64,
+        points: &[[f64; 2]],
+        odometry: Option<&Pose2>,
+    ) -> Result<Tracked> {
         if odometry.is_some_and(|o| !o.is_finite()) {
-            return Err(crate::Error::NonFinite { what: "odometry pose" });
+            return Err(crate::Error::NonFinite {
+                what: "odometry pose",
+            });
         }
         let predicted = self.predict(stamp, odometry);
+        // With odometry, the constant-velocity prediction is the fallback where the
+        // odometry's does not match well (a log's odometry attached at a wrong stamp).
+        let fallback = if odometry.is_some() && self.last_odometry.is_some() {
+            self.predict(stamp, None)
+        } else {
+            None
+        };
         if odometry.is_some() {
             self.last_odometry = odometry.copied();
         }
@@ -247,7 +304,20 @@ impl Frontend {
             Some(predicted) if points.is_empty() => (predicted, 0.0),
             Some(predicted) => {
                 let t0 = std::time::Instant::now();
-                let tracked = self.track(points, &predicted)?;
+                let mut tracked = self.track(points, &predicted)?;
+                if let Some(cv) = fallback {
+                    let o = &self.options;
+                    let d = predicted.between(&cv);
+                    let apart =
+                        d.x.hypot(d.y) > o.window.linear || d.theta.abs() > o.window.angular;
+                    if apart && tracked.1 < o.retry_below_score {
+                        let other = self.track(points, &cv)?;
+                        self.odometry_fallbacks += 1;
+                        if other.1 > tracked.1 + ODOMETRY_FALLBACK_MARGIN {
+                            tracked = other;
+                        }
+                    }
+                }
                 self.match_seconds.push(t0.elapsed().as_secs_f32());
                 tracked
             }
@@ -257,12 +327,19 @@ impl Frontend {
             let m = [m.x, m.y, m.theta];
             match self.options.prediction {
                 Prediction::PerScan => self.velocity = m,
-                Prediction::PerSecond if stamp - t > 0.01 => self.velocity = m.map(|v| v / (stamp - t)),
+                Prediction::PerSecond if stamp - t > 0.01 => {
+                    self.velocity = m.map(|v| v / (stamp - t))
+                }
                 Prediction::PerSecond => {}
             }
         }
         self.last = Some((stamp, local));
-        let mut out = Tracked { local, node: None, score, finished: None };
+        let mut out = Tracked {
+            local,
+            node: None,
+            score,
+            finished: None,
+        };
         if points.is_empty() {
             return Ok(out);
         }
@@ -281,9 +358,14 @@ impl Frontend {
         self.last_node_stamp = stamp;
         out.node = Some(node);
         let half = self.options.scans_per_submap.div_ceil(2);
-        let newest_full = self.active.last().map(|&s| self.submaps[s].scans >= half).unwrap_or(true);
+        let newest_full = self
+            .active
+            .last()
+            .map(|&s| self.submaps[s].scans >= half)
+            .unwrap_or(true);
         if newest_full {
-            self.submaps.push(Submap::new(node, local, &self.options.submap)?);
+            self.submaps
+                .push(Submap::new(node, local, &self.options.submap)?);
             self.active.push(self.submaps.len() - 1);
         }
         for &s in &self.active {

@@ -27,7 +27,11 @@ pub fn wrap_angle(a: f64) -> f64 {
 }
 
 impl Pose2 {
-    pub const IDENTITY: Pose2 = Pose2 { x: 0.0, y: 0.0, theta: 0.0 };
+    pub const IDENTITY: Pose2 = Pose2 {
+        x: 0.0,
+        y: 0.0,
+        theta: 0.0,
+    };
 
     pub fn new(x: f64, y: f64, theta: f64) -> Self {
         Pose2 { x, y, theta }
@@ -46,7 +50,11 @@ impl Pose2 {
     /// The inverse transform: `p.compose(&p.inverse())` is the identity.
     pub fn inverse(&self) -> Pose2 {
         let (s, c) = self.theta.sin_cos();
-        Pose2 { x: -c * self.x - s * self.y, y: s * self.x - c * self.y, theta: wrap_angle(-self.theta) }
+        Pose2 {
+            x: -c * self.x - s * self.y,
+            y: s * self.x - c * self.y,
+            theta: wrap_angle(-self.theta),
+        }
     }
 
     /// `self^-1 * other`: the pose of `other` seen from `self`.
@@ -63,7 +71,10 @@ impl Pose2 {
     /// Maps all points of this frame into the parent frame.
     pub fn transform_points(&self, points: &[[f64; 2]]) -> Vec<[f64; 2]> {
         let (s, c) = self.theta.sin_cos();
-        points.iter().map(|p| [self.x + c * p[0] - s * p[1], self.y + s * p[0] + c * p[1]]).collect()
+        points
+            .iter()
+            .map(|p| [self.x + c * p[0] - s * p[1], self.y + s * p[0] + c * p[1]])
+            .collect()
     }
 
     pub fn is_finite(&self) -> bool {
@@ -77,7 +88,9 @@ mod tests {
     use proptest::prelude::*;
 
     fn close(a: &Pose2, b: &Pose2, tol: f64) -> bool {
-        (a.x - b.x).abs() < tol && (a.y - b.y).abs() < tol && wrap_angle(a.theta - b.theta).abs() < tol
+        (a.x - b.x).abs() < tol
+            && (a.y - b.y).abs() < tol
+            && wrap_angle(a.theta - b.theta).abs() < tol
     }
 
     fn pose() -> impl Strategy<Value = Pose2> {

@@ -23,7 +23,9 @@
 
 use crate::error::Result;
 use crate::geometry::Pose2;
-use crate::matching::branch_and_bound::{BranchAndBoundMatcher, BranchAndBoundOptions, BranchAndBoundTarget};
+use crate::matching::branch_and_bound::{
+    BranchAndBoundMatcher, BranchAndBoundOptions, BranchAndBoundTarget,
+};
 use crate::matching::icp::{Icp, IcpOptions};
 use crate::matching::search::SearchWindow;
 use crate::matching::ScanMatcher;
@@ -90,8 +92,14 @@ impl Default for LoopClosureOptions {
     fn default() -> Self {
         LoopClosureOptions {
             max_distance: 12.0,
-            window: SearchWindow { linear: 2.0, angular: 30f64.to_radians() },
-            wide_window: SearchWindow { linear: 5.0, angular: 45f64.to_radians() },
+            window: SearchWindow {
+                linear: 2.0,
+                angular: 30f64.to_radians(),
+            },
+            wide_window: SearchWindow {
+                linear: 5.0,
+                angular: 45f64.to_radians(),
+            },
             window_growth: 0.0,
             weak_tracking_score: 0.5,
             min_score: 0.65,
@@ -101,7 +109,11 @@ impl Default for LoopClosureOptions {
             confirm_all: true,
             max_drift_rate: 0.05,
             min_icp_score: 0.75,
-            icp: IcpOptions { max_correspondence_distance: 0.3, kernel_scale: 0.05, ..IcpOptions::default() },
+            icp: IcpOptions {
+                max_correspondence_distance: 0.3,
+                kernel_scale: 0.05,
+                ..IcpOptions::default()
+            },
             every: 10,
             min_node_gap: 60,
             max_candidates: 3,
@@ -131,7 +143,10 @@ impl LoopClosureOptions {
         }
         let grown = (base.linear + self.window_growth * travelled.max(0.0)).min(wide.linear);
         let f = (grown - base.linear) / span;
-        SearchWindow { linear: grown, angular: base.angular + f * (wide.angular - base.angular).max(0.0) }
+        SearchWindow {
+            linear: grown,
+            angular: base.angular + f * (wide.angular - base.angular).max(0.0),
+        }
     }
 }
 
@@ -156,9 +171,17 @@ pub fn search(
     window: SearchWindow,
 ) -> Result<Option<Closure>> {
     let icp_target = &*submap.icp;
-    let min_score = if options.is_grown(&window) { options.wide_min_score.max(options.min_score) } else { options.min_score };
+    let min_score = if options.is_grown(&window) {
+        options.wide_min_score.max(options.min_score)
+    } else {
+        options.min_score
+    };
     let bnb = BranchAndBoundMatcher {
-        options: BranchAndBoundOptions { window, min_score, prune_below_min_score: true },
+        options: BranchAndBoundOptions {
+            window,
+            min_score,
+            prune_below_min_score: true,
+        },
     };
     // The grid holds only returns within the submap's grid range: farther points would
     // only lower the score. ICP uses them all.
@@ -167,27 +190,43 @@ pub fn search(
     let search_points = if points.iter().all(|p| p[0] * p[0] + p[1] * p[1] <= r2) {
         points
     } else {
-        near = points.iter().copied().filter(|p| p[0] * p[0] + p[1] * p[1] <= r2).collect();
+        near = points
+            .iter()
+            .copied()
+            .filter(|p| p[0] * p[0] + p[1] * p[1] <= r2)
+            .collect();
         &near[..]
     };
     let coarse = bnb.match_scan(target, search_points, initial)?;
     if !coarse.converged {
         return Ok(None);
     }
-    let refined = Icp { options: options.icp }.match_scan(icp_target, points, &coarse.pose)?;
+    let refined = Icp {
+        options: options.icp,
+    }
+    .match_scan(icp_target, points, &coarse.pose)?;
     if refined.score < options.min_icp_score {
         return Ok(None);
     }
     // Largest eigenvalue of the 2x2 translational covariance.
-    let Some(c) = refined.covariance else { return Ok(None) };
+    let Some(c) = refined.covariance else {
+        return Ok(None);
+    };
     let (a, b, d) = (c[0][0], c[0][1], c[1][1]);
     let spread = (0.25 * (a - d) * (a - d) + b * b).sqrt();
     let (largest, smallest) = (0.5 * (a + d) + spread, 0.5 * (a + d) - spread);
     let ratio2 = options.max_anisotropy * options.max_anisotropy;
-    if !(largest.is_finite() && largest <= options.max_std * options.max_std && largest <= ratio2 * smallest) {
+    if !(largest.is_finite()
+        && largest <= options.max_std * options.max_std
+        && largest <= ratio2 * smallest)
+    {
         return Ok(None);
     }
-    Ok(Some(Closure { pose: refined.pose, score: coarse.score, icp_score: refined.score }))
+    Ok(Some(Closure {
+        pose: refined.pose,
+        score: coarse.score,
+        icp_score: refined.score,
+    }))
 }
 
 #[cfg(test)]
@@ -197,17 +236,29 @@ mod tests {
     #[test]
     fn window_grows_with_travel_up_to_the_wide_window() {
         let o = LoopClosureOptions {
-            window: SearchWindow { linear: 2.0, angular: 0.5 },
-            wide_window: SearchWindow { linear: 5.0, angular: 0.8 },
+            window: SearchWindow {
+                linear: 2.0,
+                angular: 0.5,
+            },
+            wide_window: SearchWindow {
+                linear: 5.0,
+                angular: 0.8,
+            },
             window_growth: 0.05,
             ..LoopClosureOptions::default()
         };
         assert_eq!(o.window_for(0.0, false), o.window);
         let w = o.window_for(30.0, false); // 2 + 1.5 m: halfway
-        assert!((w.linear - 3.5).abs() < 1e-12 && (w.angular - 0.65).abs() < 1e-12, "{w:?}");
+        assert!(
+            (w.linear - 3.5).abs() < 1e-12 && (w.angular - 0.65).abs() < 1e-12,
+            "{w:?}"
+        );
         assert_eq!(o.window_for(1000.0, false), o.wide_window);
         assert_eq!(o.window_for(0.0, true), o.wide_window);
-        let fixed = LoopClosureOptions { window_growth: 0.0, ..o };
+        let fixed = LoopClosureOptions {
+            window_growth: 0.0,
+            ..o
+        };
         assert_eq!(fixed.window_for(1000.0, false), o.window);
     }
 }

@@ -14,8 +14,8 @@
 //! same for any timing and any thread count (with one thread the work is done at once
 //! and held until that point).
 
-use std::sync::{Arc, OnceLock};
 use std::sync::mpsc::{Receiver, Sender};
+use std::sync::{Arc, OnceLock};
 use std::time::Instant;
 
 use rayon::prelude::*;
@@ -111,10 +111,16 @@ impl<T> Pending<T> {
     fn wait(self) -> Result<T> {
         match self {
             Pending::Done(v) => Ok(v),
-            Pending::Running(rx) => match rx.into_inner().map_err(|_| ()).and_then(|rx| rx.recv().map_err(|_| ())) {
+            Pending::Running(rx) => match rx
+                .into_inner()
+                .map_err(|_| ())
+                .and_then(|rx| rx.recv().map_err(|_| ()))
+            {
                 Ok(Ok(v)) => Ok(v),
                 Ok(Err(panic)) => std::panic::resume_unwind(panic),
-                Err(()) => Err(crate::Error::Numerical { what: "the SLAM's background thread has ended".into() }),
+                Err(()) => Err(crate::Error::Numerical {
+                    what: "the SLAM's background thread has ended".into(),
+                }),
             },
         }
     }
@@ -150,6 +156,9 @@ pub struct SlamStats {
     pub correlative_runs: usize,
     /// Scans the frontend searched again in its retry window.
     pub retries: usize,
+    /// Scans given odometry that the frontend tracked again from the constant-velocity
+    /// prediction (the odometry's matched poorly).
+    pub odometry_fallbacks: usize,
     /// Time optimization took from tracking (copying the graph, waiting for a
     /// background optimization, the final optimizations)...
     pub optimize_seconds: f64,
@@ -241,11 +250,17 @@ impl Slam {
 
     /// Global pose of a local pose, through the latest graph node's correction.
     fn to_global(&self, local: &Pose2) -> Pose2 {
-        match self.graph.nodes().len().min(self.frontend.nodes_local.len()) {
+        match self
+            .graph
+            .nodes()
+            .len()
+            .min(self.frontend.nodes_local.len())
+        {
             0 => *local,
             n => {
                 let last = n - 1;
-                let correction = self.graph.nodes()[last].compose(&self.frontend.nodes_local[last].inverse());
+                let correction =
+                    self.graph.nodes()[last].compose(&self.frontend.nodes_local[last].inverse());
                 correction.compose(local)
             }
         }
@@ -259,9 +274,16 @@ impl Slam {
 
     /// As [`Slam::add_scan`], with the robot's odometry pose at the scan (in any fixed
     /// odometry frame): its motion since the previous scan becomes the prediction.
-    pub fn add_scan_with_odometry(&mut self, stamp: f64, points: &[[f64; 2]], odometry: Option<Pose2>) -> Result<Pose2> {
+    pub fn add_scan_with_odometry(
+        &mut self,
+        stamp: f64,
+        points: &[[f64; 2]],
+        odometry: Option<Pose2>,
+    ) -> Result<Pose2> {
         if !stamp.is_finite() {
-            return Err(crate::Error::NonFinite { what: "scan timestamp" });
+            return Err(crate::Error::NonFinite {
+                what: "scan timestamp",
+            });
         }
         // Checked here, once: a NaN is neither near nor far (see `SubmapOptions::grid_range`).
         if points.iter().flatten().any(|v| !v.is_finite()) {
@@ -279,12 +301,19 @@ impl Slam {
                 let z = self.frontend.nodes_local[node - 1].between(&tracked.local);
                 let before = self.node_path.last().copied().unwrap_or(0.0);
                 self.node_path.push(before + z.x.hypot(z.y));
-                self.graph.add_edge(Edge::new(node - 1, node, z, information(self.options.odometry_sigma)))?;
+                self.graph.add_edge(Edge::new(
+                    node - 1,
+                    node,
+                    z,
+                    information(self.options.odometry_sigma),
+                ))?;
             }
             self.node_points.push(points.to_vec());
             self.node_scores.push(tracked.score);
             self.nodes_since_optimize += 1;
-            if self.options.loop_closure_enabled && node % self.options.loop_closure.every.max(1) == 0 {
+            if self.options.loop_closure_enabled
+                && node % self.options.loop_closure.every.max(1) == 0
+            {
                 self.close_loops(node)?;
             }
         }
@@ -293,7 +322,11 @@ impl Slam {
             Some(n) => n.between(&tracked.local),
             None => Pose2::IDENTITY,
         };
-        self.scans.push(ScanRecord { stamp, node, relative });
+        self.scans.push(ScanRecord {
+            stamp,
+            node,
+            relative,
+        });
         Ok(self.to_global(&tracked.local))
     }
 
@@ -307,7 +340,11 @@ impl Slam {
     /// meanwhile move with the copy's last node). Both the searches and the optimization
     /// deliver at points fixed by the node count: the result never depends on timing.
     fn close_loops(&mut self, node: usize) -> Result<()> {
-        if self.optimization.as_ref().is_some_and(|o| node >= o.apply_at) {
+        if self
+            .optimization
+            .as_ref()
+            .is_some_and(|o| node >= o.apply_at)
+        {
             let done = self.optimization.take().expect("checked");
             self.apply_optimization(done)?;
         }
@@ -316,8 +353,13 @@ impl Slam {
         }
         let search = self.start_loops(node)?;
         self.loop_search = Some(search);
-        if self.optimization.is_none() && self.pending_closures > 0 && self.nodes_since_optimize >= self.options.optimize_every {
-            self.start_optimization(node + OPTIMIZATION_LAG * self.options.loop_closure.every.max(1));
+        if self.optimization.is_none()
+            && self.pending_closures > 0
+            && self.nodes_since_optimize >= self.options.optimize_every
+        {
+            self.start_optimization(
+                node + OPTIMIZATION_LAG * self.options.loop_closure.every.max(1),
+            );
         }
         Ok(())
     }
@@ -326,7 +368,10 @@ impl Slam {
     fn start_optimization(&mut self, apply_at: usize) {
         let t0 = Instant::now();
         let mut copy = self.graph.clone();
-        let options = LmOptions { max_iterations: self.options.iterations, ..LmOptions::default() };
+        let options = LmOptions {
+            max_iterations: self.options.iterations,
+            ..LmOptions::default()
+        };
         let pending = self.submit(move || -> Result<(Vec<Pose2>, f64)> {
             let report = LevenbergMarquardt::new(options)?.optimize(&mut copy)?;
             Ok((copy.nodes().to_vec(), report.seconds))
@@ -382,7 +427,8 @@ impl Slam {
                     return None;
                 }
                 let window = lc.window_for(self.unclosed_path(submap.anchor, node), weak);
-                (d <= lc.max_distance + (window.linear - lc.window.linear)).then_some((d, s, window))
+                (d <= lc.max_distance + (window.linear - lc.window.linear))
+                    .then_some((d, s, window))
             })
             .collect();
         candidates.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
@@ -395,14 +441,19 @@ impl Slam {
             if jobs.len() >= lc.max_candidates {
                 break;
             }
-            if jobs.iter().all(|&(t, _)| t.abs_diff(s) >= lc.candidate_spacing) {
+            if jobs
+                .iter()
+                .all(|&(t, _)| t.abs_diff(s) >= lc.candidate_spacing)
+            {
                 jobs.push((s, window));
             }
         }
         let mut work = Vec::with_capacity(jobs.len());
         for &(s, window) in &jobs {
             let submap = &self.frontend.submaps[s];
-            let target = submap.loop_target().ok_or(crate::Error::EmptyScan { what: "finished submap points" })?;
+            let target = submap.loop_target().ok_or(crate::Error::EmptyScan {
+                what: "finished submap points",
+            })?;
             let initial = self.graph.nodes()[submap.anchor].between(&here);
             work.push((target, self.cache_target(s), initial, window));
         }
@@ -414,7 +465,10 @@ impl Slam {
             let found: Found = work
                 .par_iter()
                 .map(|(target, bnb, initial, window)| {
-                    let bnb = bnb.get_or_init(|| target.build_bnb()).as_ref().map_err(Clone::clone)?;
+                    let bnb = bnb
+                        .get_or_init(|| target.build_bnb())
+                        .as_ref()
+                        .map_err(Clone::clone)?;
                     loop_closure::search(&lc, target, bnb, &points, initial, *window)
                 })
                 .collect();
@@ -422,22 +476,32 @@ impl Slam {
         };
         let pending = self.submit(run);
         self.stats.loop_seconds += t0.elapsed().as_secs_f64();
-        Ok(LoopSearch { node, weak, jobs, pending })
+        Ok(LoopSearch {
+            node,
+            weak,
+            jobs,
+            pending,
+        })
     }
 
     /// Runs `work` on the background thread (started the first time; it ends when the
     /// `Slam` is dropped), or here with one thread or if no thread can be had.
-    fn submit<T: Send + 'static>(&mut self, work: impl FnOnce() -> T + Send + 'static) -> Pending<T> {
+    fn submit<T: Send + 'static>(
+        &mut self,
+        work: impl FnOnce() -> T + Send + 'static,
+    ) -> Pending<T> {
         if rayon::current_num_threads() <= 1 {
             return Pending::Done(work());
         }
         if self.worker.is_none() {
             let (tx, rx) = std::sync::mpsc::channel::<Job>();
-            let spawned = std::thread::Builder::new().name("lidarslam-background".into()).spawn(move || {
-                for job in rx {
-                    job();
-                }
-            });
+            let spawned = std::thread::Builder::new()
+                .name("lidarslam-background".into())
+                .spawn(move || {
+                    for job in rx {
+                        job();
+                    }
+                });
             self.worker = spawned.ok().map(|_| tx);
         }
         let Some(worker) = &self.worker else {
@@ -456,7 +520,12 @@ impl Slam {
     /// Waits for a search started by [`Slam::start_loops`] and adds what it found.
     fn collect_loops(&mut self, search: LoopSearch) -> Result<()> {
         let t0 = Instant::now();
-        let LoopSearch { node, weak, jobs, pending } = search;
+        let LoopSearch {
+            node,
+            weak,
+            jobs,
+            pending,
+        } = search;
         let (found, seconds) = pending.wait()?;
         self.stats.loop_search_seconds += seconds;
         let lc = self.options.loop_closure;
@@ -467,7 +536,11 @@ impl Slam {
             let beyond = !weak && !self.within_drift(anchor, node, &c.pose);
             self.stats.closures_beyond_drift += beyond as usize;
             let checked = lc.is_grown(&window) || lc.confirm_all;
-            if !beyond && (!checked || lc.confirm_within == 0 || self.agrees_with_estimate(anchor, node, &c.pose)) {
+            if !beyond
+                && (!checked
+                    || lc.confirm_within == 0
+                    || self.agrees_with_estimate(anchor, node, &c.pose))
+            {
                 self.accept_closure(anchor, node, c.pose)?;
                 continue;
             }
@@ -477,7 +550,8 @@ impl Slam {
             // drift allowed needs that second closure to be to another pass through the
             // place (anchors at least `min_node_gap` apart): a look-alike place repeats
             // within one pass (Freiburg 079's offices), a tracking error shows from every pass.
-            self.tentative.retain(|t| t.node + lc.confirm_within >= node);
+            self.tentative
+                .retain(|t| t.node + lc.confirm_within >= node);
             let mut confirmed = false;
             for k in 0..self.tentative.len() {
                 let t = self.tentative[k];
@@ -496,7 +570,13 @@ impl Slam {
             if confirmed {
                 self.accept_closure(anchor, node, c.pose)?;
             }
-            self.tentative.push(Tentative { node, anchor, pose: c.pose, accepted: confirmed, beyond });
+            self.tentative.push(Tentative {
+                node,
+                anchor,
+                pose: c.pose,
+                accepted: confirmed,
+                beyond,
+            });
         }
         self.stats.loop_seconds += t0.elapsed().as_secs_f64();
         Ok(())
@@ -527,8 +607,13 @@ impl Slam {
     /// poses' relative pose, precise over the short stretch between them.
     fn agrees(&self, t: &Tentative, anchor: usize, node: usize, pose: &Pose2) -> bool {
         let nodes = self.graph.nodes();
-        let via_closures = t.pose.inverse().compose(&nodes[t.anchor].between(&nodes[anchor])).compose(pose);
-        let via_tracking = self.frontend.nodes_local[t.node].between(&self.frontend.nodes_local[node]);
+        let via_closures = t
+            .pose
+            .inverse()
+            .compose(&nodes[t.anchor].between(&nodes[anchor]))
+            .compose(pose);
+        let via_tracking =
+            self.frontend.nodes_local[t.node].between(&self.frontend.nodes_local[node]);
         self.within_confirm_tolerance(&via_tracking.between(&via_closures))
     }
 
@@ -542,7 +627,8 @@ impl Slam {
         }
         let nodes = self.graph.nodes();
         let d = nodes[anchor].between(&nodes[node]).between(pose);
-        d.x.hypot(d.y) <= lc.confirm_tolerance[0] + lc.max_drift_rate * self.unclosed_path(anchor, node)
+        d.x.hypot(d.y)
+            <= lc.confirm_tolerance[0] + lc.max_drift_rate * self.unclosed_path(anchor, node)
     }
 
     fn within_confirm_tolerance(&self, d: &Pose2) -> bool {
@@ -588,7 +674,10 @@ impl Slam {
         }
         // A fresh optimizer per call: nodes arrive between calls, so the structure cache
         // of a kept one would never be reused.
-        let mut lm = LevenbergMarquardt::new(LmOptions { max_iterations: iterations, ..LmOptions::default() })?;
+        let mut lm = LevenbergMarquardt::new(LmOptions {
+            max_iterations: iterations,
+            ..LmOptions::default()
+        })?;
         let report = lm.optimize(&mut self.graph)?;
         self.stats.optimizations += 1;
         self.stats.optimize_seconds += report.seconds;
@@ -609,7 +698,10 @@ impl Slam {
             self.collect_loops(previous)?;
         }
         let n = self.graph.nodes().len();
-        if self.options.loop_closure_enabled && n > 0 && (n - 1) % self.options.loop_closure.every.max(1) != 0 {
+        if self.options.loop_closure_enabled
+            && n > 0
+            && (n - 1) % self.options.loop_closure.every.max(1) != 0
+        {
             let last = self.start_loops(n - 1)?;
             self.collect_loops(last)?;
         }
@@ -618,7 +710,9 @@ impl Slam {
             let limit = self.options.closure_outlier;
             for _ in 0..if limit > 0.0 { 3 } else { 0 } {
                 // Closures span at least `min_node_gap` nodes; tracking edges join neighbours.
-                let removed = self.graph.remove_edges_where(|e, d2| e.to > e.from + 1 && d2 > limit * limit);
+                let removed = self
+                    .graph
+                    .remove_edges_where(|e, d2| e.to > e.from + 1 && d2 > limit * limit);
                 if removed == 0 {
                     break;
                 }
@@ -646,7 +740,12 @@ impl Slam {
     }
 
     pub fn stats(&self) -> SlamStats {
-        let mut ms: Vec<f32> = self.frontend.match_seconds.iter().map(|s| s * 1000.0).collect();
+        let mut ms: Vec<f32> = self
+            .frontend
+            .match_seconds
+            .iter()
+            .map(|s| s * 1000.0)
+            .collect();
         ms.sort_by(f32::total_cmp);
         // Nearest rank: the smallest value with at least q of the values at or below it.
         let quantile = |q: f64| match ms.len() {
@@ -660,6 +759,7 @@ impl Slam {
             submaps: self.frontend.submaps.len(),
             correlative_runs: self.frontend.correlative_runs,
             retries: self.frontend.retries,
+            odometry_fallbacks: self.frontend.odometry_fallbacks,
             ..self.stats
         }
     }
@@ -672,14 +772,31 @@ mod tests {
     /// Two laps of a circle in a furnished room, scans every 3 cm: loops close.
     fn two_laps(options: SlamOptions) -> (Vec<(f64, Pose2)>, SlamStats) {
         use crate::sim::{scan_points, World};
-        let walls = vec![[0.0, 0.0, 12.0, 0.0], [12.0, 0.0, 12.0, 9.0], [12.0, 9.0, 0.0, 9.0], [0.0, 9.0, 0.0, 0.0], [4.0, 0.0, 4.0, 2.5], [8.0, 9.0, 8.5, 6.0], [0.0, 5.0, 1.5, 5.5]];
-        let world = World::new(walls, vec![[6.0, 4.5, 0.6], [10.0, 2.0, 0.3], [2.5, 7.5, 0.4]]).unwrap();
+        let walls = vec![
+            [0.0, 0.0, 12.0, 0.0],
+            [12.0, 0.0, 12.0, 9.0],
+            [12.0, 9.0, 0.0, 9.0],
+            [0.0, 9.0, 0.0, 0.0],
+            [4.0, 0.0, 4.0, 2.5],
+            [8.0, 9.0, 8.5, 6.0],
+            [0.0, 5.0, 1.5, 5.5],
+        ];
+        let world = World::new(
+            walls,
+            vec![[6.0, 4.5, 0.6], [10.0, 2.0, 0.3], [2.5, 7.5, 0.4]],
+        )
+        .unwrap();
         let mut slam = Slam::new(options).unwrap();
         let steps = 2 * 1000;
         for k in 0..steps {
             let a = k as f64 * std::f64::consts::TAU / 1000.0;
-            let pose = Pose2::new(6.0 + 3.5 * a.cos(), 4.5 + 2.5 * a.sin(), a + std::f64::consts::FRAC_PI_2);
-            slam.add_scan(k as f64 * 0.1, &scan_points(&world, &pose, 360, 20.0)).unwrap();
+            let pose = Pose2::new(
+                6.0 + 3.5 * a.cos(),
+                4.5 + 2.5 * a.sin(),
+                a + std::f64::consts::FRAC_PI_2,
+            );
+            slam.add_scan(k as f64 * 0.1, &scan_points(&world, &pose, 360, 20.0))
+                .unwrap();
         }
         slam.finish().unwrap();
         (slam.trajectory(), slam.stats())
@@ -687,12 +804,69 @@ mod tests {
 
     #[test]
     fn the_same_result_with_one_thread_and_with_background_searches() {
-        let pool = |n| rayon::ThreadPoolBuilder::new().num_threads(n).build().unwrap();
+        let pool = |n| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(n)
+                .build()
+                .unwrap()
+        };
         let (one, stats_one) = pool(1).install(|| two_laps(SlamOptions::default()));
         let (two, stats_two) = pool(2).install(|| two_laps(SlamOptions::default()));
-        assert!(stats_one.loop_closures > 5 && stats_one.optimizations > 2, "{stats_one:?}");
+        assert!(
+            stats_one.loop_closures > 5 && stats_one.optimizations > 2,
+            "{stats_one:?}"
+        );
         assert_eq!(format!("{one:?}"), format!("{two:?}"));
-        assert_eq!((stats_one.loop_closures, stats_one.loop_searches), (stats_two.loop_closures, stats_two.loop_searches));
+        assert_eq!(
+            (stats_one.loop_closures, stats_one.loop_searches),
+            (stats_two.loop_closures, stats_two.loop_searches)
+        );
+    }
+
+    #[test]
+    fn odometry_that_jumps_falls_back_to_the_constant_velocity_prediction() {
+        // A straight drive through a furnished room at 5 cm per scan, with the log's
+        // odometry right except at four scans, where it is 0.5 m ahead (an odometry
+        // message attached at a wrong stamp): beyond the frontend's windows.
+        use crate::sim::{scan_points, World};
+        let walls = vec![
+            [0.0, 0.0, 12.0, 0.0],
+            [12.0, 0.0, 12.0, 9.0],
+            [12.0, 9.0, 0.0, 9.0],
+            [0.0, 9.0, 0.0, 0.0],
+            [4.0, 0.0, 4.0, 2.5],
+            [8.0, 9.0, 8.5, 6.0],
+        ];
+        let world = World::new(
+            walls,
+            vec![[6.0, 6.5, 0.6], [9.0, 2.0, 0.3], [2.5, 7.5, 0.4]],
+        )
+        .unwrap();
+        let options = SlamOptions {
+            loop_closure_enabled: false,
+            ..SlamOptions::default()
+        };
+        let mut slam = Slam::new(options).unwrap();
+        let jumps = [40, 41, 90, 120];
+        let mut worst: f64 = 0.0;
+        for k in 0..150 {
+            let truth = Pose2::new(2.0 + 0.05 * k as f64, 4.5, 0.0);
+            let ahead = if jumps.contains(&k) { 0.5 } else { 0.0 };
+            let odometry = Pose2::new(truth.x + ahead, truth.y, truth.theta);
+            let pose = slam
+                .add_scan_with_odometry(
+                    k as f64 * 0.1,
+                    &scan_points(&world, &truth, 360, 20.0),
+                    Some(odometry),
+                )
+                .unwrap();
+            let start = Pose2::new(2.0, 4.5, 0.0);
+            let d = start.between(&truth).between(&pose);
+            worst = worst.max(d.x.hypot(d.y));
+        }
+        let stats = slam.stats();
+        assert!(worst < 0.02, "worst tracking error {worst} m, {stats:?}");
+        assert!(stats.odometry_fallbacks >= jumps.len(), "{stats:?}");
     }
 
     #[test]
@@ -700,7 +874,10 @@ mod tests {
         let mut slam = Slam::new(SlamOptions::default()).unwrap();
         for bad in [[f64::NAN, 0.0], [0.0, f64::INFINITY], [1e300 * 1e300, 1.0]] {
             let scan = [[1.0, 0.0], [0.0, 1.0], bad];
-            assert_eq!(slam.add_scan(0.0, &scan), Err(crate::Error::NonFinite { what: "scan point" }));
+            assert_eq!(
+                slam.add_scan(0.0, &scan),
+                Err(crate::Error::NonFinite { what: "scan point" })
+            );
         }
         assert_eq!(slam.stats().scans, 0);
     }
@@ -722,7 +899,9 @@ mod tests {
     fn closures_may_not_move_a_node_beyond_the_drift_of_its_unclosed_path() {
         let mut slam = Slam::new(SlamOptions::default()).unwrap();
         for k in 0..100 {
-            slam.graph.add_node(Pose2::new(k as f64 * 0.5, 0.0, 0.0)).unwrap();
+            slam.graph
+                .add_node(Pose2::new(k as f64 * 0.5, 0.0, 0.0))
+                .unwrap();
         }
         slam.node_path = (0..100).map(|k| k as f64 * 0.5).collect();
         // Node 90 in node 10's frame is (40, 0); 40 m unclosed: at most 0.3 + 0.05 * 40 m off.
@@ -741,18 +920,33 @@ mod tests {
         let mut slam = Slam::new(SlamOptions::default()).unwrap();
         // The old pass (nodes 0, 1) and the new one (nodes 2, 3); the new pass's local
         // poses are the truth shifted by a drift the closures must see through.
-        let truth = [Pose2::new(0.0, 0.0, 0.0), Pose2::new(1.0, 0.0, 0.1), Pose2::new(0.2, 0.5, 3.0), Pose2::new(1.1, 0.4, 3.1)];
+        let truth = [
+            Pose2::new(0.0, 0.0, 0.0),
+            Pose2::new(1.0, 0.0, 0.1),
+            Pose2::new(0.2, 0.5, 3.0),
+            Pose2::new(1.1, 0.4, 3.1),
+        ];
         let drift = Pose2::new(5.0, -3.0, 0.4);
         for (k, p) in truth.iter().enumerate() {
             let local = if k >= 2 { drift.compose(p) } else { *p };
             slam.graph.add_node(local).unwrap();
             slam.frontend.nodes_local.push(local);
         }
-        let t = Tentative { node: 2, anchor: 0, pose: truth[0].between(&truth[2]), accepted: false, beyond: false };
+        let t = Tentative {
+            node: 2,
+            anchor: 0,
+            pose: truth[0].between(&truth[2]),
+            accepted: false,
+            beyond: false,
+        };
         assert!(slam.agrees(&t, 1, 3, &truth[1].between(&truth[3])));
-        let off = truth[1].between(&truth[3]).compose(&Pose2::new(0.4, 0.0, 0.0));
+        let off = truth[1]
+            .between(&truth[3])
+            .compose(&Pose2::new(0.4, 0.0, 0.0));
         assert!(!slam.agrees(&t, 1, 3, &off));
-        let turned = truth[1].between(&truth[3]).compose(&Pose2::new(0.0, 0.0, 0.1));
+        let turned = truth[1]
+            .between(&truth[3])
+            .compose(&Pose2::new(0.0, 0.0, 0.1));
         assert!(!slam.agrees(&t, 1, 3, &turned));
     }
 }

@@ -52,7 +52,12 @@ mod tests {
 
     #[test]
     fn no_return_readings_are_dropped() {
-        let layout = BeamLayout { angle_min: -FRAC_PI_2, angle_increment: FRAC_PI_2, range_min: 0.1, range_max: 80.0 };
+        let layout = BeamLayout {
+            angle_min: -FRAC_PI_2,
+            angle_increment: FRAC_PI_2,
+            range_min: 0.1,
+            range_max: 80.0,
+        };
         let pts = ranges_to_points(&[1.0, 81.83, f64::NAN, 0.05, 2.0], &layout);
         // beams 0 (-90 deg) survives; 1 is max-range; 2 NaN; 3 too short; 4 at +270 deg = -90 deg
         assert_eq!(pts.len(), 2);

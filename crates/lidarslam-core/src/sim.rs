@@ -27,8 +27,15 @@ pub struct World {
 
 impl World {
     pub fn new(segments: Vec<[f64; 4]>, circles: Vec<[f64; 3]>) -> Result<World> {
-        if segments.iter().flatten().chain(circles.iter().flatten()).any(|v| !v.is_finite()) {
-            return Err(Error::NonFinite { what: "world geometry" });
+        if segments
+            .iter()
+            .flatten()
+            .chain(circles.iter().flatten())
+            .any(|v| !v.is_finite())
+        {
+            return Err(Error::NonFinite {
+                what: "world geometry",
+            });
         }
         for c in &circles {
             positive("circle radius", c[2])?;
@@ -46,7 +53,12 @@ impl World {
 
     /// Axis-aligned bounds `[xmin, ymin, xmax, ymax]` of all geometry.
     pub fn bounds(&self) -> Option<[f64; 4]> {
-        let mut b = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
+        let mut b = [
+            f64::INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NEG_INFINITY,
+        ];
         let mut grow = |x: f64, y: f64| {
             b = [b[0].min(x), b[1].min(y), b[2].max(x), b[3].max(y)];
         };
@@ -69,7 +81,10 @@ impl World {
         let b = self.bounds().ok_or(Error::EmptyScan { what: "world" })?;
         // Cell edges sit on multiples of 1 / resolution, with two free cells of margin.
         let margin = 2.0 / resolution;
-        let origin = [((b[0] - margin) * resolution).floor() / resolution, ((b[1] - margin) * resolution).floor() / resolution];
+        let origin = [
+            ((b[0] - margin) * resolution).floor() / resolution,
+            ((b[1] - margin) * resolution).floor() / resolution,
+        ];
         let width = ((b[2] + margin - origin[0]) * resolution).ceil() as usize + 1;
         let height = ((b[3] + margin - origin[1]) * resolution).ceil() as usize + 1;
         if (width as u128) * (height as u128) > 4_000_000_000 {
@@ -80,11 +95,20 @@ impl World {
         let words = width.div_ceil(64);
         let block_width = width.div_ceil(BLOCK);
         let blocks = vec![false; block_width * height.div_ceil(BLOCK)];
-        let mut grid =
-            RasterWorld { origin, resolution, width, height, words, bits: vec![0; words * height], blocks, block_width };
+        let mut grid = RasterWorld {
+            origin,
+            resolution,
+            width,
+            height,
+            words,
+            bits: vec![0; words * height],
+            blocks,
+            block_width,
+        };
         let mut edges: Vec<[f64; 4]> = self.segments.clone();
         for c in &self.circles {
-            let n = ((std::f64::consts::PI * (2.0 * c[2] * resolution).sqrt()).ceil() as usize).max(16);
+            let n =
+                ((std::f64::consts::PI * (2.0 * c[2] * resolution).sqrt()).ceil() as usize).max(16);
             let at = |k: usize| {
                 let a = 2.0 * std::f64::consts::PI * (k % n) as f64 / n as f64;
                 [c[0] + c[2] * a.cos(), c[1] + c[2] * a.sin()]
@@ -144,7 +168,11 @@ impl RayCaster for World {
                 continue;
             }
             let root = disc.sqrt();
-            let t = if -b - root >= 0.0 { -b - root } else { -b + root };
+            let t = if -b - root >= 0.0 {
+                -b - root
+            } else {
+                -b + root
+            };
             if t >= 0.0 && t < best {
                 best = t;
             }
@@ -189,7 +217,10 @@ impl RasterWorld {
     }
 
     fn to_grid(&self, p: [f64; 2]) -> [f64; 2] {
-        [(p[0] - self.origin[0]) * self.resolution, (p[1] - self.origin[1]) * self.resolution]
+        [
+            (p[0] - self.origin[0]) * self.resolution,
+            (p[1] - self.origin[1]) * self.resolution,
+        ]
     }
 
     fn set(&mut self, x: usize, y: usize) {
@@ -221,7 +252,14 @@ impl RasterWorld {
     }
 
     /// Cells of block `(bx, by)` met by the beam between distances `t0` and `t1`.
-    fn cast_in_block(&self, start: [f64; 2], d: [f64; 2], t0: f64, t1: f64, (bx, by): (i64, i64)) -> f64 {
+    fn cast_in_block(
+        &self,
+        start: [f64; 2],
+        d: [f64; 2],
+        t0: f64,
+        t1: f64,
+        (bx, by): (i64, i64),
+    ) -> f64 {
         let b = BLOCK as i64;
         let a = [start[0] + d[0] * t0, start[1] + d[1] * t0];
         let e = [start[0] + d[0] * t1, start[1] + d[1] * t1];
@@ -262,7 +300,13 @@ impl RayCaster for RasterWorld {
         let reach = max_range * self.resolution;
         let d = [angle.cos(), angle.sin()];
         let bs = BLOCK as f64;
-        let (cs, ce) = ([start[0] / bs, start[1] / bs], [(start[0] + reach * d[0]) / bs, (start[1] + reach * d[1]) / bs]);
+        let (cs, ce) = (
+            [start[0] / bs, start[1] / bs],
+            [
+                (start[0] + reach * d[0]) / bs,
+                (start[1] + reach * d[1]) / bs,
+            ],
+        );
         let mut hit = f64::INFINITY;
         let mut pending: Option<(i64, i64, f64)> = None; // an occupied block and where the beam entered it
         traverse(cs, ce, reach / bs, |bx, by, t| {
@@ -315,8 +359,16 @@ fn traverse(a: [f64; 2], b: [f64; 2], len: f64, mut visit: impl FnMut(i64, i64, 
     };
     let mut tx = first(a[0], cx, d[0]);
     let mut ty = first(a[1], cy, d[1]);
-    let dtx = if d[0] != 0.0 { 1.0 / d[0].abs() } else { f64::INFINITY };
-    let dty = if d[1] != 0.0 { 1.0 / d[1].abs() } else { f64::INFINITY };
+    let dtx = if d[0] != 0.0 {
+        1.0 / d[0].abs()
+    } else {
+        f64::INFINITY
+    };
+    let dty = if d[1] != 0.0 {
+        1.0 / d[1].abs()
+    } else {
+        f64::INFINITY
+    };
     let max_steps = (ex - cx).unsigned_abs() + (ey - cy).unsigned_abs();
     for _ in 0..max_steps {
         let t = if tx < ty {
@@ -339,7 +391,12 @@ fn traverse(a: [f64; 2], b: [f64; 2], len: f64, mut visit: impl FnMut(i64, i64, 
 /// The returns of `beams` beams spread evenly over 360 degrees (the first at -pi) from
 /// `pose`, as points in the sensor frame; a beam with no surface within `max_range`
 /// gives no point. The scenes of the matcher tests and benches are scanned with it.
-pub fn scan_points<C: RayCaster>(caster: &C, pose: &Pose2, beams: usize, max_range: f64) -> Vec<[f64; 2]> {
+pub fn scan_points<C: RayCaster>(
+    caster: &C,
+    pose: &Pose2,
+    beams: usize,
+    max_range: f64,
+) -> Vec<[f64; 2]> {
     (0..beams)
         .filter_map(|i| {
             let a = -std::f64::consts::PI + 2.0 * std::f64::consts::PI * i as f64 / beams as f64;
@@ -352,21 +409,31 @@ pub fn scan_points<C: RayCaster>(caster: &C, pose: &Pose2, beams: usize, max_ran
 /// Casts `angles` (radians, in the sensor frame) from every pose; returns the
 /// ranges row-major, one row of `angles.len()` per pose. Parallel over poses,
 /// and deterministic.
-pub fn scan_many<C: RayCaster>(caster: &C, poses: &[Pose2], angles: &[f64], max_range: f64) -> Result<Vec<f64>> {
+pub fn scan_many<C: RayCaster>(
+    caster: &C,
+    poses: &[Pose2],
+    angles: &[f64],
+    max_range: f64,
+) -> Result<Vec<f64>> {
     let max_range = non_negative("max_range", max_range)?;
     if poses.iter().any(|p| !p.is_finite()) {
         return Err(Error::NonFinite { what: "poses" });
     }
-    finite_points("beam angles", &angles.iter().map(|&a| [a, 0.0]).collect::<Vec<_>>())?;
+    finite_points(
+        "beam angles",
+        &angles.iter().map(|&a| [a, 0.0]).collect::<Vec<_>>(),
+    )?;
     let mut out = vec![0.0; poses.len() * angles.len()];
     if angles.is_empty() {
         return Ok(out);
     }
-    out.par_chunks_mut(angles.len()).zip(poses.par_iter()).for_each(|(row, pose)| {
-        for (r, a) in row.iter_mut().zip(angles) {
-            *r = caster.cast([pose.x, pose.y], pose.theta + a, max_range);
-        }
-    });
+    out.par_chunks_mut(angles.len())
+        .zip(poses.par_iter())
+        .for_each(|(row, pose)| {
+            for (r, a) in row.iter_mut().zip(angles) {
+                *r = caster.cast([pose.x, pose.y], pose.theta + a, max_range);
+            }
+        });
     Ok(out)
 }
 
@@ -377,7 +444,12 @@ mod tests {
 
     fn square_room() -> World {
         // 4 m x 2 m room from (0,0) to (4,2), one pillar of radius 0.5 at (3, 1).
-        let s = vec![[0.0, 0.0, 4.0, 0.0], [4.0, 0.0, 4.0, 2.0], [4.0, 2.0, 0.0, 2.0], [0.0, 2.0, 0.0, 0.0]];
+        let s = vec![
+            [0.0, 0.0, 4.0, 0.0],
+            [4.0, 0.0, 4.0, 2.0],
+            [4.0, 2.0, 0.0, 2.0],
+            [0.0, 2.0, 0.0, 0.0],
+        ];
         World::new(s, vec![[3.0, 1.0, 0.5]]).unwrap()
     }
 
@@ -439,7 +511,10 @@ mod tests {
                 let t = ((p[0] * 3.0 + p[1] * 2.9) / (3.0f64 * 3.0 + 2.9 * 2.9)).clamp(0.0, 1.0);
                 let to_wall = ((p[0] - 3.0 * t).powi(2) + (p[1] - 2.9 * t).powi(2)).sqrt();
                 let to_circle = (((p[0] - 0.5).powi(2) + (p[1] - 2.0).powi(2)).sqrt() - 0.4).abs();
-                assert!(to_wall.min(to_circle) <= 2f64.sqrt() / res + 1e-9, "beam {a}: hit {p:?} off the surface");
+                assert!(
+                    to_wall.min(to_circle) <= 2f64.sqrt() / res + 1e-9,
+                    "beam {a}: hit {p:?} off the surface"
+                );
             }
         }
         assert!(hits > 500);
@@ -448,20 +523,35 @@ mod tests {
     #[test]
     fn blocked_raster_cast_equals_the_plain_traversal() {
         let w = World::new(
-            vec![[0.0, 0.0, 3.0, 2.9], [-1.0, 4.0, 5.0, 4.0], [4.2, -1.0, 4.2, 4.5]],
+            vec![
+                [0.0, 0.0, 3.0, 2.9],
+                [-1.0, 4.0, 5.0, 4.0],
+                [4.2, -1.0, 4.2, 4.5],
+            ],
             vec![[0.5, 2.0, 0.4], [2.5, 3.2, 0.05]],
         )
         .unwrap();
         for res in [7.0, 20.0, 113.0] {
             let g = w.rasterize(res).unwrap();
-            for (k, o) in [[2.0, 0.5], [1.0, 3.0], [-0.5, -0.5], [3.9, 3.9]].iter().enumerate() {
+            for (k, o) in [[2.0, 0.5], [1.0, 3.0], [-0.5, -0.5], [3.9, 3.9]]
+                .iter()
+                .enumerate()
+            {
                 for i in 0..720 {
                     let a = 2.0 * PI * i as f64 / 720.0 + 0.001 * k as f64;
                     let blocked = g.cast(*o, a, 6.0);
                     let start = g.to_grid(*o);
                     let reach = 6.0 * res;
-                    let plain = g.cast_plain(start, [start[0] + reach * a.cos(), start[1] + reach * a.sin()], reach);
-                    let plain = if plain <= reach { plain / res } else { f64::INFINITY };
+                    let plain = g.cast_plain(
+                        start,
+                        [start[0] + reach * a.cos(), start[1] + reach * a.sin()],
+                        reach,
+                    );
+                    let plain = if plain <= reach {
+                        plain / res
+                    } else {
+                        f64::INFINITY
+                    };
                     assert!(
                         blocked == plain || (blocked - plain).abs() < 1e-9,
                         "res {res} origin {o:?} angle {a}: blocked {blocked} vs plain {plain}"

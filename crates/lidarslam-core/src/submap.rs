@@ -45,7 +45,12 @@ impl Default for SubmapOptions {
     fn default() -> Self {
         SubmapOptions {
             resolution: 0.05,
-            grid: ProbabilityOptions { sigma: 0.05, unknown: 0.1, hit: 1.0, margin: 1.0 },
+            grid: ProbabilityOptions {
+                sigma: 0.05,
+                unknown: 0.1,
+                hit: 1.0,
+                margin: 1.0,
+            },
             voxel: 0.05,
             neighbours: 5,
             pyramid_depth: 7,
@@ -128,8 +133,15 @@ impl Submap {
             grid.insert_points(pose, &near_points)?;
         }
         for (q, p) in points.iter().zip(pose.transform_points(points)) {
-            if self.voxels.insert(((p[0] / self.voxel).floor() as i64, (p[1] / self.voxel).floor() as i64)) {
-                if near(q) { self.points.push(p) } else { self.far_points.push(p) }
+            if self.voxels.insert((
+                (p[0] / self.voxel).floor() as i64,
+                (p[1] / self.voxel).floor() as i64,
+            )) {
+                if near(q) {
+                    self.points.push(p)
+                } else {
+                    self.far_points.push(p)
+                }
             }
         }
         self.scans += 1;
@@ -157,8 +169,11 @@ impl Submap {
     pub fn icp_target(&mut self) -> Result<&IcpTarget> {
         if self.icp.is_none() {
             let (near, far) = (self.points.len(), self.far_points.len());
-            let all: std::borrow::Cow<[[f64; 2]]> =
-                if far == 0 { (&self.points[..]).into() } else { [&self.points[..], &self.far_points[..]].concat().into() };
+            let all: std::borrow::Cow<[[f64; 2]]> = if far == 0 {
+                (&self.points[..]).into()
+            } else {
+                [&self.points[..], &self.far_points[..]].concat().into()
+            };
             let (old_near, old_far) = self.built;
             let target = match &self.previous {
                 // Near points, then far ones, each list only ever appended to.
@@ -199,7 +214,12 @@ impl Submap {
 
     /// A branch-and-bound target (grid from the fused points, and its pyramid).
     pub fn bnb_target(&self) -> Result<BranchAndBoundTarget> {
-        bnb_from_points(self.points(), self.resolution, self.grid_options, self.depth)
+        bnb_from_points(
+            self.points(),
+            self.resolution,
+            self.grid_options,
+            self.depth,
+        )
     }
 
     /// What a loop-closure search of this finished submap needs, shareable with another
@@ -250,12 +270,25 @@ impl LoopTarget {
 
     /// The same branch-and-bound target as [`Submap::bnb_target`].
     pub fn build_bnb(&self) -> Result<BranchAndBoundTarget> {
-        bnb_from_points(self.points(), self.resolution, self.grid_options, self.depth)
+        bnb_from_points(
+            self.points(),
+            self.resolution,
+            self.grid_options,
+            self.depth,
+        )
     }
 }
 
-fn bnb_from_points(points: &[[f64; 2]], resolution: f64, options: ProbabilityOptions, depth: usize) -> Result<BranchAndBoundTarget> {
-    BranchAndBoundTarget::new(ProbabilityGrid::from_points(points, 1.0 / resolution, options)?, depth)
+fn bnb_from_points(
+    points: &[[f64; 2]],
+    resolution: f64,
+    options: ProbabilityOptions,
+    depth: usize,
+) -> Result<BranchAndBoundTarget> {
+    BranchAndBoundTarget::new(
+        ProbabilityGrid::from_points(points, 1.0 / resolution, options)?,
+        depth,
+    )
 }
 
 #[cfg(test)]
@@ -267,7 +300,10 @@ mod tests {
     /// returns.
     #[test]
     fn far_returns_enter_icp_only() {
-        let options = SubmapOptions { grid_range: 10.0, ..SubmapOptions::default() };
+        let options = SubmapOptions {
+            grid_range: 10.0,
+            ..SubmapOptions::default()
+        };
         let mut submap = Submap::new(0, Pose2::IDENTITY, &options).unwrap();
         let near: Vec<[f64; 2]> = (0..40).map(|k| [3.0, -1.0 + 0.05 * k as f64]).collect();
         let far = [[40.0, 0.0], [0.0, -35.0]];
@@ -278,14 +314,21 @@ mod tests {
             let g = g.geometry();
             (g.width.max(g.height) as f64) / g.resolution
         };
-        assert!(extent(submap.grid().unwrap()) < 10.0, "{}", extent(submap.grid().unwrap()));
+        assert!(
+            extent(submap.grid().unwrap()) < 10.0,
+            "{}",
+            extent(submap.grid().unwrap())
+        );
         assert_eq!(submap.points().len(), near.len());
         submap.finish().unwrap();
         assert_eq!(submap.points().len(), near.len());
         let icp = submap.built_icp_target().unwrap().points();
         let shared = submap.loop_target().unwrap();
         assert_eq!(shared.points(), submap.points());
-        assert_eq!(format!("{:?}", shared.build_bnb().unwrap().grid().geometry()), format!("{:?}", submap.bnb_target().unwrap().grid().geometry()));
+        assert_eq!(
+            format!("{:?}", shared.build_bnb().unwrap().grid().geometry()),
+            format!("{:?}", submap.bnb_target().unwrap().grid().geometry())
+        );
         assert_eq!(icp.len(), near.len() + far.len());
         assert!(icp.contains(&[40.5, 0.0]) && icp.contains(&[0.5, -35.0]));
         let target = submap.bnb_target().unwrap();

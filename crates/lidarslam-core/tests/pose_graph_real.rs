@@ -16,12 +16,17 @@ mod pose_graph_real {
     fn data_file(rel: &str) -> Option<PathBuf> {
         let dir = std::env::var_os("LIDARSLAM_DATA")
             .map(PathBuf::from)
-            .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"));
+            .unwrap_or_else(|| {
+                PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data")
+            });
         let path = dir.join("posegraphs").join(rel);
         if path.is_file() {
             Some(path)
         } else {
-            println!("skipped: {} not found (set LIDARSLAM_DATA to the shared data directory)", path.display());
+            println!(
+                "skipped: {} not found (set LIDARSLAM_DATA to the shared data directory)",
+                path.display()
+            );
             None
         }
     }
@@ -34,7 +39,10 @@ mod pose_graph_real {
     fn reaches(rel: &str, optimum: f64, tolerance: f64, max_iterations: usize) {
         let Some(path) = data_file(rel) else { return };
         let file = g2o::read(&path).unwrap();
-        let options = LmOptions { max_iterations, ..LmOptions::default() };
+        let options = LmOptions {
+            max_iterations,
+            ..LmOptions::default()
+        };
         for start in ["file", "chain"] {
             let mut graph = file.graph.clone();
             if start == "chain" {
@@ -75,10 +83,15 @@ mod pose_graph_real {
 
     #[test]
     fn manhattan_edges_only() {
-        let Some(path) = data_file("se-sync/manhattan.g2o") else { return };
+        let Some(path) = data_file("se-sync/manhattan.g2o") else {
+            return;
+        };
         let file = g2o::read(&path).unwrap();
         assert!(file.initialized_from_edges);
-        assert_eq!((file.graph.nodes().len(), file.graph.edges().len()), (3500, 5453));
+        assert_eq!(
+            (file.graph.nodes().len(), file.graph.edges().len()),
+            (3500, 5453)
+        );
         assert_eq!(file.ids, (0..3500).collect::<Vec<u64>>());
         reaches("se-sync/manhattan.g2o", 3549.036796334186, 1e-8, 100);
     }
@@ -106,7 +119,9 @@ mod pose_graph_real {
 
     #[test]
     fn real_file_round_trips_bitwise() {
-        let Some(path) = data_file("se-sync/intel.g2o") else { return };
+        let Some(path) = data_file("se-sync/intel.g2o") else {
+            return;
+        };
         let file = g2o::read(&path).unwrap();
         let text = g2o::write(&file.graph, Some(&file.ids)).unwrap();
         let back = g2o::parse(&text).unwrap();
@@ -116,13 +131,18 @@ mod pose_graph_real {
 
     #[test]
     fn m3500_is_deterministic() {
-        let Some(path) = data_file("carlone/input_M3500_g2o.g2o") else { return };
+        let Some(path) = data_file("carlone/input_M3500_g2o.g2o") else {
+            return;
+        };
         let file = g2o::read(&path).unwrap();
         let (mut a, mut b) = (file.graph.clone(), file.graph.clone());
         a.optimize(&LmOptions::default()).unwrap();
         b.optimize(&LmOptions::default()).unwrap();
         let bits = |g: &PoseGraph| -> Vec<u64> {
-            g.nodes().iter().flat_map(|p| [p.x.to_bits(), p.y.to_bits(), p.theta.to_bits()]).collect()
+            g.nodes()
+                .iter()
+                .flat_map(|p| [p.x.to_bits(), p.y.to_bits(), p.theta.to_bits()])
+                .collect()
         };
         assert_eq!(bits(&a), bits(&b));
     }
@@ -131,7 +151,9 @@ mod pose_graph_real {
     /// lands on the batch optimum.
     #[test]
     fn intel_incremental_matches_batch() {
-        let Some(path) = data_file("se-sync/intel.g2o") else { return };
+        let Some(path) = data_file("se-sync/intel.g2o") else {
+            return;
+        };
         let full = g2o::read(&path).unwrap().graph;
         let n = full.nodes().len();
         let mut lm = LevenbergMarquardt::new(LmOptions::default()).unwrap();
@@ -159,6 +181,10 @@ mod pose_graph_real {
         }
         let again = lm.optimize(&mut graph).unwrap();
         assert!(again.reused_symbolic && again.iterations <= 2, "{again:?}");
-        assert!(relative(graph.chi2(), 45.00469581060358) < 1e-8, "{}", graph.chi2());
+        assert!(
+            relative(graph.chi2(), 45.00469581060358) < 1e-8,
+            "{}",
+            graph.chi2()
+        );
     }
 }

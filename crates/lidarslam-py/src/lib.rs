@@ -4,20 +4,22 @@
 //! docs. Every array's shape is checked here and raises `ValueError`; core errors
 //! become `ValueError` too. Nothing here panics on user data.
 
-use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
+use numpy::{
+    PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods,
+};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
+use lidarslam_core::frontend::{Correlative, Prediction};
 use lidarslam_core::grid::occupancy::{map_geometry, map_pixels, OccupancyGrid};
 use lidarslam_core::matching::pattern::{self, PatternOptions};
 use lidarslam_core::matching::study_icp::{self, StudyIcpOptions};
 use lidarslam_core::matching::MatchResult as CoreMatch;
-use lidarslam_core::frontend::{Correlative, Prediction};
 use lidarslam_core::pipeline::{Slam as CoreSlam, SlamOptions};
 use lidarslam_core::pose_graph::g2o;
 use lidarslam_core::sim::{scan_many, World};
-use pyo3::types::PyDict;
 use lidarslam_core::{Error, Pose2};
+use pyo3::types::PyDict;
 
 fn value_error(e: Error) -> PyErr {
     PyValueError::new_err(e.to_string())
@@ -27,10 +29,15 @@ fn value_error(e: Error) -> PyErr {
 fn rows<const C: usize>(name: &str, a: &PyReadonlyArray2<'_, f64>) -> PyResult<Vec<[f64; C]>> {
     let shape = a.shape();
     if shape[1] != C {
-        return Err(PyValueError::new_err(format!("{name} must have shape (N, {C}), got {shape:?}")));
+        return Err(PyValueError::new_err(format!(
+            "{name} must have shape (N, {C}), got {shape:?}"
+        )));
     }
     let v = a.as_array();
-    Ok(v.rows().into_iter().map(|r| std::array::from_fn(|i| r[i])).collect())
+    Ok(v.rows()
+        .into_iter()
+        .map(|r| std::array::from_fn(|i| r[i]))
+        .collect())
 }
 
 fn pose_of(name: &str, p: (f64, f64, f64)) -> PyResult<Pose2> {
@@ -38,7 +45,9 @@ fn pose_of(name: &str, p: (f64, f64, f64)) -> PyResult<Pose2> {
     if pose.is_finite() {
         Ok(pose)
     } else {
-        Err(PyValueError::new_err(format!("{name} must be finite, got {p:?}")))
+        Err(PyValueError::new_err(format!(
+            "{name} must be finite, got {p:?}"
+        )))
     }
 }
 
@@ -97,14 +106,23 @@ fn cast_rays<'py>(
     max_range: f64,
     resolution: Option<f64>,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-    let world = World::new(rows::<4>("segments", &segments)?, rows::<3>("circles", &circles)?).map_err(value_error)?;
-    let poses: Vec<Pose2> = rows::<3>("poses", &poses)?.into_iter().map(|p| Pose2::new(p[0], p[1], p[2])).collect();
+    let world = World::new(
+        rows::<4>("segments", &segments)?,
+        rows::<3>("circles", &circles)?,
+    )
+    .map_err(value_error)?;
+    let poses: Vec<Pose2> = rows::<3>("poses", &poses)?
+        .into_iter()
+        .map(|p| Pose2::new(p[0], p[1], p[2]))
+        .collect();
     let angles = angles.as_array().to_vec();
     let (k, b) = (poses.len(), angles.len());
     let out = py
         .detach(|| match resolution {
             None => scan_many(&world, &poses, &angles, max_range),
-            Some(res) => world.rasterize(res).and_then(|g| scan_many(&g, &poses, &angles, max_range)),
+            Some(res) => world
+                .rasterize(res)
+                .and_then(|g| scan_many(&g, &poses, &angles, max_range)),
         })
         .map_err(value_error)?;
     PyArray1::from_vec(py, out).reshape([k, b])
@@ -122,11 +140,23 @@ fn pattern_match<'py>(
     initial: (f64, f64, f64),
     naive: bool,
 ) -> PyResult<MatchResult> {
-    let (prev, cur) = (rows::<2>("previous", &previous)?, rows::<2>("current", &current)?);
+    let (prev, cur) = (
+        rows::<2>("previous", &previous)?,
+        rows::<2>("current", &current)?,
+    );
     let init = pose_of("initial", initial)?;
-    let opts = PatternOptions { resolution, search_distance };
-    let f = if naive { pattern::naive_match } else { pattern::pattern_match };
-    py.detach(|| f(&opts, &prev, &cur, &init)).map(Into::into).map_err(value_error)
+    let opts = PatternOptions {
+        resolution,
+        search_distance,
+    };
+    let f = if naive {
+        pattern::naive_match
+    } else {
+        pattern::pattern_match
+    };
+    py.detach(|| f(&opts, &prev, &cur, &init))
+        .map(Into::into)
+        .map_err(value_error)
 }
 
 /// The study's ICP: nearest-neighbour vectors, histogram, mean of the top bins.
@@ -140,10 +170,15 @@ fn study_icp_match<'py>(
     top_bins: usize,
     initial: (f64, f64, f64),
 ) -> PyResult<MatchResult> {
-    let (prev, cur) = (rows::<2>("previous", &previous)?, rows::<2>("current", &current)?);
+    let (prev, cur) = (
+        rows::<2>("previous", &previous)?,
+        rows::<2>("current", &current)?,
+    );
     let init = pose_of("initial", initial)?;
     let opts = StudyIcpOptions { bin_size, top_bins };
-    py.detach(|| study_icp::study_icp(&opts, &prev, &cur, &init)).map(Into::into).map_err(value_error)
+    py.detach(|| study_icp::study_icp(&opts, &prev, &cur, &init))
+        .map(Into::into)
+        .map_err(value_error)
 }
 
 /// Poses, points, and each scan's range of points.
@@ -158,7 +193,10 @@ fn map_scans(
     points: &PyReadonlyArray2<'_, f64>,
     offsets: &PyReadonlyArray1<'_, i64>,
 ) -> PyResult<MapScans> {
-    let poses: Vec<Pose2> = rows::<3>("poses", poses)?.into_iter().map(|p| Pose2::new(p[0], p[1], p[2])).collect();
+    let poses: Vec<Pose2> = rows::<3>("poses", poses)?
+        .into_iter()
+        .map(|p| Pose2::new(p[0], p[1], p[2]))
+        .collect();
     let points = rows::<2>("points", points)?;
     let offsets = offsets.as_array().to_vec();
     if offsets.len() != poses.len() + 1
@@ -172,7 +210,10 @@ fn map_scans(
             points.len()
         )));
     }
-    let ranges = offsets.windows(2).map(|w| w[0] as usize..w[1] as usize).collect();
+    let ranges = offsets
+        .windows(2)
+        .map(|w| w[0] as usize..w[1] as usize)
+        .collect();
     Ok((poses, points, ranges))
 }
 
@@ -255,14 +296,22 @@ fn set_option(o: &mut SlamOptions, name: &str, v: &Bound<'_, PyAny>) -> PyResult
             fe.correlative = match v.extract::<String>()?.as_str() {
                 "always" => Correlative::Always,
                 "fallback" => Correlative::Fallback,
-                other => return Err(PyValueError::new_err(format!("correlative must be 'always' or 'fallback', got {other:?}"))),
+                other => {
+                    return Err(PyValueError::new_err(format!(
+                        "correlative must be 'always' or 'fallback', got {other:?}"
+                    )))
+                }
             }
         }
         "prediction" => {
             fe.prediction = match v.extract::<String>()?.as_str() {
                 "per_scan" => Prediction::PerScan,
                 "per_second" => Prediction::PerSecond,
-                other => return Err(PyValueError::new_err(format!("prediction must be 'per_scan' or 'per_second', got {other:?}"))),
+                other => {
+                    return Err(PyValueError::new_err(format!(
+                        "prediction must be 'per_scan' or 'per_second', got {other:?}"
+                    )))
+                }
             }
         }
         "window_linear" => fe.window.linear = f()?,
@@ -312,7 +361,11 @@ fn set_option(o: &mut SlamOptions, name: &str, v: &Bound<'_, PyAny>) -> PyResult
         "optimize_every" => o.optimize_every = n()?,
         "iterations" => o.iterations = n()?,
         "final_iterations" => o.final_iterations = n()?,
-        other => return Err(PyValueError::new_err(format!("unknown SLAM option {other:?}"))),
+        other => {
+            return Err(PyValueError::new_err(format!(
+                "unknown SLAM option {other:?}"
+            )))
+        }
     }
     Ok(())
 }
@@ -336,7 +389,9 @@ impl Slam {
                     .map_err(|e| PyValueError::new_err(format!("SLAM option {name}: {e}")))?;
             }
         }
-        Ok(Slam { inner: CoreSlam::new(o).map_err(value_error)? })
+        Ok(Slam {
+            inner: CoreSlam::new(o).map_err(value_error)?,
+        })
     }
 
     /// Tracks a scan (points (N, 2) in the robot frame); returns its pose estimate.
@@ -352,7 +407,9 @@ impl Slam {
         let pts = rows::<2>("points", &points)?;
         let odometry = odometry.map(|o| pose_of("odometry", o)).transpose()?;
         let inner = &mut self.inner;
-        let p = py.detach(|| inner.add_scan_with_odometry(stamp, &pts, odometry)).map_err(value_error)?;
+        let p = py
+            .detach(|| inner.add_scan_with_odometry(stamp, &pts, odometry))
+            .map_err(value_error)?;
         Ok((p.x, p.y, p.theta))
     }
 
@@ -363,12 +420,18 @@ impl Slam {
     }
 
     /// (stamps (N,), poses (N, 3)): one optimized pose per scan added.
-    fn trajectory<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray2<f64>>)> {
+    fn trajectory<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray2<f64>>)> {
         let t = self.inner.trajectory();
         let stamps: Vec<f64> = t.iter().map(|(s, _)| *s).collect();
         let poses: Vec<f64> = t.iter().flat_map(|(_, p)| [p.x, p.y, p.theta]).collect();
         let n = stamps.len();
-        Ok((PyArray1::from_vec(py, stamps), PyArray1::from_vec(py, poses).reshape([n, 3])?))
+        Ok((
+            PyArray1::from_vec(py, stamps),
+            PyArray1::from_vec(py, poses).reshape([n, 3])?,
+        ))
     }
 
     /// Counters: scans, nodes, submaps, loop searches and closures, optimizations, timings.
@@ -385,6 +448,7 @@ impl Slam {
         d.set_item("optimizations", s.optimizations)?;
         d.set_item("correlative_runs", s.correlative_runs)?;
         d.set_item("retries", s.retries)?;
+        d.set_item("odometry_fallbacks", s.odometry_fallbacks)?;
         d.set_item("optimize_seconds", s.optimize_seconds)?;
         d.set_item("optimize_run_seconds", s.optimize_run_seconds)?;
         d.set_item("loop_seconds", s.loop_seconds)?;
@@ -428,12 +492,19 @@ fn trim_heap() -> bool {
 /// Returns (optimized g2o text, report dict). A parse error names the line.
 #[pyfunction]
 #[pyo3(signature = (text, max_iterations=100))]
-fn optimize_g2o<'py>(py: Python<'py>, text: &str, max_iterations: usize) -> PyResult<(String, Bound<'py, PyDict>)> {
+fn optimize_g2o<'py>(
+    py: Python<'py>,
+    text: &str,
+    max_iterations: usize,
+) -> PyResult<(String, Bound<'py, PyDict>)> {
     use lidarslam_core::pose_graph::levenberg_marquardt::{LevenbergMarquardt, LmOptions};
     let (out, report, vertices, edges) = py
         .detach(|| -> Result<_, Error> {
             let mut g = g2o::parse(text)?;
-            let mut lm = LevenbergMarquardt::new(LmOptions { max_iterations, ..LmOptions::default() })?;
+            let mut lm = LevenbergMarquardt::new(LmOptions {
+                max_iterations,
+                ..LmOptions::default()
+            })?;
             let report = lm.optimize(&mut g.graph)?;
             let (v, e) = (g.graph.nodes().len(), g.graph.edges().len());
             Ok((g2o::write(&g.graph, Some(&g.ids))?, report, v, e))
@@ -463,7 +534,9 @@ impl PyIcpTarget {
     #[pyo3(signature = (points, neighbours=lidarslam_core::matching::icp::DEFAULT_NEIGHBOURS))]
     fn new(py: Python<'_>, points: PyReadonlyArray2<'_, f64>, neighbours: usize) -> PyResult<Self> {
         let pts = rows::<2>("target_points", &points)?;
-        let inner = py.detach(|| lidarslam_core::matching::icp::IcpTarget::new(&pts, neighbours)).map_err(value_error)?;
+        let inner = py
+            .detach(|| lidarslam_core::matching::icp::IcpTarget::new(&pts, neighbours))
+            .map_err(value_error)?;
         Ok(PyIcpTarget { inner })
     }
 
@@ -518,13 +591,21 @@ fn icp_match<'py>(
     let metric = match metric {
         "point_to_line" => IcpMetric::PointToLine,
         "point_to_point" => IcpMetric::PointToPoint,
-        other => return Err(PyValueError::new_err(format!("metric must be 'point_to_line' or 'point_to_point', got {other:?}"))),
+        other => {
+            return Err(PyValueError::new_err(format!(
+                "metric must be 'point_to_line' or 'point_to_point', got {other:?}"
+            )))
+        }
     };
     let kernel = match kernel {
         "cauchy" => RobustKernel::Cauchy,
         "huber" => RobustKernel::Huber,
         "none" => RobustKernel::None,
-        other => return Err(PyValueError::new_err(format!("kernel must be 'cauchy', 'huber' or 'none', got {other:?}"))),
+        other => {
+            return Err(PyValueError::new_err(format!(
+                "kernel must be 'cauchy', 'huber' or 'none', got {other:?}"
+            )))
+        }
     };
     let icp = Icp {
         options: IcpOptions {
@@ -547,7 +628,9 @@ fn icp_match<'py>(
         }
         IcpTargetArg::Points(points) => {
             let pts = rows::<2>("target_points", &points)?;
-            py.detach(|| IcpTarget::new(&pts, neighbours).and_then(|t| icp.match_scan(&t, &scan, &init)))
+            py.detach(|| {
+                IcpTarget::new(&pts, neighbours).and_then(|t| icp.match_scan(&t, &scan, &init))
+            })
         }
     }
     .map(Into::into)

@@ -9,9 +9,19 @@ use lidarslam_core::sim::World;
 use lidarslam_core::Pose2;
 
 fn walls_and_boxes() -> Vec<[f64; 4]> {
-    let mut s = vec![[-5.0, -4.0, 5.0, -4.0], [5.0, -4.0, 5.0, 4.0], [5.0, 4.0, -5.0, 4.0], [-5.0, 4.0, -5.0, -4.0]];
+    let mut s = vec![
+        [-5.0, -4.0, 5.0, -4.0],
+        [5.0, -4.0, 5.0, 4.0],
+        [5.0, 4.0, -5.0, 4.0],
+        [-5.0, 4.0, -5.0, -4.0],
+    ];
     for b in [[1.0, 1.0, 2.0, 1.8], [-3.0, -2.5, -2.2, -1.6]] {
-        s.extend([[b[0], b[1], b[2], b[1]], [b[2], b[1], b[2], b[3]], [b[2], b[3], b[0], b[3]], [b[0], b[3], b[0], b[1]]]);
+        s.extend([
+            [b[0], b[1], b[2], b[1]],
+            [b[2], b[1], b[2], b[3]],
+            [b[2], b[3], b[0], b[3]],
+            [b[0], b[3], b[0], b[1]],
+        ]);
     }
     s
 }
@@ -35,7 +45,10 @@ pub use lidarslam_core::sim::scan_points as scan;
 /// heading 0 (the study's matchers estimate translation only).
 pub fn pattern_scans() -> (Vec<[f64; 2]>, Vec<[f64; 2]>) {
     let w = pattern_room();
-    (scan(&w, &Pose2::IDENTITY, 3600, 12.0), scan(&w, &Pose2::new(0.04, 0.013, 0.0), 3600, 12.0))
+    (
+        scan(&w, &Pose2::IDENTITY, 3600, 12.0),
+        scan(&w, &Pose2::new(0.04, 0.013, 0.0), 3600, 12.0),
+    )
 }
 
 /// The pattern match's search distance in these benches, metres.

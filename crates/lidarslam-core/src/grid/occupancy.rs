@@ -41,28 +41,57 @@ fn logit(p: f64) -> f32 {
 impl OccupancyGrid {
     /// `p_hit` and `p_miss` are the probabilities an observation of occupied / free
     /// stands for (e.g. 0.7 and 0.4); `p_clamp` bounds the cell probability (e.g. 0.98).
-    pub fn new(geometry: GridGeometry, p_hit: f64, p_miss: f64, p_clamp: f64) -> Result<OccupancyGrid> {
+    pub fn new(
+        geometry: GridGeometry,
+        p_hit: f64,
+        p_miss: f64,
+        p_clamp: f64,
+    ) -> Result<OccupancyGrid> {
         OccupancyGrid::band(geometry, 0, geometry.height, p_hit, p_miss, p_clamp)
     }
 
     /// A grid holding rows `row0 .. row0 + rows` of `geometry` only (module docs): the
     /// same values there as [`OccupancyGrid::new`]'s after the same inserts.
-    pub fn band(geometry: GridGeometry, row0: usize, rows: usize, p_hit: f64, p_miss: f64, p_clamp: f64) -> Result<OccupancyGrid> {
+    pub fn band(
+        geometry: GridGeometry,
+        row0: usize,
+        rows: usize,
+        p_hit: f64,
+        p_miss: f64,
+        p_clamp: f64,
+    ) -> Result<OccupancyGrid> {
         let prob = |name, p: f64, lo: f64| {
             if p.is_finite() && p > lo && p < 1.0 {
                 Ok(p)
             } else {
-                Err(Error::InvalidParameter { name, reason: format!("must be in ({lo}, 1), got {p}") })
+                Err(Error::InvalidParameter {
+                    name,
+                    reason: format!("must be in ({lo}, 1), got {p}"),
+                })
             }
         };
-        let (p_hit, p_miss, p_clamp) = (prob("p_hit", p_hit, 0.5)?, prob("p_miss", p_miss, 0.0)?, prob("p_clamp", p_clamp, 0.5)?);
+        let (p_hit, p_miss, p_clamp) = (
+            prob("p_hit", p_hit, 0.5)?,
+            prob("p_miss", p_miss, 0.0)?,
+            prob("p_clamp", p_clamp, 0.5)?,
+        );
         if p_miss >= 0.5 {
-            return Err(Error::InvalidParameter { name: "p_miss", reason: format!("must be below 0.5, got {p_miss}") });
+            return Err(Error::InvalidParameter {
+                name: "p_miss",
+                reason: format!("must be below 0.5, got {p_miss}"),
+            });
         }
-        if rows == 0 || row0.checked_add(rows).is_none_or(|end| end > geometry.height) {
+        if rows == 0
+            || row0
+                .checked_add(rows)
+                .is_none_or(|end| end > geometry.height)
+        {
             return Err(Error::InvalidParameter {
                 name: "rows",
-                reason: format!("band {row0} + {rows} must be non-empty and within the {} rows", geometry.height),
+                reason: format!(
+                    "band {row0} + {rows} must be non-empty and within the {} rows",
+                    geometry.height
+                ),
             });
         }
         let n = geometry.width * rows;
@@ -97,10 +126,17 @@ impl OccupancyGrid {
         }
         let g = self.geometry;
         let origin = g.cell_of([pose.x, pose.y]);
-        let ends: Vec<(i64, i64)> = pose.transform_points(points).into_iter().map(|p| g.cell_of(p)).collect();
+        let ends: Vec<(i64, i64)> = pose
+            .transform_points(points)
+            .into_iter()
+            .map(|p| g.cell_of(p))
+            .collect();
         // The band's rows, and the index of cell `c` in it (`None` outside).
         let (lo, hi) = (self.row0 as i64, (self.row0 + self.rows) as i64);
-        let slot = |c: (i64, i64)| (g.contains(c) && c.1 >= lo && c.1 < hi).then(|| (c.1 - lo) as usize * g.width + c.0 as usize);
+        let slot = |c: (i64, i64)| {
+            (g.contains(c) && c.1 >= lo && c.1 < hi)
+                .then(|| (c.1 - lo) as usize * g.width + c.0 as usize)
+        };
         // Hits first, so that the rays of this scan never clear a cell it saw occupied.
         let hit_mark = self.scans;
         for &c in &ends {
@@ -147,7 +183,11 @@ impl OccupancyGrid {
     /// Occupancy probabilities of the rows held, row-major from the lowest row; NaN where
     /// never observed.
     pub fn probabilities(&self) -> Vec<f32> {
-        self.log_odds.iter().zip(&self.observed).map(|(&l, &o)| if o { probability(l) } else { f32::NAN }).collect()
+        self.log_odds
+            .iter()
+            .zip(&self.observed)
+            .map(|(&l, &o)| if o { probability(l) } else { f32::NAN })
+            .collect()
     }
 
     /// The rows held as map_server grey values (row-major from the lowest row), the
@@ -156,7 +196,17 @@ impl OccupancyGrid {
     /// `rint`), for observed cells, a 205 among them written as 204; [`UNKNOWN_PIXEL`]
     /// (205) for the others.
     pub fn pixels(&self) -> Vec<u8> {
-        self.log_odds.iter().zip(&self.observed).map(|(&l, &o)| if o { pixel(probability(l)) } else { UNKNOWN_PIXEL }).collect()
+        self.log_odds
+            .iter()
+            .zip(&self.observed)
+            .map(|(&l, &o)| {
+                if o {
+                    pixel(probability(l))
+                } else {
+                    UNKNOWN_PIXEL
+                }
+            })
+            .collect()
     }
 }
 
@@ -185,11 +235,21 @@ const BAND_CELLS: usize = 1 << 22;
 
 /// The geometry of a map of scans `points[k]` (sensor frame) taken at `poses[k]`: the grid
 /// [`GridGeometry::covering`] every pose and return, `margin` metres around them.
-pub fn map_geometry(poses: &[Pose2], points: &[&[[f64; 2]]], resolution: f64, margin: f64) -> Result<GridGeometry> {
+pub fn map_geometry(
+    poses: &[Pose2],
+    points: &[&[[f64; 2]]],
+    resolution: f64,
+    margin: f64,
+) -> Result<GridGeometry> {
     if poses.len() != points.len() {
-        return Err(Error::InvalidParameter { name: "points", reason: format!("{} scans for {} poses", points.len(), poses.len()) });
+        return Err(Error::InvalidParameter {
+            name: "points",
+            reason: format!("{} scans for {} poses", points.len(), poses.len()),
+        });
     }
-    let world = poses.iter().zip(points).flat_map(|(pose, scan)| std::iter::once([pose.x, pose.y]).chain(pose.transform_points(scan)));
+    let world = poses.iter().zip(points).flat_map(|(pose, scan)| {
+        std::iter::once([pose.x, pose.y]).chain(pose.transform_points(scan))
+    });
     GridGeometry::covering(world, resolution, margin)
 }
 
@@ -213,8 +273,11 @@ pub fn map_pixels(
         .iter()
         .zip(points)
         .map(|(pose, scan)| {
-            let rows = std::iter::once(geometry.cell_of([pose.x, pose.y]).1)
-                .chain(pose.transform_points(scan).into_iter().map(|p| geometry.cell_of(p).1));
+            let rows = std::iter::once(geometry.cell_of([pose.x, pose.y]).1).chain(
+                pose.transform_points(scan)
+                    .into_iter()
+                    .map(|p| geometry.cell_of(p).1),
+            );
             rows.fold((i64::MAX, i64::MIN), |(lo, hi), r| (lo.min(r), hi.max(r)))
         })
         .collect();
@@ -237,7 +300,10 @@ pub fn map_pixels(
 /// Bresenham's line from cell `a` to cell `b`, both included, until `visit` returns false.
 fn bresenham(a: (i64, i64), b: (i64, i64), mut visit: impl FnMut((i64, i64)) -> bool) {
     let (dx, dy) = ((b.0 - a.0).abs(), -(b.1 - a.1).abs());
-    let (sx, sy) = (if a.0 < b.0 { 1 } else { -1 }, if a.1 < b.1 { 1 } else { -1 });
+    let (sx, sy) = (
+        if a.0 < b.0 { 1 } else { -1 },
+        if a.1 < b.1 { 1 } else { -1 },
+    );
     let (mut x, mut y, mut err) = (a.0, a.1, dx + dy);
     loop {
         if !visit((x, y)) || (x, y) == b {
@@ -284,9 +350,24 @@ mod tests {
     /// Scans from random poses in a 6 m x 4 m box, some returns far outside it.
     fn random_scans(n: usize, seed: u64) -> (Vec<Pose2>, Vec<Vec<[f64; 2]>>) {
         let mut rng = crate::matching::search::scenes::Rng(seed);
-        let poses: Vec<Pose2> = (0..n).map(|_| Pose2::new(6.0 * rng.next(), 4.0 * rng.next(), 7.0 * rng.next())).collect();
+        let poses: Vec<Pose2> = (0..n)
+            .map(|_| Pose2::new(6.0 * rng.next(), 4.0 * rng.next(), 7.0 * rng.next()))
+            .collect();
         let scans = (0..n)
-            .map(|_| (0..40).map(|_| [8.0 * rng.next() - 4.0, if rng.next() < 0.1 { 20.0 } else { 3.0 * rng.next() }]).collect())
+            .map(|_| {
+                (0..40)
+                    .map(|_| {
+                        [
+                            8.0 * rng.next() - 4.0,
+                            if rng.next() < 0.1 {
+                                20.0
+                            } else {
+                                3.0 * rng.next()
+                            },
+                        ]
+                    })
+                    .collect()
+            })
             .collect();
         (poses, scans)
     }
@@ -294,7 +375,10 @@ mod tests {
     #[test]
     fn bands_equal_the_full_grid() {
         let (poses, scans) = random_scans(30, 5);
-        let world = poses.iter().zip(&scans).flat_map(|(p, s)| p.transform_points(s));
+        let world = poses
+            .iter()
+            .zip(&scans)
+            .flat_map(|(p, s)| p.transform_points(s));
         let g = GridGeometry::covering(world, 10.0, 0.3).unwrap();
         let mut full = OccupancyGrid::new(g, 0.7, 0.4, 0.9).unwrap();
         for (p, s) in poses.iter().zip(&scans) {
@@ -310,7 +394,13 @@ mod tests {
                 }
                 let cells = row0 * g.width..(row0 + rows) * g.width;
                 let same = |a: &f32, b: &f32| a.to_bits() == b.to_bits();
-                assert!(band.probabilities().iter().zip(&probs[cells.clone()]).all(|(a, b)| same(a, b)), "rows {row0} + {rows}");
+                assert!(
+                    band.probabilities()
+                        .iter()
+                        .zip(&probs[cells.clone()])
+                        .all(|(a, b)| same(a, b)),
+                    "rows {row0} + {rows}"
+                );
                 assert_eq!(band.pixels(), &pixels[cells]);
             }
         }
@@ -330,7 +420,11 @@ mod tests {
             full.insert(p, s).unwrap();
         }
         assert!(pixels == full.pixels());
-        assert!(pixels.contains(&UNKNOWN_PIXEL) && pixels.iter().any(|&v| v < 50) && pixels.iter().any(|&v| v > 205));
+        assert!(
+            pixels.contains(&UNKNOWN_PIXEL)
+                && pixels.iter().any(|&v| v < 50)
+                && pixels.iter().any(|&v| v > 205)
+        );
         assert!(map_pixels(&poses[1..], &refs, 100.0, 1.2, 0.7, 0.4, 0.98).is_err());
         let bad: Vec<&[[f64; 2]]> = vec![&[[f64::NAN, 0.0]]];
         assert!(map_pixels(&poses[..1], &bad, 10.0, 1.0, 0.7, 0.4, 0.98).is_err());

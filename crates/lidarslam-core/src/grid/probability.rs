@@ -82,7 +82,9 @@ fn far_point_error(p: [f64; 2], x: f64, y: f64) -> Error {
     if x.is_nan() || y.is_nan() {
         Error::NonFinite { what: "point" }
     } else {
-        Error::TooLarge { what: format!("a point {p:?} far outside any sensible map") }
+        Error::TooLarge {
+            what: format!("a point {p:?} far outside any sensible map"),
+        }
     }
 }
 
@@ -101,7 +103,12 @@ pub struct ProbabilityOptions {
 
 impl Default for ProbabilityOptions {
     fn default() -> Self {
-        ProbabilityOptions { sigma: 0.05, unknown: 0.1, hit: 1.0, margin: 1.0 }
+        ProbabilityOptions {
+            sigma: 0.05,
+            unknown: 0.1,
+            hit: 1.0,
+            margin: 1.0,
+        }
     }
 }
 
@@ -113,7 +120,10 @@ impl ProbabilityOptions {
             if v.is_finite() && (0.0..=1.0).contains(&v) {
                 Ok(())
             } else {
-                Err(Error::InvalidParameter { name, reason: format!("must be in [0, 1], got {v}") })
+                Err(Error::InvalidParameter {
+                    name,
+                    reason: format!("must be in [0, 1], got {v}"),
+                })
             }
         };
         unit("unknown", self.unknown)?;
@@ -220,7 +230,9 @@ fn stencil(sigma: f64, resolution: f64) -> Result<(Stencil, i64)> {
     }
     let r = (3.0 * sigma * resolution).floor();
     if r > MAX_KERNEL_RADIUS as f64 {
-        return Err(Error::TooLarge { what: format!("a kernel of {r} cells radius (sigma * resolution too large)") });
+        return Err(Error::TooLarge {
+            what: format!("a kernel of {r} cells radius (sigma * resolution too large)"),
+        });
     }
     let r = r as i64;
     let cell = 1.0 / resolution;
@@ -241,8 +253,17 @@ impl ProbabilityGrid {
     /// `options.unknown` and `options.hit` are kept [`quantize`]d.
     pub fn new(geometry: GridGeometry, options: ProbabilityOptions) -> Result<ProbabilityGrid> {
         options.validate()?;
-        let options = ProbabilityOptions { unknown: quantize(options.unknown), hit: quantize(options.hit), ..options };
-        let g = GridGeometry::new(geometry.origin, geometry.resolution, geometry.width, geometry.height)?;
+        let options = ProbabilityOptions {
+            unknown: quantize(options.unknown),
+            hit: quantize(options.hit),
+            ..options
+        };
+        let g = GridGeometry::new(
+            geometry.origin,
+            geometry.resolution,
+            geometry.width,
+            geometry.height,
+        )?;
         let (stencil, radius) = stencil(options.sigma, g.resolution)?;
         Ok(ProbabilityGrid {
             options,
@@ -258,7 +279,11 @@ impl ProbabilityGrid {
     }
 
     /// A grid at `resolution` (cells per metre) holding the hits `points` (world frame).
-    pub fn from_points(points: &[[f64; 2]], resolution: f64, options: ProbabilityOptions) -> Result<ProbabilityGrid> {
+    pub fn from_points(
+        points: &[[f64; 2]],
+        resolution: f64,
+        options: ProbabilityOptions,
+    ) -> Result<ProbabilityGrid> {
         options.validate()?;
         finite_points("map points", points)?;
         let pad = options.margin + 3.0 * options.sigma;
@@ -270,19 +295,34 @@ impl ProbabilityGrid {
 
     /// A grid over `geometry` with the given cell values (row-major from the lowest row),
     /// as they are ([`quantize`]d): no kernel is applied. Values must be finite and in `[0, 1]`.
-    pub fn from_values(geometry: GridGeometry, values: Vec<f32>, options: ProbabilityOptions) -> Result<ProbabilityGrid> {
+    pub fn from_values(
+        geometry: GridGeometry,
+        values: Vec<f32>,
+        options: ProbabilityOptions,
+    ) -> Result<ProbabilityGrid> {
         let mut grid = ProbabilityGrid::new(geometry, options)?;
         if values.len() != grid.cells.len() {
             return Err(Error::InvalidParameter {
                 name: "values",
-                reason: format!("expected {} x {} = {} values, got {}", grid.width, grid.height, grid.cells.len(), values.len()),
+                reason: format!(
+                    "expected {} x {} = {} values, got {}",
+                    grid.width,
+                    grid.height,
+                    grid.cells.len(),
+                    values.len()
+                ),
             });
         }
         if values.iter().any(|v| !v.is_finite()) {
-            return Err(Error::NonFinite { what: "grid values" });
+            return Err(Error::NonFinite {
+                what: "grid values",
+            });
         }
         if let Some(v) = values.iter().find(|v| !(0.0..=1.0).contains(*v)) {
-            return Err(Error::InvalidParameter { name: "values", reason: format!("must be in [0, 1], got {v}") });
+            return Err(Error::InvalidParameter {
+                name: "values",
+                reason: format!("must be in [0, 1], got {v}"),
+            });
         }
         grid.cells = values.into_iter().map(quantize).collect();
         Ok(grid)
@@ -290,11 +330,23 @@ impl ProbabilityGrid {
 
     /// A grid over the occupancy grid's geometry: unobserved cells are `unknown`, an
     /// observed cell of probability `p` splats `p` with the kernel (module docs, step 3).
-    pub fn from_occupancy(occupancy: &OccupancyGrid, options: ProbabilityOptions) -> Result<ProbabilityGrid> {
+    pub fn from_occupancy(
+        occupancy: &OccupancyGrid,
+        options: ProbabilityOptions,
+    ) -> Result<ProbabilityGrid> {
         let mut grid = ProbabilityGrid::new(*occupancy.geometry(), options)?;
         let probs = occupancy.probabilities();
         let unknown = grid.options.unknown;
-        let base: Vec<f32> = probs.iter().map(|&p| if p.is_nan() { unknown } else { quantize(p.clamp(0.0, 1.0)) }).collect();
+        let base: Vec<f32> = probs
+            .iter()
+            .map(|&p| {
+                if p.is_nan() {
+                    unknown
+                } else {
+                    quantize(p.clamp(0.0, 1.0))
+                }
+            })
+            .collect();
         grid.cells.clone_from(&base);
         let (w, h) = (grid.width as i64, grid.height as i64);
         for (i, &p) in base.iter().enumerate() {
@@ -341,7 +393,10 @@ impl ProbabilityGrid {
     pub fn geometry(&self) -> GridGeometry {
         let r = self.resolution;
         GridGeometry {
-            origin: [self.anchor[0] + self.offset[0] as f64 / r, self.anchor[1] + self.offset[1] as f64 / r],
+            origin: [
+                self.anchor[0] + self.offset[0] as f64 / r,
+                self.anchor[1] + self.offset[1] as f64 / r,
+            ],
             resolution: r,
             width: self.width,
             height: self.height,
@@ -355,7 +410,14 @@ impl ProbabilityGrid {
 
     /// All cells as a view (outside = `unknown`).
     pub fn view(&self) -> CellView<'_> {
-        CellView { data: &self.cells, x0: 0, y0: 0, width: self.width, height: self.height, outside: self.options.unknown }
+        CellView {
+            data: &self.cells,
+            x0: 0,
+            y0: 0,
+            width: self.width,
+            height: self.height,
+            outside: self.options.unknown,
+        }
     }
 
     /// The lattice cell (relative to the anchor) holding `p`, or an error for points
@@ -382,7 +444,13 @@ impl ProbabilityGrid {
     /// [`ProbabilityGrid::cell_of`] of `[t[0] + cos p[0] - sin p[1], t[1] + sin p[0] + cos p[1]]`
     /// for each point, and the same error for the first point it refuses. The searches
     /// discretise a scan at every angle of their window through this (`matching/search.rs`).
-    pub fn cells_of_rotated(&self, t: [f64; 2], sin: f64, cos: f64, points: &[[f64; 2]]) -> Result<Vec<(i64, i64)>> {
+    pub fn cells_of_rotated(
+        &self,
+        t: [f64; 2],
+        sin: f64,
+        cos: f64,
+        points: &[[f64; 2]],
+    ) -> Result<Vec<(i64, i64)>> {
         // floor(v) for |v| < 2^51 without a branch or a libm call, so that the loop
         // vectorises: adding 1.5 * 2^52 rounds v to the nearest integer r (exactly: the
         // sum has no fractional bits), floor(v) is r or r - 1, and the integer sits in the
@@ -407,7 +475,15 @@ impl ProbabilityGrid {
             return Ok(cells);
         }
         // Some point is at or beyond the bound: the exact check (and error) of cell_of.
-        points.iter().map(|p| self.cell_of([t[0] + cos * p[0] - sin * p[1], t[1] + sin * p[0] + cos * p[1]])).collect()
+        points
+            .iter()
+            .map(|p| {
+                self.cell_of([
+                    t[0] + cos * p[0] - sin * p[1],
+                    t[1] + sin * p[0] + cos * p[1],
+                ])
+            })
+            .collect()
     }
 
     /// The value of grid cell `c` (`unknown` outside).
@@ -417,7 +493,9 @@ impl ProbabilityGrid {
 
     /// The value at world point `p` (`unknown` outside or for unusable points).
     pub fn value_at(&self, p: [f64; 2]) -> f32 {
-        self.cell_of(p).map(|c| self.value(c)).unwrap_or(self.options.unknown)
+        self.cell_of(p)
+            .map(|c| self.value(c))
+            .unwrap_or(self.options.unknown)
     }
 
     /// Inserts hits: `points` in the sensor frame, `pose` the sensor's pose in the
@@ -428,7 +506,10 @@ impl ProbabilityGrid {
         }
         finite_points("scan points", points)?;
         let world = pose.transform_points(points);
-        let cells = world.iter().map(|&p| self.lattice_cell(p)).collect::<Result<Vec<_>>>()?;
+        let cells = world
+            .iter()
+            .map(|&p| self.lattice_cell(p))
+            .collect::<Result<Vec<_>>>()?;
         if cells.is_empty() {
             return Ok(());
         }
@@ -458,19 +539,44 @@ impl ProbabilityGrid {
 
     /// Makes sure the lattice box `[x0, y0, x1, y1]` (inclusive) lies inside the grid.
     fn grow_to(&mut self, need: [i64; 4]) -> Result<()> {
-        let cur =
-            [self.offset[0], self.offset[1], self.offset[0] + self.width as i64 - 1, self.offset[1] + self.height as i64 - 1];
+        let cur = [
+            self.offset[0],
+            self.offset[1],
+            self.offset[0] + self.width as i64 - 1,
+            self.offset[1] + self.height as i64 - 1,
+        ];
         if need[0] >= cur[0] && need[1] >= cur[1] && need[2] <= cur[2] && need[3] <= cur[3] {
             return Ok(());
         }
-        let m = (self.options.margin * self.resolution).ceil().min(MAX_CELL_COORD) as i64;
+        let m = (self.options.margin * self.resolution)
+            .ceil()
+            .min(MAX_CELL_COORD) as i64;
         let (hw, hh) = ((self.width / 2) as i64, (self.height / 2) as i64);
-        let lo = |need: i64, cur: i64, half: i64| if need < cur { cur - (cur - need + m).max(half) } else { cur };
-        let hi = |need: i64, cur: i64, half: i64| if need > cur { cur + (need - cur + m).max(half) } else { cur };
-        let new = [lo(need[0], cur[0], hw), lo(need[1], cur[1], hh), hi(need[2], cur[2], hw), hi(need[3], cur[3], hh)];
+        let lo = |need: i64, cur: i64, half: i64| {
+            if need < cur {
+                cur - (cur - need + m).max(half)
+            } else {
+                cur
+            }
+        };
+        let hi = |need: i64, cur: i64, half: i64| {
+            if need > cur {
+                cur + (need - cur + m).max(half)
+            } else {
+                cur
+            }
+        };
+        let new = [
+            lo(need[0], cur[0], hw),
+            lo(need[1], cur[1], hh),
+            hi(need[2], cur[2], hw),
+            hi(need[3], cur[3], hh),
+        ];
         let (nw, nh) = ((new[2] - new[0] + 1) as u64, (new[3] - new[1] + 1) as u64);
         if nw.saturating_mul(nh) > MAX_CELLS {
-            return Err(Error::TooLarge { what: format!("growing the probability grid to {nw} x {nh} cells") });
+            return Err(Error::TooLarge {
+                what: format!("growing the probability grid to {nw} x {nh} cells"),
+            });
         }
         let (nw, nh) = (nw as usize, nh as usize);
         let mut cells = vec![self.options.unknown; nw * nh];
@@ -499,7 +605,12 @@ mod tests {
     use super::*;
 
     fn opts(sigma: f64) -> ProbabilityOptions {
-        ProbabilityOptions { sigma, unknown: 0.1, hit: 1.0, margin: 0.0 }
+        ProbabilityOptions {
+            sigma,
+            unknown: 0.1,
+            hit: 1.0,
+            margin: 0.0,
+        }
     }
 
     #[test]
@@ -519,7 +630,8 @@ mod tests {
     fn hits_without_kernel_mark_only_their_cells() {
         let g = GridGeometry::new([0.0, 0.0], 1.0, 4, 3).unwrap();
         let mut grid = ProbabilityGrid::new(g, opts(0.0)).unwrap();
-        grid.insert_points(&Pose2::IDENTITY, &[[1.5, 1.5], [3.2, 0.1]]).unwrap();
+        grid.insert_points(&Pose2::IDENTITY, &[[1.5, 1.5], [3.2, 0.1]])
+            .unwrap();
         assert_eq!(grid.value((1, 1)), 1.0);
         assert_eq!(grid.value((3, 0)), 1.0);
         assert_eq!(grid.value((0, 0)), 0.1);
@@ -553,7 +665,11 @@ mod tests {
     fn pose_moves_points_into_the_world() {
         let g = GridGeometry::new([0.0, 0.0], 10.0, 20, 20).unwrap();
         let mut grid = ProbabilityGrid::new(g, opts(0.0)).unwrap();
-        grid.insert_points(&Pose2::new(1.0, 0.5, std::f64::consts::FRAC_PI_2), &[[0.5, 0.0]]).unwrap();
+        grid.insert_points(
+            &Pose2::new(1.0, 0.5, std::f64::consts::FRAC_PI_2),
+            &[[0.5, 0.0]],
+        )
+        .unwrap();
         // (0.5, 0) rotated a quarter turn is (0, 0.5); plus (1, 0.5) -> (1.0, 1.0) + tiny rounding.
         let c = grid.cell_of([1.0 + 1e-9, 1.0 + 1e-9]).unwrap();
         assert_eq!(grid.value(c), 1.0);
@@ -562,21 +678,45 @@ mod tests {
     #[test]
     fn grows_and_keeps_cells_in_place() {
         let g = GridGeometry::new([0.0, 0.0], 10.0, 10, 10).unwrap();
-        let mut grid = ProbabilityGrid::new(g, ProbabilityOptions { margin: 0.2, ..opts(0.1) }).unwrap();
-        grid.insert_points(&Pose2::IDENTITY, &[[0.55, 0.55]]).unwrap();
-        let before: Vec<(usize, f32)> = grid.values().iter().copied().enumerate().filter(|(_, v)| *v > 0.1).collect();
+        let mut grid = ProbabilityGrid::new(
+            g,
+            ProbabilityOptions {
+                margin: 0.2,
+                ..opts(0.1)
+            },
+        )
+        .unwrap();
+        grid.insert_points(&Pose2::IDENTITY, &[[0.55, 0.55]])
+            .unwrap();
+        let before: Vec<(usize, f32)> = grid
+            .values()
+            .iter()
+            .copied()
+            .enumerate()
+            .filter(|(_, v)| *v > 0.1)
+            .collect();
         let snapshot: Vec<([f64; 2], f32)> = before
             .iter()
             .map(|&(i, v)| {
                 let geo = grid.geometry();
                 let (x, y) = ((i % geo.width) as f64, (i / geo.width) as f64);
-                ([geo.origin[0] + (x + 0.5) / 10.0, geo.origin[1] + (y + 0.5) / 10.0], v)
+                (
+                    [
+                        geo.origin[0] + (x + 0.5) / 10.0,
+                        geo.origin[1] + (y + 0.5) / 10.0,
+                    ],
+                    v,
+                )
             })
             .collect();
         // Far to the lower left and upper right: both sides grow.
-        grid.insert_points(&Pose2::IDENTITY, &[[-3.05, -2.05], [4.05, 3.05]]).unwrap();
+        grid.insert_points(&Pose2::IDENTITY, &[[-3.05, -2.05], [4.05, 3.05]])
+            .unwrap();
         let geo = grid.geometry();
-        assert!(geo.origin[0] <= -3.05 - 0.3 + 1e-9 && geo.origin[1] <= -2.05 - 0.3 + 1e-9, "{geo:?}");
+        assert!(
+            geo.origin[0] <= -3.05 - 0.3 + 1e-9 && geo.origin[1] <= -2.05 - 0.3 + 1e-9,
+            "{geo:?}"
+        );
         assert!(geo.origin[0] + geo.width as f64 / 10.0 >= 4.05 + 0.3);
         for (p, v) in snapshot {
             assert_eq!(grid.value_at(p), v, "at {p:?}");
@@ -586,7 +726,8 @@ mod tests {
         // Growing is amortized: a small step past the edge grows by half the size.
         let w = grid.width();
         let edge = geo.origin[0] + geo.width as f64 / 10.0;
-        grid.insert_points(&Pose2::IDENTITY, &[[edge - 0.25, 0.0]]).unwrap();
+        grid.insert_points(&Pose2::IDENTITY, &[[edge - 0.25, 0.0]])
+            .unwrap();
         assert!(grid.width() >= w + w / 2, "{} vs {w}", grid.width());
     }
 
@@ -607,9 +748,17 @@ mod tests {
     fn from_occupancy_uses_probabilities() {
         let g = GridGeometry::new([0.0, 0.0], 10.0, 30, 10).unwrap();
         let mut occ = OccupancyGrid::new(g, 0.7, 0.4, 0.98).unwrap();
-        occ.insert(&Pose2::new(0.05, 0.55, 0.0), &[[2.0, 0.0]]).unwrap();
+        occ.insert(&Pose2::new(0.05, 0.55, 0.0), &[[2.0, 0.0]])
+            .unwrap();
         let probs = occ.probabilities();
-        let grid = ProbabilityGrid::from_occupancy(&occ, ProbabilityOptions { sigma: 0.0, ..opts(0.0) }).unwrap();
+        let grid = ProbabilityGrid::from_occupancy(
+            &occ,
+            ProbabilityOptions {
+                sigma: 0.0,
+                ..opts(0.0)
+            },
+        )
+        .unwrap();
         for (i, (&p, &v)) in probs.iter().zip(grid.values()).enumerate() {
             if p.is_nan() {
                 assert_eq!(v, 0.1, "cell {i}");
@@ -622,7 +771,8 @@ mod tests {
         let expect = (0.1f32 as f64 + (0.7f32 as f64 - 0.1f32 as f64) * (-0.5f64).exp()) as f32;
         let wall = probs[5 * 30 + 20];
         assert!((wall - 0.7).abs() < 1e-6);
-        let expect_wall_side = (0.1f32 as f64 + (wall as f64 - 0.1f32 as f64) * (-0.5f64).exp()) as f32;
+        let expect_wall_side =
+            (0.1f32 as f64 + (wall as f64 - 0.1f32 as f64) * (-0.5f64).exp()) as f32;
         assert!((expect - expect_wall_side).abs() < 1e-6);
         assert_eq!(blurred.value((20, 6)), expect_wall_side);
         assert_eq!(blurred.value((20, 5)), wall);
@@ -633,27 +783,56 @@ mod tests {
         // Against cell_of point by point: random points and angles, points on cell
         // borders (exact and one ulp off), negative zero, and the lattice bound.
         let mut rng = crate::matching::search::scenes::Rng(11);
-        let mut grid = ProbabilityGrid::new(GridGeometry::new([-3.3, 1.7], 20.0, 40, 30).unwrap(), opts(0.05)).unwrap();
-        grid.insert_points(&Pose2::IDENTITY, &[[-9.0, -4.0], [8.0, 6.0]]).unwrap(); // grown: offset != 0
-        let mut points: Vec<[f64; 2]> = (0..500).map(|_| [rng.uniform(-40.0, 40.0), rng.uniform(-40.0, 40.0)]).collect();
+        let mut grid = ProbabilityGrid::new(
+            GridGeometry::new([-3.3, 1.7], 20.0, 40, 30).unwrap(),
+            opts(0.05),
+        )
+        .unwrap();
+        grid.insert_points(&Pose2::IDENTITY, &[[-9.0, -4.0], [8.0, 6.0]])
+            .unwrap(); // grown: offset != 0
+        let mut points: Vec<[f64; 2]> = (0..500)
+            .map(|_| [rng.uniform(-40.0, 40.0), rng.uniform(-40.0, 40.0)])
+            .collect();
         for k in -60..60 {
             let v = k as f64 * 0.05 - 3.3;
-            points.extend([[v, 1.7], [f64::from_bits(v.to_bits() + 1), 0.0], [f64::from_bits(v.to_bits() - 1), -0.0]]);
+            points.extend([
+                [v, 1.7],
+                [f64::from_bits(v.to_bits() + 1), 0.0],
+                [f64::from_bits(v.to_bits() - 1), -0.0],
+            ]);
         }
         points.extend([[0.0, -0.0], [-0.0, 0.0], [1e-300, -1e-300], [-0.025, 0.025]]);
         let check = |t: [f64; 2], theta: f64, pts: &[[f64; 2]]| {
             let (s, c) = theta.sin_cos();
-            let expected: Result<Vec<_>> = pts.iter().map(|p| grid.cell_of([t[0] + c * p[0] - s * p[1], t[1] + s * p[0] + c * p[1]])).collect();
+            let expected: Result<Vec<_>> = pts
+                .iter()
+                .map(|p| grid.cell_of([t[0] + c * p[0] - s * p[1], t[1] + s * p[0] + c * p[1]]))
+                .collect();
             let got = grid.cells_of_rotated(t, s, c, pts);
-            assert_eq!(format!("{got:?}"), format!("{expected:?}"), "t {t:?} theta {theta}");
+            assert_eq!(
+                format!("{got:?}"),
+                format!("{expected:?}"),
+                "t {t:?} theta {theta}"
+            );
         };
         check([0.0, 0.0], 0.0, &points);
         for _ in 0..50 {
-            check([rng.uniform(-5.0, 5.0), rng.uniform(-5.0, 5.0)], rng.uniform(-3.2, 3.2), &points);
+            check(
+                [rng.uniform(-5.0, 5.0), rng.uniform(-5.0, 5.0)],
+                rng.uniform(-3.2, 3.2),
+                &points,
+            );
         }
         // At and beyond the bound of 2^40 cells, non-finite points: the errors of cell_of.
         let edge = MAX_CELL_COORD / 20.0 - 3.3;
-        for bad in [[edge, 0.0], [edge + 0.01, 0.0], [-edge - 6.6, 0.0], [1e300, 0.0], [f64::NAN, 0.0], [0.0, f64::INFINITY]] {
+        for bad in [
+            [edge, 0.0],
+            [edge + 0.01, 0.0],
+            [-edge - 6.6, 0.0],
+            [1e300, 0.0],
+            [f64::NAN, 0.0],
+            [0.0, f64::INFINITY],
+        ] {
             check([0.0, 0.0], 0.0, &[[1.0, 1.0], bad, [f64::NAN, 0.0]]);
         }
         check([0.0, 0.0], 0.3, &[]);
@@ -663,26 +842,78 @@ mod tests {
     fn bad_inputs_are_errors() {
         let g = GridGeometry::new([0.0, 0.0], 1.0, 3, 3).unwrap();
         for bad in [
-            ProbabilityOptions { sigma: -1.0, ..opts(0.0) },
-            ProbabilityOptions { sigma: f64::NAN, ..opts(0.0) },
-            ProbabilityOptions { unknown: 1.5, ..opts(0.0) },
-            ProbabilityOptions { hit: 0.05, ..opts(0.0) },
-            ProbabilityOptions { margin: -1.0, ..opts(0.0) },
+            ProbabilityOptions {
+                sigma: -1.0,
+                ..opts(0.0)
+            },
+            ProbabilityOptions {
+                sigma: f64::NAN,
+                ..opts(0.0)
+            },
+            ProbabilityOptions {
+                unknown: 1.5,
+                ..opts(0.0)
+            },
+            ProbabilityOptions {
+                hit: 0.05,
+                ..opts(0.0)
+            },
+            ProbabilityOptions {
+                margin: -1.0,
+                ..opts(0.0)
+            },
         ] {
-            assert!(matches!(ProbabilityGrid::new(g, bad), Err(Error::InvalidParameter { .. })), "{bad:?}");
+            assert!(
+                matches!(
+                    ProbabilityGrid::new(g, bad),
+                    Err(Error::InvalidParameter { .. })
+                ),
+                "{bad:?}"
+            );
         }
-        let bad_geo = GridGeometry { origin: [0.0, 0.0], resolution: 0.0, width: 3, height: 3 };
+        let bad_geo = GridGeometry {
+            origin: [0.0, 0.0],
+            resolution: 0.0,
+            width: 3,
+            height: 3,
+        };
         assert!(ProbabilityGrid::new(bad_geo, opts(0.0)).is_err());
-        let bad_geo = GridGeometry { origin: [0.0, 0.0], resolution: 1.0, width: 0, height: 3 };
+        let bad_geo = GridGeometry {
+            origin: [0.0, 0.0],
+            resolution: 1.0,
+            width: 0,
+            height: 3,
+        };
         assert!(ProbabilityGrid::new(bad_geo, opts(0.0)).is_err());
-        assert!(ProbabilityGrid::new(g, ProbabilityOptions { sigma: 1e6, ..opts(0.0) }).is_err());
-        assert!(matches!(ProbabilityGrid::from_points(&[], 1.0, opts(0.0)), Err(Error::EmptyScan { .. })));
+        assert!(ProbabilityGrid::new(
+            g,
+            ProbabilityOptions {
+                sigma: 1e6,
+                ..opts(0.0)
+            }
+        )
+        .is_err());
+        assert!(matches!(
+            ProbabilityGrid::from_points(&[], 1.0, opts(0.0)),
+            Err(Error::EmptyScan { .. })
+        ));
         assert!(ProbabilityGrid::from_points(&[[0.0, 0.0]], -1.0, opts(0.0)).is_err());
         let mut grid = ProbabilityGrid::new(g, opts(0.0)).unwrap();
-        assert!(matches!(grid.insert_points(&Pose2::IDENTITY, &[[f64::NAN, 0.0]]), Err(Error::NonFinite { .. })));
-        assert!(grid.insert_points(&Pose2::new(f64::INFINITY, 0.0, 0.0), &[[0.0, 0.0]]).is_err());
-        assert!(matches!(grid.insert_points(&Pose2::IDENTITY, &[[1e300, 0.0]]), Err(Error::TooLarge { .. })));
-        assert!(matches!(grid.insert_points(&Pose2::IDENTITY, &[[1e6, 1e6]]), Err(Error::TooLarge { .. })));
+        assert!(matches!(
+            grid.insert_points(&Pose2::IDENTITY, &[[f64::NAN, 0.0]]),
+            Err(Error::NonFinite { .. })
+        ));
+        assert!(grid
+            .insert_points(&Pose2::new(f64::INFINITY, 0.0, 0.0), &[[0.0, 0.0]])
+            .is_err());
+        assert!(matches!(
+            grid.insert_points(&Pose2::IDENTITY, &[[1e300, 0.0]]),
+            Err(Error::TooLarge { .. })
+        ));
+        assert!(matches!(
+            grid.insert_points(&Pose2::IDENTITY, &[[1e6, 1e6]]),
+            Err(Error::TooLarge { .. })
+        ));
         assert_eq!((grid.width(), grid.height()), (3, 3));
         assert!(ProbabilityGrid::from_values(g, vec![0.5; 8], opts(0.0)).is_err());
         assert!(ProbabilityGrid::from_values(g, vec![f32::NAN; 9], opts(0.0)).is_err());

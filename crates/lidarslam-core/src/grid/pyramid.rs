@@ -106,8 +106,20 @@ fn distinct_values(values: &[f32], unknown: f32) -> Option<Vec<f32>> {
 
 /// Levels 1 to `levels - 1` over `base` (`w` x `h`, level 0), by the doubling steps of
 /// the module docs; `max` is the maximum of two cell values.
-fn build<T: Copy>(base: Vec<T>, w: usize, h: usize, levels: usize, unknown: T, max: fn(T, T) -> T) -> Vec<Level<T>> {
-    let mut out = vec![Level { data: base, start: 0, width: w, height: h }];
+fn build<T: Copy>(
+    base: Vec<T>,
+    w: usize,
+    h: usize,
+    levels: usize,
+    unknown: T,
+    max: fn(T, T) -> T,
+) -> Vec<Level<T>> {
+    let mut out = vec![Level {
+        data: base,
+        start: 0,
+        width: w,
+        height: h,
+    }];
     for l in 1..levels {
         let prev = out[l - 1].view(unknown);
         let s = 1i64 << (l - 1);
@@ -124,7 +136,14 @@ fn build<T: Copy>(base: Vec<T>, w: usize, h: usize, levels: usize, unknown: T, m
                 *v = max(prev.get(x, y), prev.get(x + s, y));
             }
         }
-        let rview = CellView { data: &rows, x0: start, y0: ry0, width: nw, height: rh, outside: unknown };
+        let rview = CellView {
+            data: &rows,
+            x0: start,
+            y0: ry0,
+            width: nw,
+            height: rh,
+            outside: unknown,
+        };
         // Column pass: M(x, y) = max(R(x, y), R(x, y + s)).
         let mut data = vec![unknown; nw * nh];
         for j in 0..nh {
@@ -132,12 +151,23 @@ fn build<T: Copy>(base: Vec<T>, w: usize, h: usize, levels: usize, unknown: T, m
             let (a, b) = (rview.row(y), rview.row(y + s));
             let dst = &mut data[j * nw..(j + 1) * nw];
             match (a, b) {
-                (Some(a), Some(b)) => dst.iter_mut().zip(a.iter().zip(b)).for_each(|(d, (p, q))| *d = max(*p, *q)),
-                (Some(a), None) | (None, Some(a)) => dst.iter_mut().zip(a).for_each(|(d, p)| *d = max(*p, unknown)),
+                (Some(a), Some(b)) => dst
+                    .iter_mut()
+                    .zip(a.iter().zip(b))
+                    .for_each(|(d, (p, q))| *d = max(*p, *q)),
+                (Some(a), None) | (None, Some(a)) => dst
+                    .iter_mut()
+                    .zip(a)
+                    .for_each(|(d, p)| *d = max(*p, unknown)),
                 (None, None) => {}
             }
         }
-        out.push(Level { data, start, width: nw, height: nh });
+        out.push(Level {
+            data,
+            start,
+            width: nw,
+            height: nh,
+        });
     }
     out
 }
@@ -146,12 +176,19 @@ impl MaxPyramid {
     /// Builds `levels` levels (1 to [`MAX_LEVELS`]) over `grid`.
     pub fn new(grid: &ProbabilityGrid, levels: usize) -> Result<MaxPyramid> {
         if levels == 0 || levels > MAX_LEVELS {
-            return Err(Error::InvalidParameter { name: "levels", reason: format!("must be in 1..={MAX_LEVELS}, got {levels}") });
+            return Err(Error::InvalidParameter {
+                name: "levels",
+                reason: format!("must be in 1..={MAX_LEVELS}, got {levels}"),
+            });
         }
         let (w, h) = (grid.width(), grid.height());
-        let total: u64 = (0..levels).map(|l| ((w + (1 << l) - 1) as u64) * ((h + (1 << l) - 1) as u64)).sum();
+        let total: u64 = (0..levels)
+            .map(|l| ((w + (1 << l) - 1) as u64) * ((h + (1 << l) - 1) as u64))
+            .sum();
         if total > MAX_TOTAL_CELLS {
-            return Err(Error::TooLarge { what: format!("a {levels}-level pyramid over a {w} x {h} grid") });
+            return Err(Error::TooLarge {
+                what: format!("a {levels}-level pyramid over a {w} x {h} grid"),
+            });
         }
         let unknown = grid.unknown();
         let mut palette = Box::new([unknown; 256]);
@@ -161,7 +198,11 @@ impl MaxPyramid {
                 palette[..distinct.len()].copy_from_slice(&distinct);
                 let top = distinct[distinct.len() - 1];
                 palette[distinct.len()..].iter_mut().for_each(|v| *v = top);
-                let code = |v: f32| distinct.binary_search_by(|d| d.total_cmp(&v)).expect("every value has a code") as u8;
+                let code = |v: f32| {
+                    distinct
+                        .binary_search_by(|d| d.total_cmp(&v))
+                        .expect("every value has a code") as u8
+                };
                 unknown_code = code(unknown);
                 let mut last = (unknown, unknown_code);
                 let codes: Vec<u8> = grid
@@ -176,9 +217,21 @@ impl MaxPyramid {
                     .collect();
                 Levels::Codes(build(codes, w, h, levels, unknown_code, std::cmp::max))
             }
-            None => Levels::Values(build(grid.values().to_vec(), w, h, levels, unknown, f32::max)),
+            None => Levels::Values(build(
+                grid.values().to_vec(),
+                w,
+                h,
+                levels,
+                unknown,
+                f32::max,
+            )),
         };
-        Ok(MaxPyramid { levels, unknown, palette, unknown_code })
+        Ok(MaxPyramid {
+            levels,
+            unknown,
+            palette,
+            unknown_code,
+        })
     }
 
     /// Number of levels.
@@ -198,7 +251,9 @@ impl MaxPyramid {
     pub fn memory_bytes(&self) -> usize {
         match &self.levels {
             Levels::Values(l) => l.iter().map(|l| l.data.len() * 4).sum(),
-            Levels::Codes(l) => l.iter().map(|l| l.data.len()).sum::<usize>() + std::mem::size_of::<[f32; 256]>(),
+            Levels::Codes(l) => {
+                l.iter().map(|l| l.data.len()).sum::<usize>() + std::mem::size_of::<[f32; 256]>()
+            }
         }
     }
 
@@ -206,21 +261,33 @@ impl MaxPyramid {
     pub fn level(&self, h: usize) -> Option<LevelView<'_>> {
         match &self.levels {
             Levels::Values(l) => l.get(h).map(|l| LevelView::Values(l.view(self.unknown))),
-            Levels::Codes(l) => {
-                l.get(h).map(|l| LevelView::Codes(CodedView { codes: l.view(self.unknown_code), palette: &self.palette }))
-            }
+            Levels::Codes(l) => l.get(h).map(|l| {
+                LevelView::Codes(CodedView {
+                    codes: l.view(self.unknown_code),
+                    palette: &self.palette,
+                })
+            }),
         }
     }
 
     /// `M_h(c)`; `unknown` for `h` past the top.
     pub fn value(&self, h: usize, c: (i64, i64)) -> f32 {
-        self.level(h).map(|v| v.value(c.0, c.1)).unwrap_or(self.unknown)
+        self.level(h)
+            .map(|v| v.value(c.0, c.1))
+            .unwrap_or(self.unknown)
     }
 }
 
 impl<T: Copy> Level<T> {
     fn view(&self, outside: T) -> CellView<'_, T> {
-        CellView { data: &self.data, x0: self.start, y0: self.start, width: self.width, height: self.height, outside }
+        CellView {
+            data: &self.data,
+            x0: self.start,
+            y0: self.start,
+            width: self.width,
+            height: self.height,
+            outside,
+        }
     }
 }
 
@@ -246,11 +313,24 @@ mod tests {
     fn equals_brute_force_max_on_random_grids() {
         let mut rng = Rng(11);
         for case in 0..25 {
-            let (w, h) = (1 + (rng.next() * 20.0) as usize, 1 + (rng.next() * 20.0) as usize);
+            let (w, h) = (
+                1 + (rng.next() * 20.0) as usize,
+                1 + (rng.next() * 20.0) as usize,
+            );
             let unknown = if case % 2 == 0 { 0.1 } else { 0.5 };
             let values: Vec<f32> = (0..w * h).map(|_| (rng.next() as f32).min(1.0)).collect();
-            let opts = ProbabilityOptions { sigma: 0.0, unknown, hit: 1.0, margin: 0.0 };
-            let grid = ProbabilityGrid::from_values(GridGeometry::new([0.0, 0.0], 1.0, w, h).unwrap(), values, opts).unwrap();
+            let opts = ProbabilityOptions {
+                sigma: 0.0,
+                unknown,
+                hit: 1.0,
+                margin: 0.0,
+            };
+            let grid = ProbabilityGrid::from_values(
+                GridGeometry::new([0.0, 0.0], 1.0, w, h).unwrap(),
+                values,
+                opts,
+            )
+            .unwrap();
             let levels = 1 + case % 6;
             let pyr = MaxPyramid::new(&grid, levels).unwrap();
             assert_eq!(pyr.levels(), levels);
@@ -258,7 +338,11 @@ mod tests {
                 let reach = (1i64 << l) + 2;
                 for y in -reach..h as i64 + 2 {
                     for x in -reach..w as i64 + 2 {
-                        assert_eq!(pyr.value(l, (x, y)), brute(&grid, l, x, y), "case {case} level {l} at ({x}, {y})");
+                        assert_eq!(
+                            pyr.value(l, (x, y)),
+                            brute(&grid, l, x, y),
+                            "case {case} level {l} at ({x}, {y})"
+                        );
                     }
                 }
             }
@@ -272,7 +356,11 @@ mod tests {
             let reach = (1i64 << l) + 2;
             for y in -reach..h + 2 {
                 for x in -reach..w + 2 {
-                    assert_eq!(pyr.value(l, (x, y)).to_bits(), brute(grid, l, x, y).to_bits(), "level {l} at ({x}, {y})");
+                    assert_eq!(
+                        pyr.value(l, (x, y)).to_bits(),
+                        brute(grid, l, x, y).to_bits(),
+                        "level {l} at ({x}, {y})"
+                    );
                 }
             }
         }
@@ -282,35 +370,70 @@ mod tests {
     fn few_values_are_coded_with_the_same_maxima() {
         let mut rng = Rng(3);
         // A submap-like grid: hits blurred by the kernel (a handful of distinct values).
-        let pts: Vec<[f64; 2]> = (0..60).map(|_| [3.0 * rng.next(), 2.0 * rng.next()]).collect();
-        let grid = ProbabilityGrid::from_points(&pts, 20.0, ProbabilityOptions { margin: 0.2, ..ProbabilityOptions::default() }).unwrap();
+        let pts: Vec<[f64; 2]> = (0..60)
+            .map(|_| [3.0 * rng.next(), 2.0 * rng.next()])
+            .collect();
+        let grid = ProbabilityGrid::from_points(
+            &pts,
+            20.0,
+            ProbabilityOptions {
+                margin: 0.2,
+                ..ProbabilityOptions::default()
+            },
+        )
+        .unwrap();
         let pyr = MaxPyramid::new(&grid, 5).unwrap();
         assert!(pyr.is_coded());
         assert_brute(&grid, &pyr);
-        assert!(pyr.memory_bytes() < 5 * grid.values().len() * 2, "{} bytes", pyr.memory_bytes());
+        assert!(
+            pyr.memory_bytes() < 5 * grid.values().len() * 2,
+            "{} bytes",
+            pyr.memory_bytes()
+        );
         // 256 distinct values (unknown among them) are coded; 257 are not.
         let g = GridGeometry::new([0.0, 0.0], 1.0, 16, 17).unwrap();
-        let opts = ProbabilityOptions { sigma: 0.0, unknown: 0.0, hit: 1.0, margin: 0.0 };
+        let opts = ProbabilityOptions {
+            sigma: 0.0,
+            unknown: 0.0,
+            hit: 1.0,
+            margin: 0.0,
+        };
         for (n, coded) in [(256, true), (257, false)] {
-            let values: Vec<f32> = (0..16 * 17).map(|i| ((i * 7919) % n) as f32 / 512.0).collect();
+            let values: Vec<f32> = (0..16 * 17)
+                .map(|i| ((i * 7919) % n) as f32 / 512.0)
+                .collect();
             let grid = ProbabilityGrid::from_values(g, values, opts).unwrap();
             let pyr = MaxPyramid::new(&grid, 4).unwrap();
             assert_eq!(pyr.is_coded(), coded, "{n} values");
             assert_brute(&grid, &pyr);
         }
         // -0.0 and 0.0 are not told apart by f32::max: such a grid keeps its values.
-        let grid = ProbabilityGrid::from_values(g, (0..16 * 17).map(|i| if i % 2 == 0 { -0.0 } else { 0.5 }).collect(), opts).unwrap();
+        let grid = ProbabilityGrid::from_values(
+            g,
+            (0..16 * 17)
+                .map(|i| if i % 2 == 0 { -0.0 } else { 0.5 })
+                .collect(),
+            opts,
+        )
+        .unwrap();
         assert!(!MaxPyramid::new(&grid, 3).unwrap().is_coded());
     }
 
     #[test]
     fn hand_built_levels() {
         // 4 x 1 grid [0.2, 0.9, 0.3, 0.4], unknown 0.1.
-        let opts = ProbabilityOptions { sigma: 0.0, unknown: 0.1, hit: 1.0, margin: 0.0 };
+        let opts = ProbabilityOptions {
+            sigma: 0.0,
+            unknown: 0.1,
+            hit: 1.0,
+            margin: 0.0,
+        };
         let g = GridGeometry::new([0.0, 0.0], 1.0, 4, 1).unwrap();
         let grid = ProbabilityGrid::from_values(g, vec![0.2, 0.9, 0.3, 0.4], opts).unwrap();
         let pyr = MaxPyramid::new(&grid, 3).unwrap();
-        let row = |l: usize, xs: std::ops::Range<i64>| xs.map(|x| pyr.value(l, (x, 0))).collect::<Vec<_>>();
+        let row = |l: usize, xs: std::ops::Range<i64>| {
+            xs.map(|x| pyr.value(l, (x, 0))).collect::<Vec<_>>()
+        };
         assert_eq!(row(1, -1..4), vec![0.2, 0.9, 0.9, 0.4, 0.4]);
         assert_eq!(row(2, -3..4), vec![0.2, 0.9, 0.9, 0.9, 0.9, 0.4, 0.4]);
         assert_eq!(pyr.value(2, (-4, 0)), 0.1);
@@ -323,7 +446,10 @@ mod tests {
     fn bad_levels_are_errors() {
         let g = GridGeometry::new([0.0, 0.0], 1.0, 2, 2).unwrap();
         let grid = ProbabilityGrid::new(g, ProbabilityOptions::default()).unwrap();
-        assert!(matches!(MaxPyramid::new(&grid, 0), Err(Error::InvalidParameter { .. })));
+        assert!(matches!(
+            MaxPyramid::new(&grid, 0),
+            Err(Error::InvalidParameter { .. })
+        ));
         assert!(MaxPyramid::new(&grid, MAX_LEVELS + 1).is_err());
         assert!(MaxPyramid::new(&grid, MAX_LEVELS).is_ok());
     }

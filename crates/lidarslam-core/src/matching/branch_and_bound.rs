@@ -55,7 +55,11 @@ impl BranchAndBoundTarget {
     pub fn new(grid: ProbabilityGrid, depth: usize) -> Result<BranchAndBoundTarget> {
         let pyramid = MaxPyramid::new(&grid, depth)?;
         let max_value = grid.values().iter().fold(grid.unknown(), |m, &v| m.max(v)) as f64;
-        Ok(BranchAndBoundTarget { grid, pyramid, max_value })
+        Ok(BranchAndBoundTarget {
+            grid,
+            pyramid,
+            max_value,
+        })
     }
 
     pub fn grid(&self) -> &ProbabilityGrid {
@@ -83,7 +87,11 @@ pub struct BranchAndBoundOptions {
 
 impl Default for BranchAndBoundOptions {
     fn default() -> Self {
-        BranchAndBoundOptions { window: SearchWindow::default(), min_score: 0.5, prune_below_min_score: false }
+        BranchAndBoundOptions {
+            window: SearchWindow::default(),
+            min_score: 0.5,
+            prune_below_min_score: false,
+        }
     }
 }
 
@@ -117,8 +125,16 @@ fn min_abs(lo: i64, hi: i64) -> i64 {
 impl Node {
     fn new(scan: usize, first: Candidate, level: usize, w: i64) -> Node {
         let last = |v: i64| (v + (1i64 << level) - 1).min(w);
-        let (mx, my) = (min_abs(first.dx, last(first.dx)), min_abs(first.dy, last(first.dy)));
-        Node { scan, first, level, min_d2: mx * mx + my * my }
+        let (mx, my) = (
+            min_abs(first.dx, last(first.dx)),
+            min_abs(first.dy, last(first.dy)),
+        );
+        Node {
+            scan,
+            first,
+            level,
+            min_d2: mx * mx + my * my,
+        }
     }
 
     /// Step 5: could a leaf below this node beat (or tie-break past) `best`?
@@ -126,7 +142,10 @@ impl Node {
         match self.first.score.total_cmp(&best.score) {
             Ordering::Greater => true,
             Ordering::Less => false,
-            Ordering::Equal => (self.first.angle.abs(), self.min_d2) <= (best.angle.abs(), best.dx * best.dx + best.dy * best.dy),
+            Ordering::Equal => {
+                (self.first.angle.abs(), self.min_d2)
+                    <= (best.angle.abs(), best.dx * best.dx + best.dy * best.dy)
+            }
         }
     }
 
@@ -148,7 +167,14 @@ impl Node {
 /// each block of points, the sum so far plus `vmax` for every point left bounds the total.
 /// Sums of grid values are exact (`grid/probability.rs`), so the partial sums are too, and
 /// a finished score equals `search::score`'s bit for bit.
-fn bounded_score<V: Cells>(view: &V, cells: &[(i64, i64)], dx: i64, dy: i64, vmax: f64, floor: f64) -> Option<f64> {
+fn bounded_score<V: Cells>(
+    view: &V,
+    cells: &[(i64, i64)],
+    dx: i64,
+    dy: i64,
+    vmax: f64,
+    floor: f64,
+) -> Option<f64> {
     const BLOCK: usize = 32;
     let n = cells.len() as f64;
     let mut sum = 0.0f64;
@@ -178,11 +204,18 @@ impl ScanMatcher for BranchAndBoundMatcher {
 
     /// Score: mean grid value over the scan's cells at the best pose (Equation (6)),
     /// identical to [`crate::matching::correlative::CorrelativeMatcher`]'s.
-    fn match_scan(&self, target: &BranchAndBoundTarget, scan: &[[f64; 2]], initial: &Pose2) -> Result<MatchResult> {
+    fn match_scan(
+        &self,
+        target: &BranchAndBoundTarget,
+        scan: &[[f64; 2]],
+        initial: &Pose2,
+    ) -> Result<MatchResult> {
         let min_score = search::check_min_score(self.options.min_score)?;
         let (space, scans) = search::prepare(&target.grid, scan, initial, &self.options.window)?;
         let w = space.linear_steps;
-        let levels: Vec<LevelView<'_>> = (0..target.pyramid.levels()).filter_map(|h| target.pyramid.level(h)).collect();
+        let levels: Vec<LevelView<'_>> = (0..target.pyramid.levels())
+            .filter_map(|h| target.pyramid.level(h))
+            .collect();
         let grid_view = target.grid.view();
         // Equation (6) on level `h` (leaves on the grid itself), stopping below `floor`;
         // the match picks the level's storage once per node, not per point.
@@ -211,7 +244,12 @@ impl ScanMatcher for BranchAndBoundMatcher {
         for (i, s) in scans.iter().enumerate() {
             for dy in (-w..=w).step_by(stride as usize) {
                 for dx in (-w..=w).step_by(stride as usize) {
-                    let c = Candidate { angle: s.angle, dx, dy, score: bound(s, dx, dy, top) };
+                    let c = Candidate {
+                        angle: s.angle,
+                        dx,
+                        dy,
+                        score: bound(s, dx, dy, top),
+                    };
                     stack.push(Node::new(i, c, top, w));
                 }
             }
@@ -221,7 +259,11 @@ impl ScanMatcher for BranchAndBoundMatcher {
         // Step 4: Algorithm 3.
         let mut best: Option<Candidate> = None;
         let mut children: Vec<Node> = Vec::with_capacity(4);
-        let prune_floor = if self.options.prune_below_min_score { min_score } else { f64::NEG_INFINITY };
+        let prune_floor = if self.options.prune_below_min_score {
+            min_score
+        } else {
+            f64::NEG_INFINITY
+        };
         while let Some(node) = stack.pop() {
             if node.first.score < prune_floor || best.is_some_and(|b| !node.can_beat(&b)) {
                 continue;
@@ -245,14 +287,29 @@ impl ScanMatcher for BranchAndBoundMatcher {
                 // Step 6: a child sure to score below the best leaf is dropped unfinished.
                 let floor = best.map_or(f64::NEG_INFINITY, |b| b.score);
                 if let Some(score) = level_score(h, s, dx, dy, vmax, floor) {
-                    children.push(Node::new(node.scan, Candidate { angle: s.angle, dx, dy, score }, h, w));
+                    children.push(Node::new(
+                        node.scan,
+                        Candidate {
+                            angle: s.angle,
+                            dx,
+                            dy,
+                            score,
+                        },
+                        h,
+                        w,
+                    ));
                 }
             }
             children.sort_by(|a, b| a.promise(b));
             stack.extend_from_slice(&children);
         }
         // The first leaf popped always becomes `best`, and the stack always leads to one.
-        let best = best.unwrap_or(Candidate { angle: 0, dx: 0, dy: 0, score: search::score(&grid_view, &scans[0].cells, 0, 0) });
+        let best = best.unwrap_or(Candidate {
+            angle: 0,
+            dx: 0,
+            dy: 0,
+            score: search::score(&grid_view, &scans[0].cells, 0, 0),
+        });
         Ok(search::finish(&space, &best, evaluated, min_score))
     }
 }
@@ -267,11 +324,23 @@ mod tests {
     use crate::matching::correlative::{CorrelativeMatcher, CorrelativeOptions};
     use crate::matching::search::scenes::{corridor, room, scan, Rng};
 
-    fn options(linear: f64, angular: f64, min_score: f64) -> (CorrelativeMatcher, BranchAndBoundMatcher) {
+    fn options(
+        linear: f64,
+        angular: f64,
+        min_score: f64,
+    ) -> (CorrelativeMatcher, BranchAndBoundMatcher) {
         let window = SearchWindow { linear, angular };
         (
-            CorrelativeMatcher { options: CorrelativeOptions { window, min_score } },
-            BranchAndBoundMatcher { options: BranchAndBoundOptions { window, min_score, prune_below_min_score: false } },
+            CorrelativeMatcher {
+                options: CorrelativeOptions { window, min_score },
+            },
+            BranchAndBoundMatcher {
+                options: BranchAndBoundOptions {
+                    window,
+                    min_score,
+                    prune_below_min_score: false,
+                },
+            },
         )
     }
 
@@ -290,18 +359,32 @@ mod tests {
         let target = BranchAndBoundTarget::new(grid.clone(), depth).unwrap();
         let a = ex.match_scan(grid, scan, initial).unwrap();
         let b = bb.match_scan(&target, scan, initial).unwrap();
-        assert_eq!((a.pose, a.score, a.converged), (b.pose, b.score, b.converged), "depth {depth}, initial {initial:?}");
-        let (space, scans) = search::prepare(grid, scan, initial, &SearchWindow { linear, angular }).unwrap();
+        assert_eq!(
+            (a.pose, a.score, a.converged),
+            (b.pose, b.score, b.converged),
+            "depth {depth}, initial {initial:?}"
+        );
+        let (space, scans) =
+            search::prepare(grid, scan, initial, &SearchWindow { linear, angular }).unwrap();
         let (view, w) = (grid.view(), space.linear_steps);
         let mut all = Vec::new();
         for s in &scans {
             for dy in -w..=w {
                 for dx in -w..=w {
-                    all.push(Candidate { angle: s.angle, dx, dy, score: search::score(&view, &s.cells, dx, dy) });
+                    all.push(Candidate {
+                        angle: s.angle,
+                        dx,
+                        dy,
+                        score: search::score(&view, &s.cells, dx, dy),
+                    });
                 }
             }
         }
-        let best = all.iter().copied().reduce(|x, y| if y.beats(&x) { y } else { x }).unwrap();
+        let best = all
+            .iter()
+            .copied()
+            .reduce(|x, y| if y.beats(&x) { y } else { x })
+            .unwrap();
         assert_eq!((space.pose(&best), best.score), (a.pose, a.score));
         assert_eq!(a.iterations, all.len());
         (b, all.iter().filter(|c| c.score == best.score).count())
@@ -312,10 +395,26 @@ mod tests {
         // 4 x 3 grid of 1 m cells, one hit at (1, 1); points in cells (0, 0) and (2, 0):
         // (+1, +1) and (-1, +1) tie at 0.55; the smaller dx wins in both searches.
         let g = GridGeometry::new([0.0, 0.0], 1.0, 4, 3).unwrap();
-        let mut grid = ProbabilityGrid::new(g, ProbabilityOptions { sigma: 0.0, unknown: 0.1, hit: 1.0, margin: 0.0 }).unwrap();
+        let mut grid = ProbabilityGrid::new(
+            g,
+            ProbabilityOptions {
+                sigma: 0.0,
+                unknown: 0.1,
+                hit: 1.0,
+                margin: 0.0,
+            },
+        )
+        .unwrap();
         grid.insert_points(&Pose2::IDENTITY, &[[1.5, 1.5]]).unwrap();
         for depth in 1..=4 {
-            let (r, ties) = same(&grid, depth, &[[0.5, 0.5], [2.5, 0.5]], &Pose2::IDENTITY, 1.0, 0.0);
+            let (r, ties) = same(
+                &grid,
+                depth,
+                &[[0.5, 0.5], [2.5, 0.5]],
+                &Pose2::IDENTITY,
+                1.0,
+                0.0,
+            );
             assert_eq!(ties, 2);
             assert_eq!((r.pose.x, r.pose.y), (-1.0, 1.0));
             assert_eq!(r.score, (1.0f32 as f64 + 0.1f32 as f64) / 2.0);
@@ -330,9 +429,18 @@ mod tests {
         let mut tied = 0;
         for case in 0..120 {
             let res = [1.0, 2.0, 5.0, 10.0][case % 4];
-            let (w, h) = (2 + (rng.next() * 30.0) as usize, 2 + (rng.next() * 30.0) as usize);
-            let g = GridGeometry::new([rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0)], res, w, h).unwrap();
-            let opts = ProbabilityOptions { sigma: 0.0, unknown: 0.1, hit: 1.0, margin: 0.0 };
+            let (w, h) = (
+                2 + (rng.next() * 30.0) as usize,
+                2 + (rng.next() * 30.0) as usize,
+            );
+            let g = GridGeometry::new([rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0)], res, w, h)
+                .unwrap();
+            let opts = ProbabilityOptions {
+                sigma: 0.0,
+                unknown: 0.1,
+                hit: 1.0,
+                margin: 0.0,
+            };
             let grid = match case % 3 {
                 0 => {
                     let values: Vec<f32> = (0..w * h).map(|_| rng.next() as f32).collect();
@@ -344,28 +452,52 @@ mod tests {
                     let geo = grid.geometry();
                     let span = [w as f64 / res, h as f64 / res];
                     let hits: Vec<[f64; 2]> = (0..n)
-                        .map(|_| [geo.origin[0] + rng.uniform(0.0, span[0]), geo.origin[1] + rng.uniform(0.0, span[1])])
+                        .map(|_| {
+                            [
+                                geo.origin[0] + rng.uniform(0.0, span[0]),
+                                geo.origin[1] + rng.uniform(0.0, span[1]),
+                            ]
+                        })
                         .collect();
                     grid.insert_points(&Pose2::IDENTITY, &hits).unwrap();
                     grid
                 }
                 _ => {
                     let sigma = rng.uniform(0.0, 2.0 / res);
-                    let mut grid = ProbabilityGrid::new(g, ProbabilityOptions { sigma, ..opts }).unwrap();
+                    let mut grid =
+                        ProbabilityGrid::new(g, ProbabilityOptions { sigma, ..opts }).unwrap();
                     let geo = grid.geometry();
-                    let hits: Vec<[f64; 2]> =
-                        (0..20).map(|_| [geo.origin[0] + rng.uniform(0.0, 2.0), geo.origin[1] + rng.uniform(0.0, 2.0)]).collect();
+                    let hits: Vec<[f64; 2]> = (0..20)
+                        .map(|_| {
+                            [
+                                geo.origin[0] + rng.uniform(0.0, 2.0),
+                                geo.origin[1] + rng.uniform(0.0, 2.0),
+                            ]
+                        })
+                        .collect();
                     grid.insert_points(&Pose2::IDENTITY, &hits).unwrap();
                     grid
                 }
             };
             let geo = grid.geometry();
-            let centre = [geo.origin[0] + w as f64 / res / 2.0, geo.origin[1] + h as f64 / res / 2.0];
+            let centre = [
+                geo.origin[0] + w as f64 / res / 2.0,
+                geo.origin[1] + h as f64 / res / 2.0,
+            ];
             let n = 1 + (rng.next() * 12.0) as usize;
-            let scan: Vec<[f64; 2]> =
-                (0..n).map(|_| [rng.uniform(-2.0, 2.0) / res * 4.0, rng.uniform(-2.0, 2.0) / res * 4.0]).collect();
-            let initial =
-                Pose2::new(centre[0] + rng.uniform(-1.0, 1.0), centre[1] + rng.uniform(-1.0, 1.0), rng.uniform(-3.0, 3.0));
+            let scan: Vec<[f64; 2]> = (0..n)
+                .map(|_| {
+                    [
+                        rng.uniform(-2.0, 2.0) / res * 4.0,
+                        rng.uniform(-2.0, 2.0) / res * 4.0,
+                    ]
+                })
+                .collect();
+            let initial = Pose2::new(
+                centre[0] + rng.uniform(-1.0, 1.0),
+                centre[1] + rng.uniform(-1.0, 1.0),
+                rng.uniform(-3.0, 3.0),
+            );
             let linear = rng.uniform(0.0, 12.0) / res;
             let angular = rng.uniform(0.0, 0.6);
             let depth = 1 + case % 7;
@@ -380,21 +512,61 @@ mod tests {
         // A corridor along x: every shift along it scores the same; both searches must
         // pick the same one (the initial guess's), and agree on the rest of the pose.
         let world = corridor();
-        let pts: Vec<[f64; 2]> =
-            (0..=800).flat_map(|i| [[-20.0 + i as f64 * 0.05, -1.0], [-20.0 + i as f64 * 0.05, 1.0]]).collect();
-        let grid = ProbabilityGrid::from_points(&pts, 10.0, ProbabilityOptions { sigma: 0.0, ..Default::default() }).unwrap();
+        let pts: Vec<[f64; 2]> = (0..=800)
+            .flat_map(|i| {
+                [
+                    [-20.0 + i as f64 * 0.05, -1.0],
+                    [-20.0 + i as f64 * 0.05, 1.0],
+                ]
+            })
+            .collect();
+        let grid = ProbabilityGrid::from_points(
+            &pts,
+            10.0,
+            ProbabilityOptions {
+                sigma: 0.0,
+                ..Default::default()
+            },
+        )
+        .unwrap();
         let mut rng = Rng(3);
         for case in 0..20 {
-            let truth = Pose2::new(rng.uniform(-2.0, 2.0), rng.uniform(-0.3, 0.3), rng.uniform(-0.1, 0.1));
+            let truth = Pose2::new(
+                rng.uniform(-2.0, 2.0),
+                rng.uniform(-0.3, 0.3),
+                rng.uniform(-0.1, 0.1),
+            );
             let s = scan(&world, &truth, 90, 4.0);
-            let initial = Pose2::new(truth.x + rng.uniform(-0.2, 0.2), truth.y + rng.uniform(-0.2, 0.2), truth.theta);
-            let (r, ties) = same(&grid, 1 + case % 7, &s, &initial, 0.3, if case % 2 == 0 { 0.0 } else { 0.05 });
+            let initial = Pose2::new(
+                truth.x + rng.uniform(-0.2, 0.2),
+                truth.y + rng.uniform(-0.2, 0.2),
+                truth.theta,
+            );
+            let (r, ties) = same(
+                &grid,
+                1 + case % 7,
+                &s,
+                &initial,
+                0.3,
+                if case % 2 == 0 { 0.0 } else { 0.05 },
+            );
             assert!(ties > 1, "case {case}: the corridor should tie along x");
-            assert!((r.pose.y - truth.y).abs() <= 0.1 + 1e-9, "case {case}: {:?} vs {truth:?}", r.pose);
+            assert!(
+                (r.pose.y - truth.y).abs() <= 0.1 + 1e-9,
+                "case {case}: {:?} vs {truth:?}",
+                r.pose
+            );
         }
         // Exactly symmetric: points on both walls, the initial guess in the middle; the
         // match is ambiguous along x and the tie goes to dx = 0.
-        let s: Vec<[f64; 2]> = (0..40).flat_map(|i| [[-1.0 + i as f64 * 0.05, -1.0], [-1.0 + i as f64 * 0.05, 1.0]]).collect();
+        let s: Vec<[f64; 2]> = (0..40)
+            .flat_map(|i| {
+                [
+                    [-1.0 + i as f64 * 0.05, -1.0],
+                    [-1.0 + i as f64 * 0.05, 1.0],
+                ]
+            })
+            .collect();
         let (r, ties) = same(&grid, 5, &s, &Pose2::new(0.02, 0.0, 0.0), 0.5, 0.0);
         assert_eq!(ties, 11);
         assert_eq!(r.pose.x, 0.02);
@@ -407,25 +579,59 @@ mod tests {
         // (pose, score), and a case the exhaustive search scores below it stays unconverged.
         let world = room();
         let res = 20.0;
-        let grid = ProbabilityGrid::from_points(&crate::matching::search::scenes::outline(&world, 0.01), res, ProbabilityOptions::default())
-            .unwrap();
+        let grid = ProbabilityGrid::from_points(
+            &crate::matching::search::scenes::outline(&world, 0.01),
+            res,
+            ProbabilityOptions::default(),
+        )
+        .unwrap();
         let target = BranchAndBoundTarget::new(grid.clone(), DEFAULT_DEPTH).unwrap();
-        let window = SearchWindow { linear: 0.6, angular: 15f64.to_radians() };
-        let ex = CorrelativeMatcher { options: CorrelativeOptions { window, min_score: 0.7 } };
-        let pruned =
-            BranchAndBoundMatcher { options: BranchAndBoundOptions { window, min_score: 0.7, prune_below_min_score: true } };
-        let plain = BranchAndBoundMatcher { options: BranchAndBoundOptions { window, min_score: 0.7, prune_below_min_score: false } };
+        let window = SearchWindow {
+            linear: 0.6,
+            angular: 15f64.to_radians(),
+        };
+        let ex = CorrelativeMatcher {
+            options: CorrelativeOptions {
+                window,
+                min_score: 0.7,
+            },
+        };
+        let pruned = BranchAndBoundMatcher {
+            options: BranchAndBoundOptions {
+                window,
+                min_score: 0.7,
+                prune_below_min_score: true,
+            },
+        };
+        let plain = BranchAndBoundMatcher {
+            options: BranchAndBoundOptions {
+                window,
+                min_score: 0.7,
+                prune_below_min_score: false,
+            },
+        };
         let mut rng = Rng(5);
         let (mut matched, mut missed) = (0, 0);
         for case in 0..40 {
-            let truth = Pose2::new(rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0), rng.uniform(-3.1, 3.1));
+            let truth = Pose2::new(
+                rng.uniform(-1.0, 1.0),
+                rng.uniform(-1.0, 1.0),
+                rng.uniform(-3.1, 3.1),
+            );
             let off = if case % 2 == 0 { 0.4 } else { 1.5 };
-            let initial = Pose2::new(truth.x + rng.uniform(-off, off), truth.y + rng.uniform(-off, off), truth.theta);
+            let initial = Pose2::new(
+                truth.x + rng.uniform(-off, off),
+                truth.y + rng.uniform(-off, off),
+                truth.theta,
+            );
             let s = scan(&world, &truth, 360, 20.0);
             let a = ex.match_scan(&grid, &s, &initial).unwrap();
             let b = pruned.match_scan(&target, &s, &initial).unwrap();
             let c = plain.match_scan(&target, &s, &initial).unwrap();
-            assert!(b.iterations <= c.iterations, "case {case}: pruning scored more nodes");
+            assert!(
+                b.iterations <= c.iterations,
+                "case {case}: pruning scored more nodes"
+            );
             if a.converged {
                 matched += 1;
                 assert_eq!((a.pose, a.score), (b.pose, b.score), "case {case}");
@@ -435,7 +641,10 @@ mod tests {
                 assert!(!b.converged, "case {case}");
             }
         }
-        assert!(matched >= 10 && missed >= 3, "matched {matched}, missed {missed}");
+        assert!(
+            matched >= 10 && missed >= 3,
+            "matched {matched}, missed {missed}"
+        );
     }
 
     #[test]
@@ -446,12 +655,17 @@ mod tests {
         let world = room();
         let res = 20.0;
         let map_points = crate::matching::search::scenes::outline(&world, 0.01);
-        let grid = ProbabilityGrid::from_points(&map_points, res, ProbabilityOptions::default()).unwrap();
+        let grid =
+            ProbabilityGrid::from_points(&map_points, res, ProbabilityOptions::default()).unwrap();
         let target = BranchAndBoundTarget::new(grid, DEFAULT_DEPTH).unwrap();
         let (_, m) = options(1.0, 30f64.to_radians(), 0.5);
         let mut rng = Rng(77);
         for case in 0..50 {
-            let truth = Pose2::new(rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0), rng.uniform(-3.1, 3.1));
+            let truth = Pose2::new(
+                rng.uniform(-1.0, 1.0),
+                rng.uniform(-1.0, 1.0),
+                rng.uniform(-3.1, 3.1),
+            );
             let initial = Pose2::new(
                 truth.x + rng.uniform(-0.9, 0.9),
                 truth.y + rng.uniform(-0.9, 0.9),
@@ -461,10 +675,26 @@ mod tests {
             let r = m.match_scan(&target, &s, &initial).unwrap();
             let d_max = s.iter().map(|p| p[0].hypot(p[1])).fold(0.0, f64::max);
             let step = search::angular_step(1.0 / res, d_max);
-            assert!((r.pose.x - truth.x).abs() <= 1.0 / res, "case {case}: {:?} vs {truth:?}", r.pose);
-            assert!((r.pose.y - truth.y).abs() <= 1.0 / res, "case {case}: {:?} vs {truth:?}", r.pose);
-            assert!(wrap_angle(r.pose.theta - truth.theta).abs() <= 2.0 * step, "case {case}: {:?} vs {truth:?}", r.pose);
-            assert!(r.converged && r.score > 0.85, "case {case}: score {}", r.score);
+            assert!(
+                (r.pose.x - truth.x).abs() <= 1.0 / res,
+                "case {case}: {:?} vs {truth:?}",
+                r.pose
+            );
+            assert!(
+                (r.pose.y - truth.y).abs() <= 1.0 / res,
+                "case {case}: {:?} vs {truth:?}",
+                r.pose
+            );
+            assert!(
+                wrap_angle(r.pose.theta - truth.theta).abs() <= 2.0 * step,
+                "case {case}: {:?} vs {truth:?}",
+                r.pose
+            );
+            assert!(
+                r.converged && r.score > 0.85,
+                "case {case}: score {}",
+                r.score
+            );
         }
     }
 
@@ -473,11 +703,22 @@ mod tests {
         let world = room();
         let res = 10.0;
         let map_points = scan(&world, &Pose2::IDENTITY, 1440, 20.0);
-        let grid =
-            ProbabilityGrid::from_points(&map_points, res, ProbabilityOptions { sigma: 0.1, ..Default::default() }).unwrap();
+        let grid = ProbabilityGrid::from_points(
+            &map_points,
+            res,
+            ProbabilityOptions {
+                sigma: 0.1,
+                ..Default::default()
+            },
+        )
+        .unwrap();
         let mut rng = Rng(8);
         for case in 0..10 {
-            let truth = Pose2::new(rng.uniform(-0.5, 0.5), rng.uniform(-0.5, 0.5), rng.uniform(-0.3, 0.3));
+            let truth = Pose2::new(
+                rng.uniform(-0.5, 0.5),
+                rng.uniform(-0.5, 0.5),
+                rng.uniform(-0.3, 0.3),
+            );
             let s = scan(&world, &truth, 180, 20.0);
             same(&grid, 1 + case % 7, &s, &Pose2::IDENTITY, 0.6, 0.35);
         }
@@ -487,15 +728,30 @@ mod tests {
     fn bad_inputs_are_errors() {
         let g = GridGeometry::new([0.0, 0.0], 1.0, 3, 3).unwrap();
         let grid = ProbabilityGrid::new(g, ProbabilityOptions::default()).unwrap();
-        assert!(matches!(BranchAndBoundTarget::new(grid.clone(), 0), Err(Error::InvalidParameter { .. })));
+        assert!(matches!(
+            BranchAndBoundTarget::new(grid.clone(), 0),
+            Err(Error::InvalidParameter { .. })
+        ));
         let target = BranchAndBoundTarget::new(grid, 3).unwrap();
         let m = BranchAndBoundMatcher::default();
-        assert!(matches!(m.match_scan(&target, &[], &Pose2::IDENTITY), Err(Error::EmptyScan { .. })));
-        assert!(matches!(m.match_scan(&target, &[[f64::INFINITY, 0.0]], &Pose2::IDENTITY), Err(Error::NonFinite { .. })));
-        assert!(m.match_scan(&target, &[[0.0, 0.0]], &Pose2::new(0.0, 0.0, f64::NAN)).is_err());
+        assert!(matches!(
+            m.match_scan(&target, &[], &Pose2::IDENTITY),
+            Err(Error::EmptyScan { .. })
+        ));
+        assert!(matches!(
+            m.match_scan(&target, &[[f64::INFINITY, 0.0]], &Pose2::IDENTITY),
+            Err(Error::NonFinite { .. })
+        ));
+        assert!(m
+            .match_scan(&target, &[[0.0, 0.0]], &Pose2::new(0.0, 0.0, f64::NAN))
+            .is_err());
         let (_, bad) = options(f64::NAN, 0.0, 0.5);
-        assert!(bad.match_scan(&target, &[[0.0, 0.0]], &Pose2::IDENTITY).is_err());
+        assert!(bad
+            .match_scan(&target, &[[0.0, 0.0]], &Pose2::IDENTITY)
+            .is_err());
         let (_, bad) = options(0.1, 0.0, f64::NAN);
-        assert!(bad.match_scan(&target, &[[0.0, 0.0]], &Pose2::IDENTITY).is_err());
+        assert!(bad
+            .match_scan(&target, &[[0.0, 0.0]], &Pose2::IDENTITY)
+            .is_err());
     }
 }

@@ -34,7 +34,10 @@ pub struct CorrelativeOptions {
 
 impl Default for CorrelativeOptions {
     fn default() -> Self {
-        CorrelativeOptions { window: SearchWindow::default(), min_score: 0.5 }
+        CorrelativeOptions {
+            window: SearchWindow::default(),
+            min_score: 0.5,
+        }
     }
 }
 
@@ -61,7 +64,9 @@ fn accumulate_row(view: &CellView<'_>, y: i64, x_lo: i64, acc: &mut [f64]) {
     if !mid.is_empty() {
         let start = (x_lo + first as i64 - view.x0) as usize;
         let len = mid.len();
-        mid.iter_mut().zip(&row[start..start + len]).for_each(|(a, v)| *a += *v as f64);
+        mid.iter_mut()
+            .zip(&row[start..start + len])
+            .for_each(|(a, v)| *a += *v as f64);
     }
     right.iter_mut().for_each(|a| *a += outside);
 }
@@ -92,13 +97,23 @@ fn best_at_angle(view: &CellView<'_>, scan: &RotatedScan, w: i64) -> Candidate {
     let mut best: Option<Candidate> = None;
     for (sums, dy) in acc.chunks_exact(side).zip(-w..=w) {
         for (j, sum) in sums.iter().enumerate() {
-            let c = Candidate { angle: scan.angle, dx: j as i64 - w, dy, score: sum / n };
+            let c = Candidate {
+                angle: scan.angle,
+                dx: j as i64 - w,
+                dy,
+                score: sum / n,
+            };
             if best.is_none_or(|b| c.beats(&b)) {
                 best = Some(c);
             }
         }
     }
-    best.unwrap_or(Candidate { angle: scan.angle, dx: 0, dy: 0, score: 0.0 })
+    best.unwrap_or(Candidate {
+        angle: scan.angle,
+        dx: 0,
+        dy: 0,
+        score: 0.0,
+    })
 }
 
 /// Adds the `(2w + 1)^2` cells around `(x, y)` to `acc` (row `dy + w`, column `dx + w`).
@@ -111,7 +126,9 @@ fn add_point(view: &CellView<'_>, x: i64, y: i64, w: i64, side: usize, acc: &mut
         match view.row(y + dy) {
             Some(row) if inside => {
                 let start = (x_lo - x_min) as usize;
-                sums.iter_mut().zip(&row[start..start + side]).for_each(|(a, v)| *a += *v as f64);
+                sums.iter_mut()
+                    .zip(&row[start..start + side])
+                    .for_each(|(a, v)| *a += *v as f64);
             }
             _ => accumulate_row(view, y + dy, x_lo, sums),
         }
@@ -129,7 +146,9 @@ fn add_points<const S: usize>(view: &CellView<'_>, scan: &RotatedScan, w: i64, a
             let mut start = (y - w - y_min) as usize * view.width + (x - w - x_min) as usize;
             for sums in acc.chunks_exact_mut(S) {
                 let block = &view.data[start..start + S];
-                sums.iter_mut().zip(block).for_each(|(a, v)| *a += *v as f64);
+                sums.iter_mut()
+                    .zip(block)
+                    .for_each(|(a, v)| *a += *v as f64);
                 start += view.width;
             }
         } else {
@@ -142,7 +161,12 @@ impl ScanMatcher for CorrelativeMatcher {
     type Target = ProbabilityGrid;
 
     /// Score: mean grid value over the scan's cells at the best pose (Equation (6)).
-    fn match_scan(&self, target: &ProbabilityGrid, scan: &[[f64; 2]], initial: &Pose2) -> Result<MatchResult> {
+    fn match_scan(
+        &self,
+        target: &ProbabilityGrid,
+        scan: &[[f64; 2]],
+        initial: &Pose2,
+    ) -> Result<MatchResult> {
         let min_score = search::check_min_score(self.options.min_score)?;
         let space = search::prepare_space(target, scan, initial, &self.options.window)?;
         let view = target.view();
@@ -151,7 +175,13 @@ impl ScanMatcher for CorrelativeMatcher {
         let wt = space.angular_steps;
         let per_angle: Vec<Result<Candidate>> = (-wt..=wt)
             .into_par_iter()
-            .map(|k| Ok(best_at_angle(&view, &search::rotate(target, scan, &space, k)?, w)))
+            .map(|k| {
+                Ok(best_at_angle(
+                    &view,
+                    &search::rotate(target, scan, &space, k)?,
+                    w,
+                ))
+            })
             .collect();
         let mut best: Option<Candidate> = None;
         for c in per_angle {
@@ -161,7 +191,12 @@ impl ScanMatcher for CorrelativeMatcher {
             }
         }
         let best = best.expect("at least one angle");
-        Ok(search::finish(&space, &best, space.translations() * (2 * wt + 1) as usize, min_score))
+        Ok(search::finish(
+            &space,
+            &best,
+            space.translations() * (2 * wt + 1) as usize,
+            min_score,
+        ))
     }
 }
 
@@ -178,32 +213,52 @@ mod tests {
     fn tiny() -> ProbabilityGrid {
         // 4 x 3 grid of 1 m cells, one hit at cell (1, 1).
         let g = GridGeometry::new([0.0, 0.0], 1.0, 4, 3).unwrap();
-        let mut grid = ProbabilityGrid::new(g, ProbabilityOptions { sigma: 0.0, unknown: 0.1, hit: 1.0, margin: 0.0 }).unwrap();
+        let mut grid = ProbabilityGrid::new(
+            g,
+            ProbabilityOptions {
+                sigma: 0.0,
+                unknown: 0.1,
+                hit: 1.0,
+                margin: 0.0,
+            },
+        )
+        .unwrap();
         grid.insert_points(&Pose2::IDENTITY, &[[1.5, 1.5]]).unwrap();
         grid
     }
 
     fn matcher(linear: f64, angular: f64, min_score: f64) -> CorrelativeMatcher {
-        CorrelativeMatcher { options: CorrelativeOptions { window: SearchWindow { linear, angular }, min_score } }
+        CorrelativeMatcher {
+            options: CorrelativeOptions {
+                window: SearchWindow { linear, angular },
+                min_score,
+            },
+        }
     }
 
     #[test]
     fn hand_built_grid_known_scores() {
         let grid = tiny();
         // One point in cell (0, 0): the hit is one step up and right.
-        let r = matcher(1.0, 0.0, 0.5).match_scan(&grid, &[[0.5, 0.5]], &Pose2::IDENTITY).unwrap();
+        let r = matcher(1.0, 0.0, 0.5)
+            .match_scan(&grid, &[[0.5, 0.5]], &Pose2::IDENTITY)
+            .unwrap();
         assert_eq!((r.pose.x, r.pose.y, r.pose.theta), (1.0, 1.0, 0.0));
         assert_eq!(r.score, 1.0);
         assert_eq!(r.iterations, 9);
         assert!(r.converged && r.covariance.is_none());
         // Points in cells (0, 0) and (2, 0): shifts (+1, +1) and (-1, +1) both score
         // (1.0 + 0.1) / 2; the tie goes to the smaller dx.
-        let r = matcher(1.0, 0.0, 0.6).match_scan(&grid, &[[0.5, 0.5], [2.5, 0.5]], &Pose2::IDENTITY).unwrap();
+        let r = matcher(1.0, 0.0, 0.6)
+            .match_scan(&grid, &[[0.5, 0.5], [2.5, 0.5]], &Pose2::IDENTITY)
+            .unwrap();
         assert_eq!((r.pose.x, r.pose.y), (-1.0, 1.0));
         assert_eq!(r.score, (1.0f32 as f64 + 0.1f32 as f64) / 2.0);
         assert!(!r.converged, "below min_score, still returned");
         // Nothing to find: every candidate scores `unknown`; the tie goes to the initial guess.
-        let r = matcher(1.0, 0.0, 0.5).match_scan(&grid, &[[10.5, 10.5]], &Pose2::new(0.25, 0.0, 0.5)).unwrap();
+        let r = matcher(1.0, 0.0, 0.5)
+            .match_scan(&grid, &[[10.5, 10.5]], &Pose2::new(0.25, 0.0, 0.5))
+            .unwrap();
         assert_eq!((r.pose.x, r.pose.y, r.pose.theta), (0.25, 0.0, 0.5));
         assert_eq!(r.score, 0.1f32 as f64);
     }
@@ -215,9 +270,20 @@ mod tests {
         let mut rng = Rng(5);
         let g = GridGeometry::new([0.0, 0.0], 1.0, 7, 5).unwrap();
         let values: Vec<f32> = (0..35).map(|_| rng.next() as f32).collect();
-        let grid = ProbabilityGrid::from_values(g, values, ProbabilityOptions { unknown: 0.3, ..Default::default() }).unwrap();
+        let grid = ProbabilityGrid::from_values(
+            g,
+            values,
+            ProbabilityOptions {
+                unknown: 0.3,
+                ..Default::default()
+            },
+        )
+        .unwrap();
         let view = grid.view();
-        let scan = RotatedScan { angle: 0, cells: vec![(0, 0), (6, 4), (3, 2), (-2, 1), (9, 3), (3, -4)] };
+        let scan = RotatedScan {
+            angle: 0,
+            cells: vec![(0, 0), (6, 4), (3, 2), (-2, 1), (9, 3), (3, -4)],
+        };
         let w = 4;
         let mut acc = vec![0.0; 9];
         for dy in -w..=w {
@@ -226,7 +292,12 @@ mod tests {
                 accumulate_row(&view, y + dy, x - w, &mut acc);
             }
             for (j, s) in acc.iter().enumerate() {
-                assert_eq!(s / 6.0, score(&view, &scan.cells, j as i64 - w, dy), "dy {dy} dx {}", j as i64 - w);
+                assert_eq!(
+                    s / 6.0,
+                    score(&view, &scan.cells, j as i64 - w, dy),
+                    "dy {dy} dx {}",
+                    j as i64 - w
+                );
             }
         }
     }
@@ -250,11 +321,16 @@ mod tests {
         ] {
             map_points.extend(p.transform_points(&scan(&world, &p, 1440, 20.0)));
         }
-        let grid = ProbabilityGrid::from_points(&map_points, res, ProbabilityOptions::default()).unwrap();
+        let grid =
+            ProbabilityGrid::from_points(&map_points, res, ProbabilityOptions::default()).unwrap();
         let m = matcher(0.3, 8f64.to_radians(), 0.5);
         let mut rng = Rng(42);
         for case in 0..50 {
-            let truth = Pose2::new(rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0), rng.uniform(-3.1, 3.1));
+            let truth = Pose2::new(
+                rng.uniform(-1.0, 1.0),
+                rng.uniform(-1.0, 1.0),
+                rng.uniform(-3.1, 3.1),
+            );
             let initial = Pose2::new(
                 truth.x + rng.uniform(-0.25, 0.25),
                 truth.y + rng.uniform(-0.25, 0.25),
@@ -264,10 +340,26 @@ mod tests {
             let r = m.match_scan(&grid, &s, &initial).unwrap();
             let d_max = s.iter().map(|p| p[0].hypot(p[1])).fold(0.0, f64::max);
             let step = search::angular_step(1.0 / res, d_max);
-            assert!((r.pose.x - truth.x).abs() <= 1.0 / res, "case {case}: {:?} vs {truth:?}", r.pose);
-            assert!((r.pose.y - truth.y).abs() <= 1.0 / res, "case {case}: {:?} vs {truth:?}", r.pose);
-            assert!(wrap_angle(r.pose.theta - truth.theta).abs() <= 2.0 * step, "case {case}: {:?} vs {truth:?}", r.pose);
-            assert!(r.converged && r.score > 0.8, "case {case}: score {}", r.score);
+            assert!(
+                (r.pose.x - truth.x).abs() <= 1.0 / res,
+                "case {case}: {:?} vs {truth:?}",
+                r.pose
+            );
+            assert!(
+                (r.pose.y - truth.y).abs() <= 1.0 / res,
+                "case {case}: {:?} vs {truth:?}",
+                r.pose
+            );
+            assert!(
+                wrap_angle(r.pose.theta - truth.theta).abs() <= 2.0 * step,
+                "case {case}: {:?} vs {truth:?}",
+                r.pose
+            );
+            assert!(
+                r.converged && r.score > 0.8,
+                "case {case}: score {}",
+                r.score
+            );
         }
     }
 
@@ -275,13 +367,27 @@ mod tests {
     fn bad_inputs_are_errors() {
         let grid = tiny();
         let m = CorrelativeMatcher::default();
-        assert!(matches!(m.match_scan(&grid, &[], &Pose2::IDENTITY), Err(Error::EmptyScan { .. })));
-        assert!(matches!(m.match_scan(&grid, &[[0.0, f64::NAN]], &Pose2::IDENTITY), Err(Error::NonFinite { .. })));
-        assert!(m.match_scan(&grid, &[[0.0, 0.0]], &Pose2::new(f64::NAN, 0.0, 0.0)).is_err());
-        assert!(matcher(-0.1, 0.0, 0.5).match_scan(&grid, &[[0.0, 0.0]], &Pose2::IDENTITY).is_err());
-        assert!(matcher(0.1, 0.0, f64::NAN).match_scan(&grid, &[[0.0, 0.0]], &Pose2::IDENTITY).is_err());
+        assert!(matches!(
+            m.match_scan(&grid, &[], &Pose2::IDENTITY),
+            Err(Error::EmptyScan { .. })
+        ));
+        assert!(matches!(
+            m.match_scan(&grid, &[[0.0, f64::NAN]], &Pose2::IDENTITY),
+            Err(Error::NonFinite { .. })
+        ));
+        assert!(m
+            .match_scan(&grid, &[[0.0, 0.0]], &Pose2::new(f64::NAN, 0.0, 0.0))
+            .is_err());
+        assert!(matcher(-0.1, 0.0, 0.5)
+            .match_scan(&grid, &[[0.0, 0.0]], &Pose2::IDENTITY)
+            .is_err());
+        assert!(matcher(0.1, 0.0, f64::NAN)
+            .match_scan(&grid, &[[0.0, 0.0]], &Pose2::IDENTITY)
+            .is_err());
         // A point at the sensor only: one angle, and no panic.
-        let r = matcher(1.0, 1.0, 0.5).match_scan(&grid, &[[0.0, 0.0]], &Pose2::new(0.5, 0.5, 0.0)).unwrap();
+        let r = matcher(1.0, 1.0, 0.5)
+            .match_scan(&grid, &[[0.0, 0.0]], &Pose2::new(0.5, 0.5, 0.0))
+            .unwrap();
         assert_eq!((r.pose.x, r.pose.y), (1.5, 1.5));
     }
 }

@@ -129,7 +129,10 @@ impl Index {
 /// normal of their best-fit line, by PCA, is [`normal_of_scatter`] of it).
 fn scatter(pts: &[[f64; 2]]) -> [f64; 3] {
     let n = pts.len() as f64;
-    let (mx, my) = (pts.iter().map(|p| p[0]).sum::<f64>() / n, pts.iter().map(|p| p[1]).sum::<f64>() / n);
+    let (mx, my) = (
+        pts.iter().map(|p| p[0]).sum::<f64>() / n,
+        pts.iter().map(|p| p[1]).sum::<f64>() / n,
+    );
     let (mut a, mut b, mut c) = (0.0, 0.0, 0.0);
     for p in pts {
         let (dx, dy) = (p[0] - mx, p[1] - my);
@@ -174,13 +177,21 @@ impl IcpTarget {
     pub fn new(points: &[[f64; 2]], neighbours: usize) -> Result<IcpTarget> {
         finite_points("target scan", points)?;
         if points.is_empty() {
-            return Err(Error::EmptyScan { what: "target scan" });
+            return Err(Error::EmptyScan {
+                what: "target scan",
+            });
         }
         if neighbours < 2 {
-            return Err(Error::InvalidParameter { name: "neighbours", reason: format!("must be at least 2, got {neighbours}") });
+            return Err(Error::InvalidParameter {
+                name: "neighbours",
+                reason: format!("must be at least 2, got {neighbours}"),
+            });
         }
         if points.len() > u32::MAX as usize {
-            return Err(Error::InvalidParameter { name: "target scan", reason: format!("{} points, at most 2^32 - 1", points.len()) });
+            return Err(Error::InvalidParameter {
+                name: "target scan",
+                reason: format!("{} points, at most 2^32 - 1", points.len()),
+            });
         }
         let index = Fan::new(points).map_or_else(|| Index::tree(points), Index::Fan);
         Ok(IcpTarget::with_index(points, neighbours, index))
@@ -193,7 +204,13 @@ impl IcpTarget {
             Index::Fan(fan) => lines(fan, k, |_| None),
             Index::Tree(tree, _) => lines(tree, k, |_| None),
         };
-        IcpTarget { points: points.to_vec(), index, normals, k, kth_d2 }
+        IcpTarget {
+            points: points.to_vec(),
+            index,
+            normals,
+            k,
+            kth_d2,
+        }
     }
 
     /// The same target as `IcpTarget::new(points, neighbours)`, with the lines of this
@@ -205,10 +222,17 @@ impl IcpTarget {
     /// same order, so the line is the same to the bit. A submap's target is rebuilt
     /// after every scan that adds a few points to thousands; this refits only the lines
     /// near the new points.
-    pub fn extended(&self, points: &[[f64; 2]], neighbours: usize, old_index: impl Fn(usize) -> Option<usize>) -> Result<IcpTarget> {
+    pub fn extended(
+        &self,
+        points: &[[f64; 2]],
+        neighbours: usize,
+        old_index: impl Fn(usize) -> Option<usize>,
+    ) -> Result<IcpTarget> {
         let fresh = || IcpTarget::new(points, neighbours);
         let k = neighbours.min(points.len());
-        let Index::Tree(_, old_slot_of) = &self.index else { return fresh() };
+        let Index::Tree(_, old_slot_of) = &self.index else {
+            return fresh();
+        };
         if k != self.k || neighbours < 2 || points.is_empty() || points.len() > u32::MAX as usize {
             return fresh();
         }
@@ -217,11 +241,18 @@ impl IcpTarget {
             return fresh();
         }
         // The new points, in a tree of their own: is one of them within r2 of p?
-        let added: Vec<[f64; 2]> = (0..points.len()).filter(|&i| old_index(i).is_none()).map(|i| points[i]).collect();
+        let added: Vec<[f64; 2]> = (0..points.len())
+            .filter(|&i| old_index(i).is_none())
+            .map(|i| points[i])
+            .collect();
         let added_tree = KdTree2::new(&added);
-        let any_added_within = |p: &[f64; 2], r2: f64| !added.is_empty() && added_tree.nearest_n::<1>(*p, r2, usize::MAX)[0].is_some();
+        let any_added_within = |p: &[f64; 2], r2: f64| {
+            !added.is_empty() && added_tree.nearest_n::<1>(*p, r2, usize::MAX)[0].is_some()
+        };
         let index = Index::tree(points);
-        let Index::Tree(tree, _) = &index else { unreachable!("just built a tree") };
+        let Index::Tree(tree, _) = &index else {
+            unreachable!("just built a tree")
+        };
         let reuse = |slot: usize| -> Option<(Option<[f64; 2]>, f64)> {
             let i = tree.index[slot] as usize;
             let old = old_slot_of[old_index(i)?] as usize;
@@ -229,7 +260,13 @@ impl IcpTarget {
             (!any_added_within(&points[i], r2)).then(|| (self.normals[old], r2))
         };
         let (normals, kth_d2) = lines(tree, k, reuse);
-        Ok(IcpTarget { points: points.to_vec(), index, normals, k, kth_d2 })
+        Ok(IcpTarget {
+            points: points.to_vec(),
+            index,
+            normals,
+            k,
+            kth_d2,
+        })
     }
 
     pub fn points(&self) -> &[[f64; 2]] {
@@ -259,7 +296,11 @@ impl IcpTarget {
 /// both instead (see [`IcpTarget::extended`]). Two passes (neighbours and scatter, then
 /// the normals): the second's chains of square roots and divisions then overlap from
 /// one point to the next.
-fn lines<T: Nearest>(nn: &T, k: usize, reuse: impl FnMut(usize) -> Option<(Option<[f64; 2]>, f64)>) -> (Vec<Option<[f64; 2]>>, Vec<f64>) {
+fn lines<T: Nearest>(
+    nn: &T,
+    k: usize,
+    reuse: impl FnMut(usize) -> Option<(Option<[f64; 2]>, f64)>,
+) -> (Vec<Option<[f64; 2]>>, Vec<f64>) {
     let fits = match k {
         2 => fits::<T, 2>(nn, reuse),
         3 => fits::<T, 3>(nn, reuse),
@@ -293,11 +334,17 @@ enum Fit {
 }
 
 /// The scatter matrix of the `K` nearest points of each slot (`K` at most their number).
-fn fits<T: Nearest, const K: usize>(nn: &T, reuse: impl FnMut(usize) -> Option<(Option<[f64; 2]>, f64)>) -> Vec<(Fit, f64)> {
+fn fits<T: Nearest, const K: usize>(
+    nn: &T,
+    reuse: impl FnMut(usize) -> Option<(Option<[f64; 2]>, f64)>,
+) -> Vec<(Fit, f64)> {
     let points = nn.points();
     fits_with(nn, reuse, |slot| {
         let found = nn.nearest_n::<K>(points[slot], f64::INFINITY, slot);
-        (scatter(&found.map(|f| points[f.slot as usize])), found[K - 1].d2)
+        (
+            scatter(&found.map(|f| points[f.slot as usize])),
+            found[K - 1].d2,
+        )
     })
 }
 
@@ -345,7 +392,11 @@ struct Correspondence {
 
 impl Correspondence {
     /// No search yet: nothing is known (`reach2` < 0).
-    const UNKNOWN: Correspondence = Correspondence { q: [0.0; 2], candidates: [none_within(0.0); CANDIDATES], reach2: -1.0 };
+    const UNKNOWN: Correspondence = Correspondence {
+        q: [0.0; 2],
+        candidates: [none_within(0.0); CANDIDATES],
+        reach2: -1.0,
+    };
 
     /// Relative margin of the bounds.
     const MARGIN: f64 = 1.0 + 1e-9;
@@ -353,10 +404,23 @@ impl Correspondence {
     /// The slot of the nearest target point to `q` if it is within `max_d` (squared:
     /// `max_d2`); searches within `radius` (> `max_d`) when `q` moved too far, from the
     /// last nearest slot or else from `hint`.
-    fn nearest<T: Nearest>(&mut self, nn: &T, q: [f64; 2], max_d: f64, max_d2: f64, radius: f64, hint: usize) -> Option<usize> {
-        let eps2 = (q[0] - self.q[0]) * (q[0] - self.q[0]) + (q[1] - self.q[1]) * (q[1] - self.q[1]);
+    fn nearest<T: Nearest>(
+        &mut self,
+        nn: &T,
+        q: [f64; 2],
+        max_d: f64,
+        max_d2: f64,
+        radius: f64,
+        hint: usize,
+    ) -> Option<usize> {
+        let eps2 =
+            (q[0] - self.q[0]) * (q[0] - self.q[0]) + (q[1] - self.q[1]) * (q[1] - self.q[1]);
         if eps2 >= self.reach2 {
-            let hint = if self.candidates[0].is_some() { self.candidates[0].slot as usize } else { hint };
+            let hint = if self.candidates[0].is_some() {
+                self.candidates[0].slot as usize
+            } else {
+                hint
+            };
             let found = nn.nearest_n::<{ CANDIDATES + 1 }>(q, radius * radius, hint);
             self.q = q;
             self.candidates.copy_from_slice(&found[..CANDIDATES]);
@@ -370,7 +434,10 @@ impl Correspondence {
         // The nearest candidate from q, if within max_d: as a search bounded by max_d2 decides.
         let mut best = none_within(max_d2);
         for c in self.candidates.iter().filter(|c| c.is_some()) {
-            let e = Found { d2: nn.d2(c.slot as usize, q), ..*c };
+            let e = Found {
+                d2: nn.d2(c.slot as usize, q),
+                ..*c
+            };
             if before(&e, &best) {
                 best = e;
             }
@@ -482,14 +549,22 @@ impl Icp {
         let max_d2 = max_d.powi(2);
         let radius = 2.0 * max_d;
         let (s, c) = pose.theta.sin_cos();
-        let mut ne = Normal { h: [[0.0; 3]; 3], g: [0.0; 3], chi2: 0.0, rows: 0, inliers: 0 };
+        let mut ne = Normal {
+            h: [[0.0; 3]; 3],
+            g: [0.0; 3],
+            chi2: 0.0,
+            rows: 0,
+            inliers: 0,
+        };
         // Where to search from for a scan point with no correspondence yet: the last
         // scan point's nearest (neighbours in a scan are near each other).
         let mut hint = 0;
         for (p, found) in scan.iter().zip(found.iter_mut()) {
             let r = [c * p[0] - s * p[1], s * p[0] + c * p[1]];
             let q = [r[0] + pose.x, r[1] + pose.y];
-            let Some(j) = found.nearest(nn, q, max_d, max_d2, radius, hint) else { continue };
+            let Some(j) = found.nearest(nn, q, max_d, max_d2, radius, hint) else {
+                continue;
+            };
             hint = j;
             ne.inliers += 1;
             let m = nn.points()[j];
@@ -502,7 +577,11 @@ impl Icp {
                 // Equation (2).
                 Some(n) => {
                     let e = n[0] * d[0] + n[1] * d[1];
-                    ne.add([n[0], n[1], -n[0] * r[1] + n[1] * r[0]], e, self.weight(e.abs()));
+                    ne.add(
+                        [n[0], n[1], -n[0] * r[1] + n[1] * r[0]],
+                        e,
+                        self.weight(e.abs()),
+                    );
                 }
                 // Equation (1).
                 None => {
@@ -537,7 +616,12 @@ impl ScanMatcher for Icp {
 
     /// Score: fraction of scan points with a target point within `max_correspondence_distance`
     /// at the final pose.
-    fn match_scan(&self, target: &IcpTarget, scan: &[[f64; 2]], initial: &Pose2) -> Result<MatchResult> {
+    fn match_scan(
+        &self,
+        target: &IcpTarget,
+        scan: &[[f64; 2]],
+        initial: &Pose2,
+    ) -> Result<MatchResult> {
         self.match_with_prior(target, scan, initial, initial)
     }
 }
@@ -574,7 +658,9 @@ impl Icp {
             return Err(Error::EmptyScan { what: "scan" });
         }
         if !initial.is_finite() || !prior.is_finite() {
-            return Err(Error::NonFinite { what: "initial pose" });
+            return Err(Error::NonFinite {
+                what: "initial pose",
+            });
         }
         let o = &self.options;
         let centre = *prior;
@@ -588,7 +674,11 @@ impl Icp {
                 break;
             }
             let [wt, wr] = o.prior_weight;
-            let prior = [pose.x - centre.x, pose.y - centre.y, wrap_angle(pose.theta - centre.theta)];
+            let prior = [
+                pose.x - centre.x,
+                pose.y - centre.y,
+                wrap_angle(pose.theta - centre.theta),
+            ];
             for (i, w) in [wt, wt, wr].into_iter().enumerate() {
                 ne.h[i][i] += w;
                 ne.g[i] += w * prior[i];
@@ -596,7 +686,9 @@ impl Icp {
             let Some(l) = factor(&ne.h) else { break };
             let mut d = solve(&l, [-ne.g[0], -ne.g[1], -ne.g[2]]);
             if !d.iter().all(|v| v.is_finite()) {
-                return Err(Error::NonFinite { what: "ICP update (coordinates too large?)" });
+                return Err(Error::NonFinite {
+                    what: "ICP update (coordinates too large?)",
+                });
             }
             // A step may not carry points farther than half the correspondence distance
             // (a trust region: the linearisation only holds that far).
@@ -617,7 +709,11 @@ impl Icp {
         let covariance = if ne.rows > 3 {
             factor(&ne.h).map(|l| {
                 let sigma2 = ne.chi2 / (ne.rows - 3) as f64;
-                let cols = [solve(&l, [1.0, 0.0, 0.0]), solve(&l, [0.0, 1.0, 0.0]), solve(&l, [0.0, 0.0, 1.0])];
+                let cols = [
+                    solve(&l, [1.0, 0.0, 0.0]),
+                    solve(&l, [0.0, 1.0, 0.0]),
+                    solve(&l, [0.0, 0.0, 1.0]),
+                ];
                 let mut cov = [[0.0; 3]; 3];
                 for (r, row) in cov.iter_mut().enumerate() {
                     for (c, v) in row.iter_mut().enumerate() {
@@ -629,7 +725,13 @@ impl Icp {
         } else {
             None
         };
-        Ok(MatchResult { pose, score: ne.inliers as f64 / scan.len() as f64, iterations, converged, covariance })
+        Ok(MatchResult {
+            pose,
+            score: ne.inliers as f64 / scan.len() as f64,
+            iterations,
+            converged,
+            covariance,
+        })
     }
 }
 
@@ -640,7 +742,12 @@ mod tests {
     use crate::scan::voxel_downsample;
 
     fn icp(metric: IcpMetric) -> Icp {
-        Icp { options: IcpOptions { metric, ..Default::default() } }
+        Icp {
+            options: IcpOptions {
+                metric,
+                ..Default::default()
+            },
+        }
     }
 
     #[test]
@@ -663,23 +770,37 @@ mod tests {
                         let before = c.q;
                         let hint = (rng.next() * nn.points().len() as f64) as usize;
                         let got = c.nearest(nn, q, max_d, max_d * max_d, 2.0 * max_d, hint);
-                        if c.q == before { counts.1 += 1 } else { counts.0 += 1 }
+                        if c.q == before {
+                            counts.1 += 1
+                        } else {
+                            counts.0 += 1
+                        }
                         let [fresh] = nn.nearest_n::<1>(q, max_d * max_d, 0);
-                        assert_eq!(got, fresh.is_some().then_some(fresh.slot as usize), "q = {q:?}, max_d = {max_d}");
+                        assert_eq!(
+                            got,
+                            fresh.is_some().then_some(fresh.slot as usize),
+                            "q = {q:?}, max_d = {max_d}"
+                        );
                     }
                 }
             }
         }
         let mut rng = Rng(80);
         let (mut trees, mut fans) = ((0, 0), (0, 0));
-        for points in nearest::tests::point_sets().into_iter().chain(nearest::tests::fans()) {
+        for points in nearest::tests::point_sets()
+            .into_iter()
+            .chain(nearest::tests::fans())
+        {
             walks(&KdTree2::new(&points), &mut rng, &mut trees);
             if let Some(fan) = Fan::new(&points) {
                 walks(&fan, &mut rng, &mut fans);
             }
         }
         for (searched, kept) in [trees, fans] {
-            assert!(kept > 1000 && searched > 1000, "kept {kept}, searched {searched}: both paths tested");
+            assert!(
+                kept > 1000 && searched > 1000,
+                "kept {kept}, searched {searched}: both paths tested"
+            );
         }
     }
 
@@ -699,7 +820,10 @@ mod tests {
                 }
             };
             let neighbours = [5, 3, 9][case % 3];
-            let (mut near, mut far): (Vec<[f64; 2]>, Vec<[f64; 2]>) = ((0..300).map(|_| point(&mut rng)).collect(), (0..40).map(|_| point(&mut rng)).collect());
+            let (mut near, mut far): (Vec<[f64; 2]>, Vec<[f64; 2]>) = (
+                (0..300).map(|_| point(&mut rng)).collect(),
+                (0..40).map(|_| point(&mut rng)).collect(),
+            );
             let all = |near: &[[f64; 2]], far: &[[f64; 2]]| [near, far].concat();
             let mut target = IcpTarget::new(&all(&near, &far), neighbours).unwrap();
             for _ in 0..5 {
@@ -719,7 +843,11 @@ mod tests {
                 assert_eq!(extended.points(), fresh.points());
                 for i in 0..points.len() {
                     let (a, b) = (extended.normal(i), fresh.normal(i));
-                    assert_eq!(a.map(|v| v.map(f64::to_bits)), b.map(|v| v.map(f64::to_bits)), "case {case}, point {i}");
+                    assert_eq!(
+                        a.map(|v| v.map(f64::to_bits)),
+                        b.map(|v| v.map(f64::to_bits)),
+                        "case {case}, point {i}"
+                    );
                 }
                 assert_eq!(extended.kth_d2, fresh.kth_d2);
                 target = extended;
@@ -749,8 +877,15 @@ mod tests {
         }
         // Not in order: the tree.
         let scan = &nearest::tests::fans()[0];
-        let shuffled: Vec<[f64; 2]> = scan.iter().step_by(7).chain(scan.iter().skip(3).step_by(7)).copied().collect();
-        assert!(!IcpTarget::new(&shuffled, DEFAULT_NEIGHBOURS).unwrap().scan_ordered());
+        let shuffled: Vec<[f64; 2]> = scan
+            .iter()
+            .step_by(7)
+            .chain(scan.iter().skip(3).step_by(7))
+            .copied()
+            .collect();
+        assert!(!IcpTarget::new(&shuffled, DEFAULT_NEIGHBOURS)
+            .unwrap()
+            .scan_ordered());
     }
 
     #[test]
@@ -767,24 +902,48 @@ mod tests {
                 })
                 .collect()
         };
-        let points = cm(&jitter(&mut rng, &scan(&world, &Pose2::IDENTITY, 360, 20.0), 0.01));
-        let (fan, tree) = (IcpTarget::new(&points, DEFAULT_NEIGHBOURS).unwrap(), tree_target(&points, DEFAULT_NEIGHBOURS));
+        let points = cm(&jitter(
+            &mut rng,
+            &scan(&world, &Pose2::IDENTITY, 360, 20.0),
+            0.01,
+        ));
+        let (fan, tree) = (
+            IcpTarget::new(&points, DEFAULT_NEIGHBOURS).unwrap(),
+            tree_target(&points, DEFAULT_NEIGHBOURS),
+        );
         assert!(fan.scan_ordered());
         for metric in [IcpMetric::PointToLine, IcpMetric::PointToPoint] {
             for truth in random_cases(5) {
                 let s = cm(&jitter(&mut rng, &scan(&world, &truth, 360, 20.0), 0.01));
                 let m = icp(metric);
-                assert_eq!(m.match_scan(&fan, &s, &Pose2::IDENTITY).unwrap(), m.match_scan(&tree, &s, &Pose2::IDENTITY).unwrap());
+                assert_eq!(
+                    m.match_scan(&fan, &s, &Pose2::IDENTITY).unwrap(),
+                    m.match_scan(&tree, &s, &Pose2::IDENTITY).unwrap()
+                );
             }
         }
     }
 
     #[test]
     fn pca_normals_of_lines() {
-        let t = IcpTarget::new(&[[0.0, 1.0], [1.0, 1.0], [2.0, 1.0], [3.0, 1.0], [4.0, 1.0], [5.0, 1.0]], 3).unwrap();
+        let t = IcpTarget::new(
+            &[
+                [0.0, 1.0],
+                [1.0, 1.0],
+                [2.0, 1.0],
+                [3.0, 1.0],
+                [4.0, 1.0],
+                [5.0, 1.0],
+            ],
+            3,
+        )
+        .unwrap();
         for i in 0..6 {
             let n = t.normal(i).unwrap();
-            assert!(n[0].abs() < 1e-12 && (n[1].abs() - 1.0).abs() < 1e-12, "{n:?}");
+            assert!(
+                n[0].abs() < 1e-12 && (n[1].abs() - 1.0).abs() < 1e-12,
+                "{n:?}"
+            );
         }
         let diag: Vec<[f64; 2]> = (0..10).map(|i| [i as f64, 2.0 * i as f64]).collect();
         let t = IcpTarget::new(&diag, 5).unwrap();
@@ -813,9 +972,21 @@ mod tests {
         // Three points moved by a pure translation: one Gauss-Newton step is exact.
         let target = IcpTarget::new(&[[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]], 2).unwrap();
         let scan = [[-0.1, -0.05], [0.9, -0.05], [-0.1, 0.95]];
-        let m = Icp { options: IcpOptions { metric: IcpMetric::PointToPoint, kernel: RobustKernel::None, ..Default::default() } };
+        let m = Icp {
+            options: IcpOptions {
+                metric: IcpMetric::PointToPoint,
+                kernel: RobustKernel::None,
+                ..Default::default()
+            },
+        };
         let r = m.match_scan(&target, &scan, &Pose2::IDENTITY).unwrap();
-        assert!((r.pose.x - 0.1).abs() < 1e-12 && (r.pose.y - 0.05).abs() < 1e-12 && r.pose.theta.abs() < 1e-12, "{:?}", r.pose);
+        assert!(
+            (r.pose.x - 0.1).abs() < 1e-12
+                && (r.pose.y - 0.05).abs() < 1e-12
+                && r.pose.theta.abs() < 1e-12,
+            "{:?}",
+            r.pose
+        );
         assert!(r.converged && r.score == 1.0);
         assert!(r.iterations <= 3);
     }
@@ -825,7 +996,11 @@ mod tests {
         let mut rng = Rng(seed);
         (0..50)
             .map(|_| {
-                Pose2::new(rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.3), rng.uniform(-8f64.to_radians(), 8f64.to_radians()))
+                Pose2::new(
+                    rng.uniform(-0.3, 0.3),
+                    rng.uniform(-0.3, 0.3),
+                    rng.uniform(-8f64.to_radians(), 8f64.to_radians()),
+                )
             })
             .collect()
     }
@@ -835,13 +1010,25 @@ mod tests {
         // Target: a scan from the origin; scan: a new scan from the true pose (different
         // samples of the same walls). Tolerance: 1 mm and 0.05 degrees.
         let world = room();
-        let target = IcpTarget::new(&scan(&world, &Pose2::IDENTITY, 720, 20.0), DEFAULT_NEIGHBOURS).unwrap();
+        let target = IcpTarget::new(
+            &scan(&world, &Pose2::IDENTITY, 720, 20.0),
+            DEFAULT_NEIGHBOURS,
+        )
+        .unwrap();
         let m = icp(IcpMetric::PointToLine);
         for (case, truth) in random_cases(1).into_iter().enumerate() {
             let s = scan(&world, &truth, 720, 20.0);
             let r = m.match_scan(&target, &s, &Pose2::IDENTITY).unwrap();
-            let (ex, ey, et) = (r.pose.x - truth.x, r.pose.y - truth.y, wrap_angle(r.pose.theta - truth.theta));
-            assert!(ex.hypot(ey) < 1e-3 && et.abs() < 0.05f64.to_radians(), "case {case}: {:?} vs {truth:?}", r.pose);
+            let (ex, ey, et) = (
+                r.pose.x - truth.x,
+                r.pose.y - truth.y,
+                wrap_angle(r.pose.theta - truth.theta),
+            );
+            assert!(
+                ex.hypot(ey) < 1e-3 && et.abs() < 0.05f64.to_radians(),
+                "case {case}: {:?} vs {truth:?}",
+                r.pose
+            );
             assert!(r.converged, "case {case}");
             assert!(r.score > 0.9, "case {case}: {}", r.score);
             let cov = r.covariance.unwrap();
@@ -863,8 +1050,16 @@ mod tests {
         for (case, truth) in random_cases(2).into_iter().enumerate() {
             let s = truth.inverse().transform_points(&points);
             let r = m.match_scan(&target, &s, &Pose2::IDENTITY).unwrap();
-            let (ex, ey, et) = (r.pose.x - truth.x, r.pose.y - truth.y, wrap_angle(r.pose.theta - truth.theta));
-            assert!(ex.hypot(ey) < 1e-3 && et.abs() < 0.05f64.to_radians(), "case {case}: {:?} vs {truth:?}", r.pose);
+            let (ex, ey, et) = (
+                r.pose.x - truth.x,
+                r.pose.y - truth.y,
+                wrap_angle(r.pose.theta - truth.theta),
+            );
+            assert!(
+                ex.hypot(ey) < 1e-3 && et.abs() < 0.05f64.to_radians(),
+                "case {case}: {:?} vs {truth:?}",
+                r.pose
+            );
             assert!(r.converged && r.score == 1.0, "case {case}");
         }
     }
@@ -886,14 +1081,25 @@ mod tests {
         // 1 cm range noise on both scans, new samples from each pose. Tolerance: 3 mm, 0.1 degrees.
         let world = room();
         let mut rng = Rng(9);
-        let target =
-            IcpTarget::new(&jitter(&mut rng, &scan(&world, &Pose2::IDENTITY, 720, 20.0), 0.01), DEFAULT_NEIGHBOURS).unwrap();
+        let target = IcpTarget::new(
+            &jitter(&mut rng, &scan(&world, &Pose2::IDENTITY, 720, 20.0), 0.01),
+            DEFAULT_NEIGHBOURS,
+        )
+        .unwrap();
         let m = icp(IcpMetric::PointToLine);
         for (case, truth) in random_cases(3).into_iter().enumerate() {
             let s = jitter(&mut rng, &scan(&world, &truth, 720, 20.0), 0.01);
             let r = m.match_scan(&target, &s, &Pose2::IDENTITY).unwrap();
-            let (ex, ey, et) = (r.pose.x - truth.x, r.pose.y - truth.y, wrap_angle(r.pose.theta - truth.theta));
-            assert!(ex.hypot(ey) < 3e-3 && et.abs() < 0.1f64.to_radians(), "case {case}: {:?} vs {truth:?}", r.pose);
+            let (ex, ey, et) = (
+                r.pose.x - truth.x,
+                r.pose.y - truth.y,
+                wrap_angle(r.pose.theta - truth.theta),
+            );
+            assert!(
+                ex.hypot(ey) < 3e-3 && et.abs() < 0.1f64.to_radians(),
+                "case {case}: {:?} vs {truth:?}",
+                r.pose
+            );
         }
     }
 
@@ -906,13 +1112,28 @@ mod tests {
         let mut rng = Rng(10);
         let points = voxel_downsample(&scan(&world, &Pose2::IDENTITY, 720, 20.0), 0.1).unwrap();
         let target = IcpTarget::new(&jitter(&mut rng, &points, 0.01), DEFAULT_NEIGHBOURS).unwrap();
-        let m =
-            Icp { options: IcpOptions { metric: IcpMetric::PointToPoint, kernel: RobustKernel::Huber, ..Default::default() } };
+        let m = Icp {
+            options: IcpOptions {
+                metric: IcpMetric::PointToPoint,
+                kernel: RobustKernel::Huber,
+                ..Default::default()
+            },
+        };
         for (case, truth) in random_cases(4).into_iter().enumerate() {
-            let s = truth.inverse().transform_points(&jitter(&mut rng, &points, 0.01));
+            let s = truth
+                .inverse()
+                .transform_points(&jitter(&mut rng, &points, 0.01));
             let r = m.match_scan(&target, &s, &Pose2::IDENTITY).unwrap();
-            let (ex, ey, et) = (r.pose.x - truth.x, r.pose.y - truth.y, wrap_angle(r.pose.theta - truth.theta));
-            assert!(ex.hypot(ey) < 3e-3 && et.abs() < 0.05f64.to_radians(), "case {case}: {:?} vs {truth:?}", r.pose);
+            let (ex, ey, et) = (
+                r.pose.x - truth.x,
+                r.pose.y - truth.y,
+                wrap_angle(r.pose.theta - truth.theta),
+            );
+            assert!(
+                ex.hypot(ey) < 3e-3 && et.abs() < 0.05f64.to_radians(),
+                "case {case}: {:?} vs {truth:?}",
+                r.pose
+            );
         }
     }
 
@@ -920,8 +1141,14 @@ mod tests {
     fn corridor_is_degenerate_but_does_not_fail() {
         // Two parallel walls: point-to-line cannot see motion along them. No error, no
         // NaN, the across-corridor offset is found, and the covariance says x is unknown.
-        let walls: Vec<[f64; 2]> =
-            (0..200).flat_map(|i| [[-5.0 + i as f64 * 0.05, -1.0], [-5.0 + i as f64 * 0.05, 1.0]]).collect();
+        let walls: Vec<[f64; 2]> = (0..200)
+            .flat_map(|i| {
+                [
+                    [-5.0 + i as f64 * 0.05, -1.0],
+                    [-5.0 + i as f64 * 0.05, 1.0],
+                ]
+            })
+            .collect();
         let target = IcpTarget::new(&walls, DEFAULT_NEIGHBOURS).unwrap();
         // Moved by 0.1 m across, with ±1 mm alternating so the residual variance is not zero.
         let s: Vec<[f64; 2]> = walls
@@ -930,9 +1157,15 @@ mod tests {
             .enumerate()
             .map(|(i, p)| [p[0], p[1] - 0.1 + if i % 4 < 2 { 1e-3 } else { -1e-3 }])
             .collect();
-        let r = icp(IcpMetric::PointToLine).match_scan(&target, &s, &Pose2::IDENTITY).unwrap();
+        let r = icp(IcpMetric::PointToLine)
+            .match_scan(&target, &s, &Pose2::IDENTITY)
+            .unwrap();
         assert!(r.pose.is_finite());
-        assert!((r.pose.y - 0.1).abs() < 1e-4 && r.pose.x == 0.0, "{:?}", r.pose);
+        assert!(
+            (r.pose.y - 0.1).abs() < 1e-4 && r.pose.x == 0.0,
+            "{:?}",
+            r.pose
+        );
         let cov = r.covariance.unwrap();
         assert!(cov[1][1] > 0.0 && cov[0][0] > 1e3 * cov[1][1], "{cov:?}");
     }
@@ -944,40 +1177,88 @@ mod tests {
         pts.extend(vec![[1.0, 0.0]; 500]);
         let target = IcpTarget::new(&pts, DEFAULT_NEIGHBOURS).unwrap();
         assert_eq!(target.normal(0), None);
-        let r = Icp::default().match_scan(&target, &[[0.05, 0.02], [1.05, 0.02]], &Pose2::IDENTITY).unwrap();
-        assert!(r.pose.is_finite() && (r.pose.x + 0.05).abs() < 1e-6 && (r.pose.y + 0.02).abs() < 1e-6, "{:?}", r.pose);
+        let r = Icp::default()
+            .match_scan(&target, &[[0.05, 0.02], [1.05, 0.02]], &Pose2::IDENTITY)
+            .unwrap();
+        assert!(
+            r.pose.is_finite() && (r.pose.x + 0.05).abs() < 1e-6 && (r.pose.y + 0.02).abs() < 1e-6,
+            "{:?}",
+            r.pose
+        );
     }
 
     #[test]
     fn far_scan_has_no_correspondences() {
         let target = IcpTarget::new(&[[0.0, 0.0], [1.0, 0.0]], 2).unwrap();
-        let r = Icp::default().match_scan(&target, &[[100.0, 100.0]], &Pose2::IDENTITY).unwrap();
-        assert_eq!((r.score, r.iterations, r.converged, r.covariance), (0.0, 0, false, None));
+        let r = Icp::default()
+            .match_scan(&target, &[[100.0, 100.0]], &Pose2::IDENTITY)
+            .unwrap();
+        assert_eq!(
+            (r.score, r.iterations, r.converged, r.covariance),
+            (0.0, 0, false, None)
+        );
         assert_eq!(r.pose, Pose2::IDENTITY);
     }
 
     #[test]
     fn bad_inputs_are_errors() {
         let p = [[0.0, 0.0], [1.0, 0.0]];
-        assert!(matches!(IcpTarget::new(&[], 5), Err(Error::EmptyScan { .. })));
-        assert!(matches!(IcpTarget::new(&[[f64::NAN, 0.0]], 5), Err(Error::NonFinite { .. })));
-        assert!(matches!(IcpTarget::new(&p, 1), Err(Error::InvalidParameter { .. })));
+        assert!(matches!(
+            IcpTarget::new(&[], 5),
+            Err(Error::EmptyScan { .. })
+        ));
+        assert!(matches!(
+            IcpTarget::new(&[[f64::NAN, 0.0]], 5),
+            Err(Error::NonFinite { .. })
+        ));
+        assert!(matches!(
+            IcpTarget::new(&p, 1),
+            Err(Error::InvalidParameter { .. })
+        ));
         let target = IcpTarget::new(&p, 2).unwrap();
         let m = Icp::default();
-        assert!(matches!(m.match_scan(&target, &[], &Pose2::IDENTITY), Err(Error::EmptyScan { .. })));
-        assert!(matches!(m.match_scan(&target, &[[0.0, f64::NAN]], &Pose2::IDENTITY), Err(Error::NonFinite { .. })));
-        assert!(m.match_scan(&target, &p, &Pose2::new(f64::NAN, 0.0, 0.0)).is_err());
+        assert!(matches!(
+            m.match_scan(&target, &[], &Pose2::IDENTITY),
+            Err(Error::EmptyScan { .. })
+        ));
+        assert!(matches!(
+            m.match_scan(&target, &[[0.0, f64::NAN]], &Pose2::IDENTITY),
+            Err(Error::NonFinite { .. })
+        ));
+        assert!(m
+            .match_scan(&target, &p, &Pose2::new(f64::NAN, 0.0, 0.0))
+            .is_err());
         for o in [
-            IcpOptions { kernel_scale: 0.0, ..Default::default() },
-            IcpOptions { max_correspondence_distance: -1.0, ..Default::default() },
-            IcpOptions { translation_tolerance: f64::NAN, ..Default::default() },
-            IcpOptions { rotation_tolerance: 0.0, ..Default::default() },
+            IcpOptions {
+                kernel_scale: 0.0,
+                ..Default::default()
+            },
+            IcpOptions {
+                max_correspondence_distance: -1.0,
+                ..Default::default()
+            },
+            IcpOptions {
+                translation_tolerance: f64::NAN,
+                ..Default::default()
+            },
+            IcpOptions {
+                rotation_tolerance: 0.0,
+                ..Default::default()
+            },
         ] {
-            assert!(matches!(Icp { options: o }.match_scan(&target, &p, &Pose2::IDENTITY), Err(Error::InvalidParameter { .. })));
+            assert!(matches!(
+                Icp { options: o }.match_scan(&target, &p, &Pose2::IDENTITY),
+                Err(Error::InvalidParameter { .. })
+            ));
         }
-        let r = Icp { options: IcpOptions { max_iterations: 0, ..Default::default() } }
-            .match_scan(&target, &p, &Pose2::IDENTITY)
-            .unwrap();
+        let r = Icp {
+            options: IcpOptions {
+                max_iterations: 0,
+                ..Default::default()
+            },
+        }
+        .match_scan(&target, &p, &Pose2::IDENTITY)
+        .unwrap();
         assert_eq!((r.iterations, r.converged), (0, false));
     }
 }

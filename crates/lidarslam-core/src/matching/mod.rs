@@ -35,5 +35,10 @@ pub trait ScanMatcher {
     type Target;
 
     /// Matches `scan` (points in the scan frame) against `target`, starting at `initial`.
-    fn match_scan(&self, target: &Self::Target, scan: &[[f64; 2]], initial: &Pose2) -> Result<MatchResult>;
+    fn match_scan(
+        &self,
+        target: &Self::Target,
+        scan: &[[f64; 2]],
+        initial: &Pose2,
+    ) -> Result<MatchResult>;
 }

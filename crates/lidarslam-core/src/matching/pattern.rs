@@ -42,7 +42,10 @@ pub struct PatternOptions {
 
 impl Default for PatternOptions {
     fn default() -> Self {
-        PatternOptions { resolution: 100.0, search_distance: 0.2 }
+        PatternOptions {
+            resolution: 100.0,
+            search_distance: 0.2,
+        }
     }
 }
 
@@ -57,7 +60,9 @@ fn cells_of(points: &[[f64; 2]], resolution: f64, what: &'static str) -> Result<
     for p in points {
         let (x, y) = ((p[0] * resolution).floor(), (p[1] * resolution).floor());
         if x.abs() > MAX_CELL || y.abs() > MAX_CELL {
-            return Err(Error::TooLarge { what: format!("{what}: a point {p:?} far outside any sensible range") });
+            return Err(Error::TooLarge {
+                what: format!("{what}: a point {p:?} far outside any sensible range"),
+            });
         }
         cells.push((y as i64, x as i64));
     }
@@ -93,7 +98,9 @@ impl PatternTarget {
         let rows = (y1 - y0 + 1) as u64;
         let words = ((x1 - x0) as u64 / 64 + 1) as usize;
         if rows > 1 << 31 || (words as u64) * (cells.len() as u64) > 1 << 31 {
-            return Err(Error::TooLarge { what: format!("a {rows}-row pattern matrix") });
+            return Err(Error::TooLarge {
+                what: format!("a {rows}-row pattern matrix"),
+            });
         }
         let mut row_index = vec![u32::MAX; rows as usize];
         let mut bits: Vec<u64> = Vec::new();
@@ -106,7 +113,15 @@ impl PatternTarget {
             let xi = (x - x0) as usize;
             bits[row_index[r] as usize * words + xi / 64] |= 1 << (xi % 64);
         }
-        Ok(PatternTarget { resolution, x0, y0, words, row_index, bits, count: cells.len() })
+        Ok(PatternTarget {
+            resolution,
+            x0,
+            y0,
+            words,
+            row_index,
+            bits,
+            count: cells.len(),
+        })
     }
 
     /// Number of occupied cells, |A|.
@@ -129,7 +144,10 @@ impl PatternTarget {
     fn vote_row(&self, y: i64, lo: i64, votes: &mut [u32]) {
         let Some(row) = self.row(y) else { return };
         let hi = lo + votes.len() as i64 - 1;
-        let (a, b) = ((lo - self.x0).max(0), (hi - self.x0).min(self.words as i64 * 64 - 1));
+        let (a, b) = (
+            (lo - self.x0).max(0),
+            (hi - self.x0).min(self.words as i64 * 64 - 1),
+        );
         if a > b {
             return;
         }
@@ -170,9 +188,15 @@ impl Window {
             });
         }
         if !initial.is_finite() {
-            return Err(Error::NonFinite { what: "initial pose" });
+            return Err(Error::NonFinite {
+                what: "initial pose",
+            });
         }
-        Ok(Window { s: s as i64, cx: (initial.x * resolution).round() as i64, cy: (initial.y * resolution).round() as i64 })
+        Ok(Window {
+            s: s as i64,
+            cx: (initial.x * resolution).round() as i64,
+            cy: (initial.y * resolution).round() as i64,
+        })
     }
 
     fn side(&self) -> usize {
@@ -201,10 +225,23 @@ fn rotated(scan: &[[f64; 2]], theta: f64) -> Vec<[f64; 2]> {
     Pose2::new(0.0, 0.0, theta).transform_points(scan)
 }
 
-fn result(opts: &PatternOptions, w: &Window, cost: i64, dx: i64, dy: i64, na: usize, nb: usize, theta: f64) -> MatchResult {
+fn result(
+    opts: &PatternOptions,
+    w: &Window,
+    cost: i64,
+    dx: i64,
+    dy: i64,
+    na: usize,
+    nb: usize,
+    theta: f64,
+) -> MatchResult {
     let total = (na + nb) as f64;
     MatchResult {
-        pose: Pose2::new(dx as f64 / opts.resolution, dy as f64 / opts.resolution, theta),
+        pose: Pose2::new(
+            dx as f64 / opts.resolution,
+            dy as f64 / opts.resolution,
+            theta,
+        ),
         score: 1.0 - cost as f64 / total,
         iterations: w.side() * w.side(),
         converged: true,
@@ -223,16 +260,28 @@ impl ScanMatcher for PatternMatcher {
 
     /// Score: `1 - cost / (|A| + |B|)`, i.e. `2 |A ∧ B| / (|A| + |B|)`.
     /// The scan is rotated by `initial.theta`; only translation is searched.
-    fn match_scan(&self, target: &PatternTarget, scan: &[[f64; 2]], initial: &Pose2) -> Result<MatchResult> {
+    fn match_scan(
+        &self,
+        target: &PatternTarget,
+        scan: &[[f64; 2]],
+        initial: &Pose2,
+    ) -> Result<MatchResult> {
         let opts = &self.options;
         if (target.resolution - opts.resolution).abs() > 0.0 {
             return Err(Error::InvalidParameter {
                 name: "resolution",
-                reason: format!("target built at {} cells/m, matcher set to {}", target.resolution, opts.resolution),
+                reason: format!(
+                    "target built at {} cells/m, matcher set to {}",
+                    target.resolution, opts.resolution
+                ),
             });
         }
         let w = Window::new(opts, initial)?;
-        let cells = cells_of(&rotated(scan, initial.theta), opts.resolution, "current scan")?;
+        let cells = cells_of(
+            &rotated(scan, initial.theta),
+            opts.resolution,
+            "current scan",
+        )?;
         let n = w.side();
         let mut votes = vec![0u32; n * n];
         votes.par_chunks_mut(n).enumerate().for_each(|(iy, row)| {
@@ -243,12 +292,26 @@ impl ScanMatcher for PatternMatcher {
         });
         let (na, nb) = (target.count as i64, cells.len() as i64);
         let (cost, dx, dy) = w.best(|iy, ix| na + nb - 2 * votes[iy * n + ix] as i64);
-        Ok(result(opts, &w, cost, dx, dy, target.count, cells.len(), initial.theta))
+        Ok(result(
+            opts,
+            &w,
+            cost,
+            dx,
+            dy,
+            target.count,
+            cells.len(),
+            initial.theta,
+        ))
     }
 }
 
 /// Convenience: matches the current scan against the previous one.
-pub fn pattern_match(opts: &PatternOptions, previous: &[[f64; 2]], current: &[[f64; 2]], initial: &Pose2) -> Result<MatchResult> {
+pub fn pattern_match(
+    opts: &PatternOptions,
+    previous: &[[f64; 2]],
+    current: &[[f64; 2]],
+    initial: &Pose2,
+) -> Result<MatchResult> {
     let target = PatternTarget::new(previous, opts.resolution)?;
     PatternMatcher { options: *opts }.match_scan(&target, current, initial)
 }
@@ -256,13 +319,21 @@ pub fn pattern_match(opts: &PatternOptions, previous: &[[f64; 2]], current: &[[f
 /// A direct transcription of the study's loops, the reference [`PatternMatcher`] must equal:
 /// two dense 0/1 matrices over a box that holds every shift, and for each displacement
 /// the sum of |A - shift(B)| over every cell. O(displacements x cells): for tests and benches.
-pub fn naive_match(opts: &PatternOptions, previous: &[[f64; 2]], current: &[[f64; 2]], initial: &Pose2) -> Result<MatchResult> {
+pub fn naive_match(
+    opts: &PatternOptions,
+    previous: &[[f64; 2]],
+    current: &[[f64; 2]],
+    initial: &Pose2,
+) -> Result<MatchResult> {
     let resolution = positive("resolution", opts.resolution)?;
     let w = Window::new(opts, initial)?;
     let a = cells_of(previous, resolution, "previous scan")?;
     let b = cells_of(&rotated(current, initial.theta), resolution, "current scan")?;
     // Box: A, and B moved to the window centre, both grown by S on every side.
-    let all = a.iter().copied().chain(b.iter().map(|&(y, x)| (y + w.cy, x + w.cx)));
+    let all = a
+        .iter()
+        .copied()
+        .chain(b.iter().map(|&(y, x)| (y + w.cy, x + w.cx)));
     let (mut y0, mut y1, mut x0, mut x1) = (i64::MAX, i64::MIN, i64::MAX, i64::MIN);
     for (y, x) in all {
         (y0, y1, x0, x1) = (y0.min(y), y1.max(y), x0.min(x), x1.max(x));
@@ -270,7 +341,9 @@ pub fn naive_match(opts: &PatternOptions, previous: &[[f64; 2]], current: &[[f64
     let (y0, x0) = (y0 - w.s, x0 - w.s);
     let (h, wd) = ((y1 + w.s - y0 + 1) as usize, (x1 + w.s - x0 + 1) as usize);
     if (h as u64) * (wd as u64) > 1 << 32 {
-        return Err(Error::TooLarge { what: format!("a dense {h} x {wd} matrix") });
+        return Err(Error::TooLarge {
+            what: format!("a dense {h} x {wd} matrix"),
+        });
     }
     let mut ma = vec![0u8; h * wd];
     for &(y, x) in &a {
@@ -286,11 +359,24 @@ pub fn naive_match(opts: &PatternOptions, previous: &[[f64; 2]], current: &[[f64
             for &(y, x) in &b {
                 mb[(y + dy - y0) as usize * wd + (x + dx - x0) as usize] = 1;
             }
-            costs[iy * n + ix] = ma.iter().zip(&mb).map(|(p, q)| (*p as i64 - *q as i64).abs()).sum();
+            costs[iy * n + ix] = ma
+                .iter()
+                .zip(&mb)
+                .map(|(p, q)| (*p as i64 - *q as i64).abs())
+                .sum();
         }
     }
     let (cost, dx, dy) = w.best(|iy, ix| costs[iy * n + ix]);
-    Ok(result(opts, &w, cost, dx, dy, a.len(), b.len(), initial.theta))
+    Ok(result(
+        opts,
+        &w,
+        cost,
+        dx,
+        dy,
+        a.len(),
+        b.len(),
+        initial.theta,
+    ))
 }
 
 #[cfg(test)]
@@ -317,7 +403,10 @@ mod tests {
     fn hand_built_costs() {
         // A = {(0,0), (1,0)} cells; B = {(0,0)}: best shift (0,0) or (+1,0) both cost 1;
         // the tie goes to the smaller displacement.
-        let opts = PatternOptions { resolution: 1.0, search_distance: 2.0 };
+        let opts = PatternOptions {
+            resolution: 1.0,
+            search_distance: 2.0,
+        };
         let a = [[0.5, 0.5], [1.5, 0.5]];
         let b = [[0.5, 0.5]];
         let r = pattern_match(&opts, &a, &b, &Pose2::IDENTITY).unwrap();
@@ -333,14 +422,25 @@ mod tests {
     fn recovers_known_displacement_within_one_cell() {
         let mut rng = Rng(7);
         for res in [20.0, 50.0, 100.0] {
-            let opts = PatternOptions { resolution: res, search_distance: 0.25 };
+            let opts = PatternOptions {
+                resolution: res,
+                search_distance: 0.25,
+            };
             for _ in 0..10 {
                 let (dx, dy) = (rng.uniform(-0.2, 0.2), rng.uniform(-0.2, 0.2));
                 let prev = room_scan(0.0, 0.0, 200);
                 let cur = room_scan(dx, dy, 200);
                 let r = pattern_match(&opts, &prev, &cur, &Pose2::IDENTITY).unwrap();
-                assert!((r.pose.x - dx).abs() <= 1.0 / res + 1e-12, "res {res}: {} vs {dx}", r.pose.x);
-                assert!((r.pose.y - dy).abs() <= 1.0 / res + 1e-12, "res {res}: {} vs {dy}", r.pose.y);
+                assert!(
+                    (r.pose.x - dx).abs() <= 1.0 / res + 1e-12,
+                    "res {res}: {} vs {dx}",
+                    r.pose.x
+                );
+                assert!(
+                    (r.pose.y - dy).abs() <= 1.0 / res + 1e-12,
+                    "res {res}: {} vs {dy}",
+                    r.pose.y
+                );
             }
         }
     }
@@ -350,12 +450,23 @@ mod tests {
         let mut rng = Rng(2024);
         for case in 0..60 {
             let res = [5.0, 10.0, 20.0, 37.5][case % 4];
-            let opts = PatternOptions { resolution: res, search_distance: rng.uniform(0.0, 0.6) };
+            let opts = PatternOptions {
+                resolution: res,
+                search_distance: rng.uniform(0.0, 0.6),
+            };
             let n = 1 + (rng.next() * 40.0) as usize;
-            let prev: Vec<[f64; 2]> = (0..n).map(|_| [rng.uniform(-2.0, 2.0), rng.uniform(-2.0, 2.0)]).collect();
+            let prev: Vec<[f64; 2]> = (0..n)
+                .map(|_| [rng.uniform(-2.0, 2.0), rng.uniform(-2.0, 2.0)])
+                .collect();
             let m = 1 + (rng.next() * 40.0) as usize;
-            let cur: Vec<[f64; 2]> = (0..m).map(|_| [rng.uniform(-2.0, 2.0), rng.uniform(-2.0, 2.0)]).collect();
-            let init = if case % 3 == 0 { Pose2::new(rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.3), 0.0) } else { Pose2::IDENTITY };
+            let cur: Vec<[f64; 2]> = (0..m)
+                .map(|_| [rng.uniform(-2.0, 2.0), rng.uniform(-2.0, 2.0)])
+                .collect();
+            let init = if case % 3 == 0 {
+                Pose2::new(rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.3), 0.0)
+            } else {
+                Pose2::IDENTITY
+            };
             let fast = pattern_match(&opts, &prev, &cur, &init).unwrap();
             let naive = naive_match(&opts, &prev, &cur, &init).unwrap();
             assert_eq!(fast, naive, "case {case}");
@@ -366,25 +477,52 @@ mod tests {
     fn fast_equals_naive_on_scans() {
         let mut rng = Rng(99);
         for _ in 0..5 {
-            let opts = PatternOptions { resolution: 40.0, search_distance: 0.2 };
+            let opts = PatternOptions {
+                resolution: 40.0,
+                search_distance: 0.2,
+            };
             let (dx, dy) = (rng.uniform(-0.15, 0.15), rng.uniform(-0.15, 0.15));
             let prev = room_scan(0.0, 0.0, 60);
             let cur = room_scan(dx, dy, 60);
             let fast = pattern_match(&opts, &prev, &cur, &Pose2::IDENTITY).unwrap();
-            assert_eq!(fast, naive_match(&opts, &prev, &cur, &Pose2::IDENTITY).unwrap());
+            assert_eq!(
+                fast,
+                naive_match(&opts, &prev, &cur, &Pose2::IDENTITY).unwrap()
+            );
         }
     }
 
     #[test]
     fn bad_inputs_are_errors() {
-        let opts = PatternOptions { resolution: 10.0, search_distance: 0.1 };
+        let opts = PatternOptions {
+            resolution: 10.0,
+            search_distance: 0.1,
+        };
         let p = [[0.0, 0.0]];
-        assert!(matches!(pattern_match(&opts, &[], &p, &Pose2::IDENTITY), Err(Error::EmptyScan { .. })));
-        assert!(matches!(pattern_match(&opts, &p, &[[f64::NAN, 0.0]], &Pose2::IDENTITY), Err(Error::NonFinite { .. })));
-        let bad = PatternOptions { resolution: -1.0, ..opts };
-        assert!(matches!(pattern_match(&bad, &p, &p, &Pose2::IDENTITY), Err(Error::InvalidParameter { .. })));
-        let huge = PatternOptions { resolution: 1e6, search_distance: 100.0 };
-        assert!(matches!(pattern_match(&huge, &p, &p, &Pose2::IDENTITY), Err(Error::TooLarge { .. })));
+        assert!(matches!(
+            pattern_match(&opts, &[], &p, &Pose2::IDENTITY),
+            Err(Error::EmptyScan { .. })
+        ));
+        assert!(matches!(
+            pattern_match(&opts, &p, &[[f64::NAN, 0.0]], &Pose2::IDENTITY),
+            Err(Error::NonFinite { .. })
+        ));
+        let bad = PatternOptions {
+            resolution: -1.0,
+            ..opts
+        };
+        assert!(matches!(
+            pattern_match(&bad, &p, &p, &Pose2::IDENTITY),
+            Err(Error::InvalidParameter { .. })
+        ));
+        let huge = PatternOptions {
+            resolution: 1e6,
+            search_distance: 100.0,
+        };
+        assert!(matches!(
+            pattern_match(&huge, &p, &p, &Pose2::IDENTITY),
+            Err(Error::TooLarge { .. })
+        ));
         assert!(pattern_match(&opts, &[[1e300, 0.0]], &p, &Pose2::IDENTITY).is_err());
     }
 }

@@ -45,7 +45,10 @@ pub struct SearchWindow {
 
 impl Default for SearchWindow {
     fn default() -> Self {
-        SearchWindow { linear: 0.5, angular: 20f64.to_radians() }
+        SearchWindow {
+            linear: 0.5,
+            angular: 20f64.to_radians(),
+        }
     }
 }
 
@@ -132,7 +135,10 @@ impl Candidate {
         self.score
             .total_cmp(&other.score)
             .then(other.angle.abs().cmp(&self.angle.abs()))
-            .then((other.dx * other.dx + other.dy * other.dy).cmp(&(self.dx * self.dx + self.dy * self.dy)))
+            .then(
+                (other.dx * other.dx + other.dy * other.dy)
+                    .cmp(&(self.dx * self.dx + self.dy * self.dy)),
+            )
             .then(other.angle.cmp(&self.angle))
             .then(other.dy.cmp(&self.dy))
             .then(other.dx.cmp(&self.dx))
@@ -170,22 +176,33 @@ pub fn prepare(
     window: &SearchWindow,
 ) -> Result<(SearchSpace, Vec<RotatedScan>)> {
     let space = prepare_space(grid, scan, initial, window)?;
-    let scans = (-space.angular_steps..=space.angular_steps).map(|k| rotate(grid, scan, &space, k)).collect::<Result<_>>()?;
+    let scans = (-space.angular_steps..=space.angular_steps)
+        .map(|k| rotate(grid, scan, &space, k))
+        .collect::<Result<_>>()?;
     Ok((space, scans))
 }
 
 /// Steps 1-2: validates everything and discretises the window (no scan is rotated yet;
 /// see [`rotate`]).
-pub fn prepare_space(grid: &ProbabilityGrid, scan: &[[f64; 2]], initial: &Pose2, window: &SearchWindow) -> Result<SearchSpace> {
+pub fn prepare_space(
+    grid: &ProbabilityGrid,
+    scan: &[[f64; 2]],
+    initial: &Pose2,
+    window: &SearchWindow,
+) -> Result<SearchSpace> {
     finite_points("scan", scan)?;
     if scan.is_empty() {
         return Err(Error::EmptyScan { what: "scan" });
     }
     if scan.len() > MAX_POINTS {
-        return Err(Error::TooLarge { what: format!("a scan of {} points (at most {MAX_POINTS})", scan.len()) });
+        return Err(Error::TooLarge {
+            what: format!("a scan of {} points (at most {MAX_POINTS})", scan.len()),
+        });
     }
     if !initial.is_finite() {
-        return Err(Error::NonFinite { what: "initial pose" });
+        return Err(Error::NonFinite {
+            what: "initial pose",
+        });
     }
     let linear = non_negative("window.linear", window.linear)?;
     let angular = non_negative("window.angular", window.angular)?.min(PI);
@@ -197,28 +214,56 @@ pub fn prepare_space(grid: &ProbabilityGrid, scan: &[[f64; 2]], initial: &Pose2,
     let wx = (linear * resolution - 1e-9).ceil().max(0.0);
     let side = 2.0 * wx + 1.0;
     if side * side > MAX_TRANSLATIONS as f64 {
-        return Err(Error::TooLarge { what: format!("a search of {side} x {side} translations per angle") });
+        return Err(Error::TooLarge {
+            what: format!("a search of {side} x {side} translations per angle"),
+        });
     }
-    let wt = if step.is_finite() && step > 0.0 { (angular / step - 1e-9).ceil().max(0.0) } else { 0.0 };
+    let wt = if step.is_finite() && step > 0.0 {
+        (angular / step - 1e-9).ceil().max(0.0)
+    } else {
+        0.0
+    };
     let angles = 2.0 * wt + 1.0;
     if angles * scan.len() as f64 > MAX_ROTATED_CELLS as f64 {
         return Err(Error::TooLarge {
-            what: format!("{angles} angles x {} points (a finer angular step than sensible)", scan.len()),
+            what: format!(
+                "{angles} angles x {} points (a finer angular step than sensible)",
+                scan.len()
+            ),
         });
     }
-    Ok(SearchSpace { initial: *initial, resolution, angular_step: step, linear_steps: wx as i64, angular_steps: wt as i64 })
+    Ok(SearchSpace {
+        initial: *initial,
+        resolution,
+        angular_step: step,
+        linear_steps: wx as i64,
+        angular_steps: wt as i64,
+    })
 }
 
 /// Step 3 for angle index `k`: the scan's cells rotated to `space.theta(k)` about the
 /// initial position (the same cells as `Pose2::transform_points` then `cell_of`).
-pub fn rotate(grid: &ProbabilityGrid, scan: &[[f64; 2]], space: &SearchSpace, k: i64) -> Result<RotatedScan> {
+pub fn rotate(
+    grid: &ProbabilityGrid,
+    scan: &[[f64; 2]],
+    space: &SearchSpace,
+    k: i64,
+) -> Result<RotatedScan> {
     let (x, y) = (space.initial.x, space.initial.y);
     let (s, c) = space.theta(k).sin_cos();
-    Ok(RotatedScan { angle: k, cells: grid.cells_of_rotated([x, y], s, c, scan)? })
+    Ok(RotatedScan {
+        angle: k,
+        cells: grid.cells_of_rotated([x, y], s, c, scan)?,
+    })
 }
 
 /// The shared result: the best candidate's pose and score; `converged` if it reaches `min_score`.
-pub fn finish(space: &SearchSpace, best: &Candidate, evaluated: usize, min_score: f64) -> MatchResult {
+pub fn finish(
+    space: &SearchSpace,
+    best: &Candidate,
+    evaluated: usize,
+    min_score: f64,
+) -> MatchResult {
     MatchResult {
         pose: space.pose(best),
         score: best.score,
@@ -231,7 +276,10 @@ pub fn finish(space: &SearchSpace, best: &Candidate, evaluated: usize, min_score
 /// Checks `min_score` is a number.
 pub(crate) fn check_min_score(min_score: f64) -> Result<f64> {
     if min_score.is_nan() {
-        Err(Error::InvalidParameter { name: "min_score", reason: "must not be NaN".into() })
+        Err(Error::InvalidParameter {
+            name: "min_score",
+            reason: "must not be NaN".into(),
+        })
     } else {
         Ok(min_score)
     }
@@ -265,9 +313,19 @@ pub(crate) mod scenes {
 
     /// A 10 m x 8 m room with two boxes, a slanted wall and a pillar: no symmetry.
     pub fn room() -> World {
-        let mut s = vec![[-5.0, -4.0, 5.0, -4.0], [5.0, -4.0, 5.0, 4.0], [5.0, 4.0, -5.0, 4.0], [-5.0, 4.0, -5.0, -4.0]];
+        let mut s = vec![
+            [-5.0, -4.0, 5.0, -4.0],
+            [5.0, -4.0, 5.0, 4.0],
+            [5.0, 4.0, -5.0, 4.0],
+            [-5.0, 4.0, -5.0, -4.0],
+        ];
         for b in [[1.0, 1.0, 2.0, 1.8], [-3.0, -2.5, -2.2, -1.6]] {
-            s.extend([[b[0], b[1], b[2], b[1]], [b[2], b[1], b[2], b[3]], [b[2], b[3], b[0], b[3]], [b[0], b[3], b[0], b[1]]]);
+            s.extend([
+                [b[0], b[1], b[2], b[1]],
+                [b[2], b[1], b[2], b[3]],
+                [b[2], b[3], b[0], b[3]],
+                [b[0], b[3], b[0], b[1]],
+            ]);
         }
         s.push([-2.0, 2.0, -0.6, 3.1]);
         World::new(s, vec![[3.0, -2.0, 0.3]]).unwrap()
@@ -275,7 +333,11 @@ pub(crate) mod scenes {
 
     /// A long corridor along x (walls at y = ±1 from x = -20 to 20): translation along x is ambiguous.
     pub fn corridor() -> World {
-        World::new(vec![[-20.0, -1.0, 20.0, -1.0], [-20.0, 1.0, 20.0, 1.0]], vec![]).unwrap()
+        World::new(
+            vec![[-20.0, -1.0, 20.0, -1.0], [-20.0, 1.0, 20.0, 1.0]],
+            vec![],
+        )
+        .unwrap()
     }
 
     /// Points every `spacing` metres along every surface of `world` (a complete map).
@@ -290,7 +352,9 @@ pub(crate) mod scenes {
             }));
         }
         for c in world.circles() {
-            let n = (2.0 * std::f64::consts::PI * c[2] / spacing).ceil().max(8.0) as usize;
+            let n = (2.0 * std::f64::consts::PI * c[2] / spacing)
+                .ceil()
+                .max(8.0) as usize;
             out.extend((0..n).map(|i| {
                 let a = 2.0 * std::f64::consts::PI * i as f64 / n as f64;
                 [c[0] + c[2] * a.cos(), c[1] + c[2] * a.sin()]
@@ -325,34 +389,65 @@ mod tests {
         let grid = ProbabilityGrid::new(g, ProbabilityOptions::default()).unwrap();
         // One point 1.5 m ahead: d_max = 1.5, δθ = arccos(1 - 1/4.5).
         let step = (1.0f64 - 1.0 / 4.5).acos();
-        let window = SearchWindow { linear: 1.0, angular: step * 1.5 };
+        let window = SearchWindow {
+            linear: 1.0,
+            angular: step * 1.5,
+        };
         let initial = Pose2::new(0.25, 0.25, 0.0);
         let (space, scans) = prepare(&grid, &[[1.5, 0.0]], &initial, &window).unwrap();
         assert_eq!((space.linear_steps, space.angular_steps), (1, 2));
         assert!((space.angular_step - step).abs() < 1e-15);
-        assert_eq!(scans.iter().map(|s| s.angle).collect::<Vec<_>>(), vec![-2, -1, 0, 1, 2]);
+        assert_eq!(
+            scans.iter().map(|s| s.angle).collect::<Vec<_>>(),
+            vec![-2, -1, 0, 1, 2]
+        );
         for s in &scans {
             let t = initial.theta + s.angle as f64 * step;
             let p = [0.25 + 1.5 * t.cos(), 0.25 + 1.5 * t.sin()];
-            assert_eq!(s.cells, vec![((p[0] + 2.0).floor() as i64, (p[1] + 2.0).floor() as i64)]);
+            assert_eq!(
+                s.cells,
+                vec![((p[0] + 2.0).floor() as i64, (p[1] + 2.0).floor() as i64)]
+            );
         }
         assert_eq!(scans[2].cells, vec![(3, 2)]);
-        let c = Candidate { angle: 1, dx: -1, dy: 1, score: 0.5 };
+        let c = Candidate {
+            angle: 1,
+            dx: -1,
+            dy: 1,
+            score: 0.5,
+        };
         let pose = space.pose(&c);
         assert_eq!((pose.x, pose.y), (-0.75, 1.25));
         assert!((pose.theta - step).abs() < 1e-15);
         assert_eq!(space.translations(), 9);
         // 0.3 m at 20 cells/m is 6 steps, not 7 (0.3 * 20 = 6.000000000000001).
-        let fine =
-            ProbabilityGrid::new(GridGeometry::new([0.0, 0.0], 20.0, 4, 4).unwrap(), ProbabilityOptions::default()).unwrap();
-        let (space, _) = prepare(&fine, &[[1.0, 0.0]], &Pose2::IDENTITY, &SearchWindow { linear: 0.3, angular: 0.0 }).unwrap();
+        let fine = ProbabilityGrid::new(
+            GridGeometry::new([0.0, 0.0], 20.0, 4, 4).unwrap(),
+            ProbabilityOptions::default(),
+        )
+        .unwrap();
+        let (space, _) = prepare(
+            &fine,
+            &[[1.0, 0.0]],
+            &Pose2::IDENTITY,
+            &SearchWindow {
+                linear: 0.3,
+                angular: 0.0,
+            },
+        )
+        .unwrap();
         assert_eq!((space.linear_steps, space.angular_steps), (6, 0));
     }
 
     #[test]
     fn scores_are_mean_values() {
         let g = GridGeometry::new([0.0, 0.0], 1.0, 3, 1).unwrap();
-        let opts = ProbabilityOptions { sigma: 0.0, unknown: 0.25, hit: 1.0, margin: 0.0 };
+        let opts = ProbabilityOptions {
+            sigma: 0.0,
+            unknown: 0.25,
+            hit: 1.0,
+            margin: 0.0,
+        };
         let grid = ProbabilityGrid::from_values(g, vec![0.5, 1.0, 0.75], opts).unwrap();
         let view = grid.view();
         assert_eq!(score(&view, &[(0, 0), (2, 0)], 0, 0), (0.5 + 0.75) / 2.0);
@@ -366,16 +461,34 @@ mod tests {
         // shuffling the points gives bit-identical scores.
         let mut rng = scenes::Rng(17);
         let g = GridGeometry::new([0.0, 0.0], 1.0, 16, 16).unwrap();
-        let values: Vec<f32> = (0..256).map(|_| (rng.next() as f32).powi(1 + (rng.next() * 12.0) as i32)).collect();
-        let grid = ProbabilityGrid::from_values(g, values, ProbabilityOptions { unknown: 0.01, ..Default::default() }).unwrap();
+        let values: Vec<f32> = (0..256)
+            .map(|_| (rng.next() as f32).powi(1 + (rng.next() * 12.0) as i32))
+            .collect();
+        let grid = ProbabilityGrid::from_values(
+            g,
+            values,
+            ProbabilityOptions {
+                unknown: 0.01,
+                ..Default::default()
+            },
+        )
+        .unwrap();
         let view = grid.view();
         for _ in 0..50 {
             let mut cells: Vec<(i64, i64)> = (0..1 + (rng.next() * 300.0) as usize)
-                .map(|_| ((rng.next() * 20.0) as i64 - 2, (rng.next() * 20.0) as i64 - 2))
+                .map(|_| {
+                    (
+                        (rng.next() * 20.0) as i64 - 2,
+                        (rng.next() * 20.0) as i64 - 2,
+                    )
+                })
                 .collect();
             let a = score(&view, &cells, 1, -1);
-            let sequential =
-                cells.iter().map(|&(x, y)| view.get(x + 1, y - 1) as f64).fold(0.0, |s, v| s + v) / cells.len() as f64;
+            let sequential = cells
+                .iter()
+                .map(|&(x, y)| view.get(x + 1, y - 1) as f64)
+                .fold(0.0, |s, v| s + v)
+                / cells.len() as f64;
             cells.reverse();
             let b = score(&view, &cells, 1, -1);
             let third = cells.len() / 3;
@@ -387,7 +500,12 @@ mod tests {
 
     #[test]
     fn total_order_prefers_score_then_small_moves() {
-        let c = |angle, dx, dy, score| Candidate { angle, dx, dy, score };
+        let c = |angle, dx, dy, score| Candidate {
+            angle,
+            dx,
+            dy,
+            score,
+        };
         assert!(c(3, 5, 5, 0.6).beats(&c(0, 0, 0, 0.5)));
         assert!(c(0, 5, 5, 0.5).beats(&c(1, 0, 0, 0.5)));
         assert!(c(-1, 0, 0, 0.5).beats(&c(1, 0, 0, 0.5)));
@@ -406,22 +524,63 @@ mod tests {
         let w = SearchWindow::default();
         let p = [[1.0, 0.0]];
         let id = Pose2::IDENTITY;
-        assert!(matches!(prepare(&grid, &[], &id, &w), Err(Error::EmptyScan { .. })));
-        assert!(matches!(prepare(&grid, &[[f64::NAN, 0.0]], &id, &w), Err(Error::NonFinite { .. })));
-        assert!(matches!(prepare(&grid, &p, &Pose2::new(0.0, f64::NAN, 0.0), &w), Err(Error::NonFinite { .. })));
+        assert!(matches!(
+            prepare(&grid, &[], &id, &w),
+            Err(Error::EmptyScan { .. })
+        ));
+        assert!(matches!(
+            prepare(&grid, &[[f64::NAN, 0.0]], &id, &w),
+            Err(Error::NonFinite { .. })
+        ));
+        assert!(matches!(
+            prepare(&grid, &p, &Pose2::new(0.0, f64::NAN, 0.0), &w),
+            Err(Error::NonFinite { .. })
+        ));
         for bad in [
             SearchWindow { linear: -1.0, ..w },
-            SearchWindow { angular: f64::NAN, ..w },
-            SearchWindow { linear: f64::INFINITY, ..w },
+            SearchWindow {
+                angular: f64::NAN,
+                ..w
+            },
+            SearchWindow {
+                linear: f64::INFINITY,
+                ..w
+            },
         ] {
-            assert!(matches!(prepare(&grid, &p, &id, &bad), Err(Error::InvalidParameter { .. })), "{bad:?}");
+            assert!(
+                matches!(
+                    prepare(&grid, &p, &id, &bad),
+                    Err(Error::InvalidParameter { .. })
+                ),
+                "{bad:?}"
+            );
         }
-        assert!(matches!(prepare(&grid, &p, &id, &SearchWindow { linear: 1e6, ..w }), Err(Error::TooLarge { .. })));
         assert!(matches!(
-            prepare(&grid, &[[1e7, 0.0]], &id, &SearchWindow { linear: 0.0, angular: 3.0 }),
+            prepare(&grid, &p, &id, &SearchWindow { linear: 1e6, ..w }),
             Err(Error::TooLarge { .. })
         ));
-        assert!(prepare(&grid, &[[1e300, 0.0]], &id, &SearchWindow { linear: 0.0, angular: 0.0 }).is_err());
+        assert!(matches!(
+            prepare(
+                &grid,
+                &[[1e7, 0.0]],
+                &id,
+                &SearchWindow {
+                    linear: 0.0,
+                    angular: 3.0
+                }
+            ),
+            Err(Error::TooLarge { .. })
+        ));
+        assert!(prepare(
+            &grid,
+            &[[1e300, 0.0]],
+            &id,
+            &SearchWindow {
+                linear: 0.0,
+                angular: 0.0
+            }
+        )
+        .is_err());
         assert!(check_min_score(f64::NAN).is_err());
     }
 }

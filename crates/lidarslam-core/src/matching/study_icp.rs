@@ -36,7 +36,10 @@ pub struct StudyIcpOptions {
 
 impl Default for StudyIcpOptions {
     fn default() -> Self {
-        StudyIcpOptions { bin_size: 0.01, top_bins: 5 }
+        StudyIcpOptions {
+            bin_size: 0.01,
+            top_bins: 5,
+        }
     }
 }
 
@@ -50,11 +53,19 @@ impl StudyIcpTarget {
     pub fn new(points: &[[f64; 2]]) -> Result<StudyIcpTarget> {
         finite_points("previous scan", points)?;
         if points.is_empty() {
-            return Err(Error::EmptyScan { what: "previous scan" });
+            return Err(Error::EmptyScan {
+                what: "previous scan",
+            });
         }
-        let tree = ImmutableKdTree::new_from_slice(points)
-            .map_err(|e| Error::InvalidParameter { name: "previous scan", reason: format!("k-d tree: {e:?}") })?;
-        Ok(StudyIcpTarget { points: points.to_vec(), tree })
+        let tree =
+            ImmutableKdTree::new_from_slice(points).map_err(|e| Error::InvalidParameter {
+                name: "previous scan",
+                reason: format!("k-d tree: {e:?}"),
+            })?;
+        Ok(StudyIcpTarget {
+            points: points.to_vec(),
+            tree,
+        })
     }
 }
 
@@ -68,24 +79,40 @@ impl ScanMatcher for StudyIcp {
     type Target = StudyIcpTarget;
 
     /// Score: the fraction of the scan's vectors that fell into the averaged bins.
-    fn match_scan(&self, target: &StudyIcpTarget, scan: &[[f64; 2]], initial: &Pose2) -> Result<MatchResult> {
+    fn match_scan(
+        &self,
+        target: &StudyIcpTarget,
+        scan: &[[f64; 2]],
+        initial: &Pose2,
+    ) -> Result<MatchResult> {
         let bin = positive("bin_size", self.options.bin_size)?;
         if self.options.top_bins == 0 {
-            return Err(Error::InvalidParameter { name: "top_bins", reason: "must be at least 1".into() });
+            return Err(Error::InvalidParameter {
+                name: "top_bins",
+                reason: "must be at least 1".into(),
+            });
         }
         finite_points("current scan", scan)?;
         if scan.is_empty() {
-            return Err(Error::EmptyScan { what: "current scan" });
+            return Err(Error::EmptyScan {
+                what: "current scan",
+            });
         }
         if !initial.is_finite() {
-            return Err(Error::NonFinite { what: "initial pose" });
+            return Err(Error::NonFinite {
+                what: "initial pose",
+            });
         }
         // Step 1: vector from each (guess-transformed) current point to its nearest previous point.
         let moved = initial.transform_points(scan);
         // Step 2: histogram of the vectors, keyed by bin; each bin keeps its count and sum.
         let mut bins: HashMap<(i64, i64), (usize, f64, f64)> = HashMap::new();
         for p in &moved {
-            let nn = target.tree.query(p).nearest_one::<SquaredEuclidean<f64>>().execute();
+            let nn = target
+                .tree
+                .query(p)
+                .nearest_one::<SquaredEuclidean<f64>>()
+                .execute();
             let q = target.points[nn.item as usize];
             let v = [q[0] - p[0], q[1] - p[1]];
             let key = ((v[0] / bin).floor() as i64, (v[1] / bin).floor() as i64);
@@ -114,7 +141,12 @@ impl ScanMatcher for StudyIcp {
 }
 
 /// Convenience: matches the current scan against the previous one.
-pub fn study_icp(opts: &StudyIcpOptions, previous: &[[f64; 2]], current: &[[f64; 2]], initial: &Pose2) -> Result<MatchResult> {
+pub fn study_icp(
+    opts: &StudyIcpOptions,
+    previous: &[[f64; 2]],
+    current: &[[f64; 2]],
+    initial: &Pose2,
+) -> Result<MatchResult> {
     StudyIcp { options: *opts }.match_scan(&StudyIcpTarget::new(previous)?, current, initial)
 }
 
@@ -129,11 +161,33 @@ mod tests {
         let cur = [[-0.125, 0.0], [0.875, 0.0], [1.875, 0.0], [0.0, 4.0]];
         // Vectors: (0.125, 0) three times and (0, 1) once. Two bins; both averaged (n = 2
         // since only two bins exist): ((0.125, 0) + (0, 1)) / 2 with top_bins = 5.
-        let r = study_icp(&StudyIcpOptions { bin_size: 0.01, top_bins: 5 }, &prev, &cur, &Pose2::IDENTITY).unwrap();
-        assert!((r.pose.x - 0.0625).abs() < 1e-12 && (r.pose.y - 0.5).abs() < 1e-12, "{:?}", r.pose);
+        let r = study_icp(
+            &StudyIcpOptions {
+                bin_size: 0.01,
+                top_bins: 5,
+            },
+            &prev,
+            &cur,
+            &Pose2::IDENTITY,
+        )
+        .unwrap();
+        assert!(
+            (r.pose.x - 0.0625).abs() < 1e-12 && (r.pose.y - 0.5).abs() < 1e-12,
+            "{:?}",
+            r.pose
+        );
         assert!((r.score - 1.0).abs() < 1e-12);
         // With one bin only the most populated vector counts.
-        let r = study_icp(&StudyIcpOptions { bin_size: 0.01, top_bins: 1 }, &prev, &cur, &Pose2::IDENTITY).unwrap();
+        let r = study_icp(
+            &StudyIcpOptions {
+                bin_size: 0.01,
+                top_bins: 1,
+            },
+            &prev,
+            &cur,
+            &Pose2::IDENTITY,
+        )
+        .unwrap();
         assert!((r.pose.x - 0.125).abs() < 1e-12 && r.pose.y.abs() < 1e-12);
         assert!((r.score - 0.75).abs() < 1e-12);
     }
@@ -144,13 +198,22 @@ mod tests {
         let prev: Vec<[f64; 2]> = (0..200)
             .flat_map(|k| {
                 let t = k as f64 * 0.05;
-                [[t - 5.0, -2.0], [t - 5.0, 3.0], [-5.0, t / 2.0 - 2.0], [5.0, t / 2.0 - 2.0]]
+                [
+                    [t - 5.0, -2.0],
+                    [t - 5.0, 3.0],
+                    [-5.0, t / 2.0 - 2.0],
+                    [5.0, t / 2.0 - 2.0],
+                ]
             })
             .collect();
         let d = [0.013, -0.007];
         let cur: Vec<[f64; 2]> = prev.iter().map(|p| [p[0] - d[0], p[1] - d[1]]).collect();
         let r = study_icp(&StudyIcpOptions::default(), &prev, &cur, &Pose2::IDENTITY).unwrap();
-        assert!((r.pose.x - d[0]).abs() < 1e-9 && (r.pose.y - d[1]).abs() < 1e-9, "{:?}", r.pose);
+        assert!(
+            (r.pose.x - d[0]).abs() < 1e-9 && (r.pose.y - d[1]).abs() < 1e-9,
+            "{:?}",
+            r.pose
+        );
     }
 
     #[test]
@@ -160,7 +223,19 @@ mod tests {
         let o = StudyIcpOptions::default();
         assert!(study_icp(&o, &p, &[], &Pose2::IDENTITY).is_err());
         assert!(study_icp(&o, &p, &[[f64::INFINITY, 0.0]], &Pose2::IDENTITY).is_err());
-        assert!(study_icp(&StudyIcpOptions { top_bins: 0, ..o }, &p, &p, &Pose2::IDENTITY).is_err());
-        assert!(study_icp(&StudyIcpOptions { bin_size: 0.0, ..o }, &p, &p, &Pose2::IDENTITY).is_err());
+        assert!(study_icp(
+            &StudyIcpOptions { top_bins: 0, ..o },
+            &p,
+            &p,
+            &Pose2::IDENTITY
+        )
+        .is_err());
+        assert!(study_icp(
+            &StudyIcpOptions { bin_size: 0.0, ..o },
+            &p,
+            &p,
+            &Pose2::IDENTITY
+        )
+        .is_err());
     }
 }

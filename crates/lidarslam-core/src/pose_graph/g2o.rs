@@ -49,33 +49,62 @@ impl G2oGraph {
 }
 
 enum Record {
-    Vertex { line: usize, id: u64, pose: Pose2 },
-    Edge { line: usize, from: u64, to: u64, measurement: Pose2, info: [[f64; 3]; 3] },
-    Fix { line: usize, ids: Vec<u64> },
+    Vertex {
+        line: usize,
+        id: u64,
+        pose: Pose2,
+    },
+    Edge {
+        line: usize,
+        from: u64,
+        to: u64,
+        measurement: Pose2,
+        info: [[f64; 3]; 3],
+    },
+    Fix {
+        line: usize,
+        ids: Vec<u64>,
+    },
 }
 
 fn parse_error(line: usize, reason: impl Into<String>) -> Error {
-    Error::Parse { line, reason: reason.into() }
+    Error::Parse {
+        line,
+        reason: reason.into(),
+    }
 }
 
 fn number(line: usize, token: &str, what: &str) -> Result<f64> {
-    let v: f64 = token.parse().map_err(|_| parse_error(line, format!("{what}: `{token}` is not a number")))?;
+    let v: f64 = token
+        .parse()
+        .map_err(|_| parse_error(line, format!("{what}: `{token}` is not a number")))?;
     if v.is_finite() {
         Ok(v)
     } else {
-        Err(parse_error(line, format!("{what}: `{token}` is not finite")))
+        Err(parse_error(
+            line,
+            format!("{what}: `{token}` is not finite"),
+        ))
     }
 }
 
 fn id(line: usize, token: &str) -> Result<u64> {
-    token.parse().map_err(|_| parse_error(line, format!("id `{token}` is not a non-negative integer")))
+    token
+        .parse()
+        .map_err(|_| parse_error(line, format!("id `{token}` is not a non-negative integer")))
 }
 
 fn expect_fields(line: usize, tag: &str, fields: &[&str], count: usize) -> Result<()> {
     if fields.len() == count {
         Ok(())
     } else {
-        Err(parse_error(line, format!("{tag} needs {count} fields after the tag, got {}", fields.len())))
+        Err(parse_error(
+            line,
+            format!(
+                "{tag} needs {count} fields after the tag, got {}",
+                fields.len()
+            ),
+        ))
     }
 }
 
@@ -83,28 +112,53 @@ fn parse_record(line: usize, tag: &str, f: &[&str]) -> Result<Option<Record>> {
     match tag {
         "VERTEX_SE2" | "VERTEX2" => {
             expect_fields(line, tag, f, 4)?;
-            let pose = Pose2::new(number(line, f[1], "x")?, number(line, f[2], "y")?, number(line, f[3], "theta")?);
-            Ok(Some(Record::Vertex { line, id: id(line, f[0])?, pose }))
+            let pose = Pose2::new(
+                number(line, f[1], "x")?,
+                number(line, f[2], "y")?,
+                number(line, f[3], "theta")?,
+            );
+            Ok(Some(Record::Vertex {
+                line,
+                id: id(line, f[0])?,
+                pose,
+            }))
         }
         "EDGE_SE2" | "EDGE2" => {
             expect_fields(line, tag, f, 11)?;
             let (from, to) = (id(line, f[0])?, id(line, f[1])?);
-            let measurement =
-                Pose2::new(number(line, f[2], "dx")?, number(line, f[3], "dy")?, number(line, f[4], "dtheta")?);
+            let measurement = Pose2::new(
+                number(line, f[2], "dx")?,
+                number(line, f[3], "dy")?,
+                number(line, f[4], "dtheta")?,
+            );
             let mut v = [0.0; 6];
             for (k, slot) in v.iter_mut().enumerate() {
                 *slot = number(line, f[5 + k], "information")?;
             }
             // (i11, i12, i13, i22, i23, i33)
-            let [a, b, c, d, e, g] = if tag == "EDGE_SE2" { v } else { [v[0], v[1], v[4], v[2], v[5], v[3]] };
-            let info = check_information(&[[a, b, c], [b, d, e], [c, e, g]]).map_err(|r| parse_error(line, r))?;
-            Ok(Some(Record::Edge { line, from, to, measurement, info }))
+            let [a, b, c, d, e, g] = if tag == "EDGE_SE2" {
+                v
+            } else {
+                [v[0], v[1], v[4], v[2], v[5], v[3]]
+            };
+            let info = check_information(&[[a, b, c], [b, d, e], [c, e, g]])
+                .map_err(|r| parse_error(line, r))?;
+            Ok(Some(Record::Edge {
+                line,
+                from,
+                to,
+                measurement,
+                info,
+            }))
         }
         "FIX" => {
             if f.is_empty() {
                 return Err(parse_error(line, "FIX needs at least one id"));
             }
-            Ok(Some(Record::Fix { line, ids: f.iter().map(|t| id(line, t)).collect::<Result<_>>()? }))
+            Ok(Some(Record::Fix {
+                line,
+                ids: f.iter().map(|t| id(line, t)).collect::<Result<_>>()?,
+            }))
         }
         _ => Ok(None),
     }
@@ -161,15 +215,27 @@ pub fn parse(text: &str) -> Result<G2oGraph> {
     for p in poses {
         graph.add_node(p)?;
     }
-    let lookup =
-        |line: usize, id: u64| index.get(&id).copied().ok_or_else(|| parse_error(line, format!("unknown vertex {id}")));
+    let lookup = |line: usize, id: u64| {
+        index
+            .get(&id)
+            .copied()
+            .ok_or_else(|| parse_error(line, format!("unknown vertex {id}")))
+    };
     let mut fixed = Vec::new();
     for r in &records {
         match r {
             Record::Vertex { .. } => {}
-            Record::Edge { line, from, to, measurement, info } => {
+            Record::Edge {
+                line,
+                from,
+                to,
+                measurement,
+                info,
+            } => {
                 let (i, j) = (lookup(*line, *from)?, lookup(*line, *to)?);
-                graph.add_edge(Edge::new(i, j, *measurement, *info)).map_err(|e| parse_error(*line, e.to_string()))?;
+                graph
+                    .add_edge(Edge::new(i, j, *measurement, *info))
+                    .map_err(|e| parse_error(*line, e.to_string()))?;
             }
             Record::Fix { line, ids } => {
                 for &id in ids {
@@ -187,13 +253,20 @@ pub fn parse(text: &str) -> Result<G2oGraph> {
     if from_edges {
         graph.initialize_from_edges();
     }
-    Ok(G2oGraph { graph, ids, initialized_from_edges: from_edges, skipped_lines })
+    Ok(G2oGraph {
+        graph,
+        ids,
+        initialized_from_edges: from_edges,
+        skipped_lines,
+    })
 }
 
 /// Reads a g2o / TORO file. Bytes that are not UTF-8 make their line fail to parse.
 pub fn read(path: &Path) -> Result<G2oGraph> {
-    let bytes =
-        std::fs::read(path).map_err(|e| Error::Io { path: path.display().to_string(), reason: e.to_string() })?;
+    let bytes = std::fs::read(path).map_err(|e| Error::Io {
+        path: path.display().to_string(),
+        reason: e.to_string(),
+    })?;
     parse(&String::from_utf8_lossy(&bytes))
 }
 
@@ -213,7 +286,10 @@ pub fn write(graph: &PoseGraph, ids: Option<&[u64]>) -> Result<String> {
             let mut sorted = ids.to_vec();
             sorted.sort_unstable();
             if sorted.windows(2).any(|w| w[0] == w[1]) {
-                return Err(Error::InvalidParameter { name: "ids", reason: "ids are not unique".into() });
+                return Err(Error::InvalidParameter {
+                    name: "ids",
+                    reason: "ids are not unique".into(),
+                });
             }
             ids
         }
@@ -235,7 +311,17 @@ pub fn write(graph: &PoseGraph, ids: Option<&[u64]>) -> Result<String> {
         let _ = writeln!(
             out,
             "EDGE_SE2 {} {} {:?} {:?} {:?} {:?} {:?} {:?} {:?} {:?} {:?}",
-            ids[e.from], ids[e.to], z.x, z.y, z.theta, m[0][0], m[0][1], m[0][2], m[1][1], m[1][2], m[2][2]
+            ids[e.from],
+            ids[e.to],
+            z.x,
+            z.y,
+            z.theta,
+            m[0][0],
+            m[0][1],
+            m[0][2],
+            m[1][1],
+            m[1][2],
+            m[2][2]
         );
     }
     Ok(out)
@@ -244,7 +330,10 @@ pub fn write(graph: &PoseGraph, ids: Option<&[u64]>) -> Result<String> {
 /// Writes `graph` to a g2o file (see [`write`]).
 pub fn write_file(path: &Path, graph: &PoseGraph, ids: Option<&[u64]>) -> Result<()> {
     let text = write(graph, ids)?;
-    std::fs::write(path, text).map_err(|e| Error::Io { path: path.display().to_string(), reason: e.to_string() })
+    std::fs::write(path, text).map_err(|e| Error::Io {
+        path: path.display().to_string(),
+        reason: e.to_string(),
+    })
 }
 
 #[cfg(test)]
@@ -273,15 +362,22 @@ mod tests {
         assert_eq!(g.graph.edges().len(), 2);
         let e = &g.graph.edges()[1];
         assert_eq!((e.from, e.to), (1, 2));
-        assert_eq!(e.information, [[100.0, 1.0, 2.0], [1.0, 100.0, 3.0], [2.0, 3.0, 1000.0]]);
+        assert_eq!(
+            e.information,
+            [[100.0, 1.0, 2.0], [1.0, 100.0, 3.0], [2.0, 3.0, 1000.0]]
+        );
         assert_eq!(g.graph.fixed().iter().copied().collect::<Vec<_>>(), vec![1]);
     }
 
     #[test]
     fn toro_information_order() {
         // TORO: I11 I12 I22 I33 I13 I23
-        let g = parse("VERTEX2 0 0 0 0\nVERTEX2 1 1 0 0\nEDGE2 0 1 1 0 0 10 1 20 30 2 3\n").unwrap();
-        assert_eq!(g.graph.edges()[0].information, [[10.0, 1.0, 2.0], [1.0, 20.0, 3.0], [2.0, 3.0, 30.0]]);
+        let g =
+            parse("VERTEX2 0 0 0 0\nVERTEX2 1 1 0 0\nEDGE2 0 1 1 0 0 10 1 20 30 2 3\n").unwrap();
+        assert_eq!(
+            g.graph.edges()[0].information,
+            [[10.0, 1.0, 2.0], [1.0, 20.0, 3.0], [2.0, 3.0, 30.0]]
+        );
     }
 
     #[test]
@@ -299,13 +395,37 @@ mod tests {
     #[test]
     fn errors_carry_the_line() {
         let cases = [
-            ("VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 0 x 0\n", 2, "not a number"),
-            ("VERTEX_SE2 0 0 0 0\n\n# c\nVERTEX_SE2 1 0 0\n", 4, "needs 4 fields"),
-            ("VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 1 0 0\nEDGE_SE2 0 7 1 0 0 1 0 0 1 0 1\n", 3, "unknown vertex 7"),
-            ("VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 1 0 0\nEDGE_SE2 0 1 1 0 0 1 0 0 1 0 -1\n", 3, "positive definite"),
-            ("VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 1 0 0\nEDGE_SE2 0 1 1 0 0 1 2 0 1 0 1\n", 3, "positive definite"),
+            (
+                "VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 0 x 0\n",
+                2,
+                "not a number",
+            ),
+            (
+                "VERTEX_SE2 0 0 0 0\n\n# c\nVERTEX_SE2 1 0 0\n",
+                4,
+                "needs 4 fields",
+            ),
+            (
+                "VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 1 0 0\nEDGE_SE2 0 7 1 0 0 1 0 0 1 0 1\n",
+                3,
+                "unknown vertex 7",
+            ),
+            (
+                "VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 1 0 0\nEDGE_SE2 0 1 1 0 0 1 0 0 1 0 -1\n",
+                3,
+                "positive definite",
+            ),
+            (
+                "VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 1 0 0\nEDGE_SE2 0 1 1 0 0 1 2 0 1 0 1\n",
+                3,
+                "positive definite",
+            ),
             ("VERTEX_SE2 -3 0 0 0\n", 1, "non-negative integer"),
-            ("VERTEX_SE2 0 0 0 0\nVERTEX_SE2 0 1 0 0\n", 2, "defined twice"),
+            (
+                "VERTEX_SE2 0 0 0 0\nVERTEX_SE2 0 1 0 0\n",
+                2,
+                "defined twice",
+            ),
             ("VERTEX_SE2 0 0 0 nan\n", 1, "not finite"),
             ("VERTEX_SE2 0 0 0 0\nFIX 4\n", 2, "unknown vertex 4"),
             ("EDGE_SE2 0 1 1 0 0 1 0 0 1 0\n", 1, "needs 11 fields"),

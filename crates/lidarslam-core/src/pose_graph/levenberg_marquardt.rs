@@ -141,7 +141,10 @@ pub struct LevenbergMarquardt {
 impl LevenbergMarquardt {
     pub fn new(options: LmOptions) -> Result<Self> {
         options.validate()?;
-        Ok(LevenbergMarquardt { options, system: None })
+        Ok(LevenbergMarquardt {
+            options,
+            system: None,
+        })
     }
 
     pub fn options(&self) -> &LmOptions {
@@ -173,7 +176,9 @@ impl LevenbergMarquardt {
             seconds: 0.0,
         };
         if !cost.is_finite() {
-            return Err(Error::NonFinite { what: "pose-graph cost" });
+            return Err(Error::NonFinite {
+                what: "pose-graph cost",
+            });
         }
         let reuse = self.system.as_ref().is_some_and(|s| s.matches(graph));
         if !reuse {
@@ -230,7 +235,9 @@ impl LevenbergMarquardt {
             }
             // Step 4: small step.
             let step = delta.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-            let size = x.iter().fold(0.0f64, |m, p| m.max(p.x.abs()).max(p.y.abs()).max(p.theta.abs()));
+            let size = x.iter().fold(0.0f64, |m, p| {
+                m.max(p.x.abs()).max(p.y.abs()).max(p.theta.abs())
+            });
             if step <= opts.step_tolerance * (size + opts.step_tolerance) {
                 termination = Termination::SmallStep;
                 break;
@@ -248,7 +255,12 @@ impl LevenbergMarquardt {
             }
             let (cost_new, _) = cost_and_chi2(graph, &x_new);
             // Step 6: gain ratio against the decrease the model predicts.
-            let predicted: f64 = delta.iter().zip(&g).zip(&damping).map(|((d, gi), dd)| d * (dd * d - gi)).sum();
+            let predicted: f64 = delta
+                .iter()
+                .zip(&g)
+                .zip(&damping)
+                .map(|((d, gi), dd)| d * (dd * d - gi))
+                .sum();
             let gain = (cost - cost_new) / predicted;
             if cost_new.is_finite() && predicted > 0.0 && gain > 0.0 {
                 // Step 7: accept.
@@ -267,7 +279,8 @@ impl LevenbergMarquardt {
                 linearize(graph, &x, sys, &mut g);
                 scale = damping_scale(sys, opts.damping);
                 // (kept > 0 so that a later rejection can raise it again)
-                lambda = (lambda * (1.0 - (2.0 * gain - 1.0).powi(3)).max(1.0 / 3.0)).max(f64::MIN_POSITIVE);
+                lambda = (lambda * (1.0 - (2.0 * gain - 1.0).powi(3)).max(1.0 / 3.0))
+                    .max(f64::MIN_POSITIVE);
                 nu = 2.0;
             } else {
                 lambda *= nu;
@@ -283,7 +296,10 @@ impl LevenbergMarquardt {
         report.final_cost = final_cost;
         report.final_chi2 = final_chi2;
         report.termination = termination;
-        report.converged = !matches!(termination, Termination::MaxIterations | Termination::DampingOverflow);
+        report.converged = !matches!(
+            termination,
+            Termination::MaxIterations | Termination::DampingOverflow
+        );
         report.seconds = start.elapsed().as_secs_f64();
         Ok(report)
     }
@@ -300,7 +316,11 @@ impl PoseGraph {
 fn damping_scale(sys: &BlockSystem, damping: Damping) -> Vec<f64> {
     match damping {
         Damping::Identity => vec![1.0; sys.dim()],
-        Damping::Diagonal => sys.diagonal().into_iter().map(|d| d.clamp(1e-6, 1e32)).collect(),
+        Damping::Diagonal => sys
+            .diagonal()
+            .into_iter()
+            .map(|d| d.clamp(1e-6, 1e32))
+            .collect(),
     }
 }
 
@@ -309,7 +329,10 @@ fn cost_and_chi2(graph: &PoseGraph, x: &[Pose2]) -> (f64, f64) {
     let mut cost = 0.0;
     let mut chi2 = 0.0;
     for e in graph.edges() {
-        let s = quadratic_form(&e.information, &edge_error(&x[e.from], &x[e.to], &e.measurement));
+        let s = quadratic_form(
+            &e.information,
+            &edge_error(&x[e.from], &x[e.to], &e.measurement),
+        );
         cost += e.kernel.rho(s);
         chi2 += s;
     }

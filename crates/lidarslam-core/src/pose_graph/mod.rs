@@ -29,7 +29,9 @@ use std::collections::{BTreeSet, VecDeque};
 use crate::error::{Error, Result};
 use crate::geometry::{wrap_angle, Pose2};
 
-pub use levenberg_marquardt::{Damping, LevenbergMarquardt, LmOptions, OptimizeReport, Termination};
+pub use levenberg_marquardt::{
+    Damping, LevenbergMarquardt, LmOptions, OptimizeReport, Termination,
+};
 
 /// A 3x3 matrix, row-major.
 pub type Mat3 = [[f64; 3]; 3];
@@ -86,7 +88,9 @@ impl Robust {
     fn check(&self) -> Result<()> {
         match *self {
             Robust::None => Ok(()),
-            Robust::Huber(p) | Robust::Cauchy(p) => crate::error::positive("robust kernel parameter", p).map(|_| ()),
+            Robust::Huber(p) | Robust::Cauchy(p) => {
+                crate::error::positive("robust kernel parameter", p).map(|_| ())
+            }
         }
     }
 }
@@ -106,7 +110,13 @@ pub struct Edge {
 impl Edge {
     /// An edge with no robust kernel.
     pub fn new(from: usize, to: usize, measurement: Pose2, information: Mat3) -> Self {
-        Edge { from, to, measurement, information, kernel: Robust::None }
+        Edge {
+            from,
+            to,
+            measurement,
+            information,
+            kernel: Robust::None,
+        }
     }
 
     /// The same edge with another kernel.
@@ -124,7 +134,11 @@ pub fn edge_error(xi: &Pose2, xj: &Pose2, z: &Pose2) -> [f64; 3] {
     // r = R_i^T (t_j - t_i) - t_z, then e_t = R_z^T r.
     let rx = ci * dx + si * dy - z.x;
     let ry = -si * dx + ci * dy - z.y;
-    [cz * rx + sz * ry, -sz * rx + cz * ry, wrap_angle(xj.theta - xi.theta - z.theta)]
+    [
+        cz * rx + sz * ry,
+        -sz * rx + cz * ry,
+        wrap_angle(xj.theta - xi.theta - z.theta),
+    ]
 }
 
 /// Jacobians `(de/dX_i, de/dX_j)` of [`edge_error`] for the additive update
@@ -202,7 +216,11 @@ impl Default for PoseGraph {
 impl PoseGraph {
     /// An empty graph. Node 0 is fixed by default (once it exists), which removes the gauge freedom.
     pub fn new() -> Self {
-        PoseGraph { nodes: Vec::new(), edges: Vec::new(), fixed: BTreeSet::from([0]) }
+        PoseGraph {
+            nodes: Vec::new(),
+            edges: Vec::new(),
+            fixed: BTreeSet::from([0]),
+        }
     }
 
     /// Adds a node with its initial pose; returns its index.
@@ -221,16 +239,27 @@ impl PoseGraph {
         if edge.from >= n || edge.to >= n {
             return Err(Error::InvalidParameter {
                 name: "edge",
-                reason: format!("edge {}->{} names a node outside 0..{n}", edge.from, edge.to),
+                reason: format!(
+                    "edge {}->{} names a node outside 0..{n}",
+                    edge.from, edge.to
+                ),
             });
         }
         if !edge.measurement.is_finite() {
-            return Err(Error::NonFinite { what: "edge measurement" });
+            return Err(Error::NonFinite {
+                what: "edge measurement",
+            });
         }
-        let information = check_information(&edge.information)
-            .map_err(|reason| Error::InvalidParameter { name: "edge information", reason })?;
+        let information =
+            check_information(&edge.information).map_err(|reason| Error::InvalidParameter {
+                name: "edge information",
+                reason,
+            })?;
         edge.kernel.check()?;
-        self.edges.push(Edge { information, ..edge });
+        self.edges.push(Edge {
+            information,
+            ..edge
+        });
         Ok(self.edges.len() - 1)
     }
 
@@ -251,10 +280,13 @@ impl PoseGraph {
     pub fn set_kernel(&mut self, edge: usize, kernel: Robust) -> Result<()> {
         kernel.check()?;
         let n = self.edges.len();
-        let e = self.edges.get_mut(edge).ok_or_else(|| Error::InvalidParameter {
-            name: "edge",
-            reason: format!("edge index {edge} outside 0..{n}"),
-        })?;
+        let e = self
+            .edges
+            .get_mut(edge)
+            .ok_or_else(|| Error::InvalidParameter {
+                name: "edge",
+                reason: format!("edge index {edge} outside 0..{n}"),
+            })?;
         e.kernel = kernel;
         Ok(())
     }
@@ -300,7 +332,11 @@ impl PoseGraph {
     /// The error vector of edge `k` at the current poses, `None` if there is no such edge.
     pub fn edge_error(&self, k: usize) -> Option<[f64; 3]> {
         let e = self.edges.get(k)?;
-        Some(edge_error(&self.nodes[e.from], &self.nodes[e.to], &e.measurement))
+        Some(edge_error(
+            &self.nodes[e.from],
+            &self.nodes[e.to],
+            &e.measurement,
+        ))
     }
 
     /// Removes the edges for which `drop(edge, e^T Omega e)` holds (at the current
@@ -317,12 +353,21 @@ impl PoseGraph {
 
     /// `sum over edges of e^T Omega e`: no factor 1/2, robust kernels ignored.
     pub fn chi2(&self) -> f64 {
-        self.edges.iter().map(|e| quadratic_form(&e.information, &self.error_of(e))).sum()
+        self.edges
+            .iter()
+            .map(|e| quadratic_form(&e.information, &self.error_of(e)))
+            .sum()
     }
 
     /// `sum over edges of rho(e^T Omega e)`: what the optimizer minimizes.
     pub fn robust_cost(&self) -> f64 {
-        self.edges.iter().map(|e| e.kernel.rho(quadratic_form(&e.information, &self.error_of(e)))).sum()
+        self.edges
+            .iter()
+            .map(|e| {
+                e.kernel
+                    .rho(quadratic_form(&e.information, &self.error_of(e)))
+            })
+            .sum()
     }
 
     fn error_of(&self, e: &Edge) -> [f64; 3] {
@@ -370,7 +415,10 @@ impl PoseGraph {
             if !placed[k] {
                 break;
             }
-            let Some(next) = adjacency[k].iter().find_map(|&ei| self.relative(ei, k, k + 1)) else {
+            let Some(next) = adjacency[k]
+                .iter()
+                .find_map(|&ei| self.relative(ei, k, k + 1))
+            else {
                 break;
             };
             pose[k + 1] = pose[k].compose(&next);

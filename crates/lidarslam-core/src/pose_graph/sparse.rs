@@ -71,11 +71,16 @@ fn structure_key(graph: &PoseGraph) -> StructureKey {
             next += 1;
         }
     }
-    StructureKey { free_index, endpoints: graph.edges().iter().map(|e| (e.from, e.to)).collect() }
+    StructureKey {
+        free_index,
+        endpoints: graph.edges().iter().map(|e| (e.from, e.to)).collect(),
+    }
 }
 
 fn faer_error(what: &str, e: impl std::fmt::Debug) -> Error {
-    Error::Numerical { what: format!("{what}: {e:?}") }
+    Error::Numerical {
+        what: format!("{what}: {e:?}"),
+    }
 }
 
 /// AMD on the block graph (upper pattern of each block column: `rows_of[b]` then `b`),
@@ -93,11 +98,25 @@ fn block_amd(rows_of: &[Vec<usize>]) -> Result<(Vec<usize>, Vec<usize>)> {
     }
     let pattern = SymbolicSparseColMatRef::new_checked(nb, nb, &col_ptr, None, &row_idx);
     let (mut fwd, mut inv) = (vec![0usize; nb], vec![0usize; nb]);
-    let mut mem = MemBuffer::try_new(amd::order_scratch::<usize>(nb, row_idx.len()))
-        .map_err(|_| Error::TooLarge { what: "AMD workspace".into() })?;
-    amd::order(&mut fwd, &mut inv, pattern, Default::default(), MemStack::new(&mut mem))
-        .map_err(|e| faer_error("AMD ordering", e))?;
-    let expand = |p: &[usize]| p.iter().flat_map(|&b| [3 * b, 3 * b + 1, 3 * b + 2]).collect();
+    let mut mem =
+        MemBuffer::try_new(amd::order_scratch::<usize>(nb, row_idx.len())).map_err(|_| {
+            Error::TooLarge {
+                what: "AMD workspace".into(),
+            }
+        })?;
+    amd::order(
+        &mut fwd,
+        &mut inv,
+        pattern,
+        Default::default(),
+        MemStack::new(&mut mem),
+    )
+    .map_err(|e| faer_error("AMD ordering", e))?;
+    let expand = |p: &[usize]| {
+        p.iter()
+            .flat_map(|&b| [3 * b, 3 * b + 1, 3 * b + 2])
+            .collect()
+    };
     Ok((expand(&fwd), expand(&inv)))
 }
 
@@ -146,7 +165,11 @@ impl BlockSystem {
                     0
                 };
                 let free = |b: usize| (b != NOT_FREE).then_some(b);
-                EdgeSlot { bi: free(bi), bj: free(bj), m }
+                EdgeSlot {
+                    bi: free(bi),
+                    bj: free(bj),
+                    m,
+                }
             })
             .collect();
         let pattern = SymbolicSparseColMatRef::new_checked(n, n, &col_ptr, None, &row_idx);
@@ -165,7 +188,9 @@ impl BlockSystem {
             symbolic.factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default()),
             symbolic.solve_in_place_scratch::<f64>(1, Par::Seq),
         );
-        let mem = MemBuffer::try_new(req).map_err(|_| Error::TooLarge { what: "Cholesky workspace".into() })?;
+        let mem = MemBuffer::try_new(req).map_err(|_| Error::TooLarge {
+            what: "Cholesky workspace".into(),
+        })?;
         let nnz = row_idx.len();
         Ok(Some(BlockSystem {
             key,
@@ -187,13 +212,23 @@ impl BlockSystem {
         let k = &self.key;
         k.free_index.len() == graph.nodes().len()
             && k.endpoints.len() == graph.edges().len()
-            && k.free_index.iter().enumerate().all(|(i, &f)| (f == NOT_FREE) == graph.is_fixed(i))
-            && k.endpoints.iter().zip(graph.edges()).all(|(&(i, j), e)| e.from == i && e.to == j)
+            && k.free_index
+                .iter()
+                .enumerate()
+                .all(|(i, &f)| (f == NOT_FREE) == graph.is_fixed(i))
+            && k.endpoints
+                .iter()
+                .zip(graph.edges())
+                .all(|(&(i, j), e)| e.from == i && e.to == j)
     }
 
     /// Block index of each node (`None` if fixed).
     pub fn block_of(&self, node: usize) -> Option<usize> {
-        self.key.free_index.get(node).copied().filter(|&b| b != NOT_FREE)
+        self.key
+            .free_index
+            .get(node)
+            .copied()
+            .filter(|&b| b != NOT_FREE)
     }
 
     pub fn dim(&self) -> usize {
@@ -233,7 +268,9 @@ impl BlockSystem {
 
     /// The diagonal of `H`, scalar by scalar.
     pub fn diagonal(&self) -> Vec<f64> {
-        (0..self.dim()).map(|c| self.values[self.col_ptr[c + 1] - 1]).collect()
+        (0..self.dim())
+            .map(|c| self.values[self.col_ptr[c + 1] - 1])
+            .collect()
     }
 
     /// Solves `(H + diag(damping)) x = rhs` in place. `Ok(false)` if the damped matrix is not
@@ -244,7 +281,8 @@ impl BlockSystem {
         for (c, d) in damping.iter().enumerate().take(n) {
             self.damped[self.col_ptr[c + 1] - 1] += d;
         }
-        let pattern = SymbolicSparseColMatRef::new_checked(n, n, &self.col_ptr, None, &self.row_idx);
+        let pattern =
+            SymbolicSparseColMatRef::new_checked(n, n, &self.col_ptr, None, &self.row_idx);
         let a = SparseColMatRef::new(pattern, &self.damped);
         let stack = MemStack::new(&mut self.mem);
         let llt = match self.symbolic.factorize_numeric_llt::<f64>(
@@ -261,7 +299,12 @@ impl BlockSystem {
             Err(_) => return Ok(false),
         };
         let stack = MemStack::new(&mut self.mem);
-        llt.solve_in_place_with_conj(Conj::No, MatMut::from_column_major_slice_mut(rhs, n, 1), Par::Seq, stack);
+        llt.solve_in_place_with_conj(
+            Conj::No,
+            MatMut::from_column_major_slice_mut(rhs, n, 1),
+            Par::Seq,
+            stack,
+        );
         Ok(rhs.iter().all(|v| v.is_finite()))
     }
 }

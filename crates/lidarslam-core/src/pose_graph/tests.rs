@@ -47,9 +47,17 @@ fn jacobians_match_numerical_differentiation() {
                 };
                 let (ep, em) = (shifted(h), shifted(-h));
                 for r in 0..3 {
-                    let d = if r == 2 { wrap_angle(ep[r] - em[r]) } else { ep[r] - em[r] };
+                    let d = if r == 2 {
+                        wrap_angle(ep[r] - em[r])
+                    } else {
+                        ep[r] - em[r]
+                    };
                     let numeric = d / (2.0 * h);
-                    assert!((numeric - jac[r][c]).abs() < 1e-6, "d e{r} / d x{which}{c}: {numeric} vs {}", jac[r][c]);
+                    assert!(
+                        (numeric - jac[r][c]).abs() < 1e-6,
+                        "d e{r} / d x{which}{c}: {numeric} vs {}",
+                        jac[r][c]
+                    );
                 }
             }
         }
@@ -97,17 +105,31 @@ fn graph_rejects_bad_edges() {
     assert!(g.add_node(Pose2::new(f64::NAN, 0.0, 0.0)).is_err());
     let m = Pose2::new(1.0, 0.0, 0.0);
     assert!(g.add_edge(Edge::new(0, 2, m, INFO)).is_err());
-    assert!(g.add_edge(Edge::new(0, 1, Pose2::new(f64::INFINITY, 0.0, 0.0), INFO)).is_err());
+    assert!(g
+        .add_edge(Edge::new(0, 1, Pose2::new(f64::INFINITY, 0.0, 0.0), INFO))
+        .is_err());
     let mut asym = INFO;
     asym[0][1] = 1.0;
     assert!(g.add_edge(Edge::new(0, 1, m, asym)).is_err());
-    assert!(g.add_edge(Edge::new(0, 1, m, [[1.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 1.0]])).is_err());
-    assert!(g.add_edge(Edge::new(0, 1, m, INFO).with_kernel(Robust::Huber(-1.0))).is_err());
+    assert!(g
+        .add_edge(Edge::new(
+            0,
+            1,
+            m,
+            [[1.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 1.0]]
+        ))
+        .is_err());
+    assert!(g
+        .add_edge(Edge::new(0, 1, m, INFO).with_kernel(Robust::Huber(-1.0)))
+        .is_err());
     assert!(g.set_fixed(5, true).is_err());
     assert_eq!(g.add_edge(Edge::new(0, 1, m, INFO)).unwrap(), 0);
     assert!(g.chi2() < 1e-30);
     g.nodes_mut()[1].y = f64::NAN;
-    assert!(matches!(g.optimize(&LmOptions::default()), Err(Error::NonFinite { .. })));
+    assert!(matches!(
+        g.optimize(&LmOptions::default()),
+        Err(Error::NonFinite { .. })
+    ));
 }
 
 /// The square 0 -> 1 -> 2 -> 3 -> 0 of side 1 (turning left at each corner) plus a diagonal.
@@ -126,7 +148,8 @@ fn graph_from(truth: &[Pose2], pairs: &[(usize, usize)], init: &[Pose2]) -> Pose
         g.add_node(*p).unwrap();
     }
     for &(i, j) in pairs {
-        g.add_edge(Edge::new(i, j, truth[i].between(&truth[j]), INFO)).unwrap();
+        g.add_edge(Edge::new(i, j, truth[i].between(&truth[j]), INFO))
+            .unwrap();
     }
     g
 }
@@ -136,15 +159,29 @@ const SQUARE_EDGES: [(usize, usize); 5] = [(0, 1), (1, 2), (2, 3), (3, 0), (0, 2
 #[test]
 fn consistent_square_reaches_zero_chi2_at_the_truth() {
     let truth = square_truth();
-    let init = [truth[0], Pose2::new(1.3, -0.2, 1.2), Pose2::new(0.7, 1.4, 2.8), Pose2::new(-0.3, 0.8, -1.2)];
+    let init = [
+        truth[0],
+        Pose2::new(1.3, -0.2, 1.2),
+        Pose2::new(0.7, 1.4, 2.8),
+        Pose2::new(-0.3, 0.8, -1.2),
+    ];
     for damping in [Damping::Diagonal, Damping::Identity] {
         let mut g = graph_from(&truth, &SQUARE_EDGES, &init);
-        let report = g.optimize(&LmOptions { damping, ..LmOptions::default() }).unwrap();
+        let report = g
+            .optimize(&LmOptions {
+                damping,
+                ..LmOptions::default()
+            })
+            .unwrap();
         assert!(report.converged, "{report:?}");
         assert!(report.initial_chi2 > 100.0);
         assert!(report.final_chi2 < 1e-16, "{report:?}");
         for (p, t) in g.nodes().iter().zip(&truth) {
-            assert!((p.x - t.x).abs() < 1e-9 && (p.y - t.y).abs() < 1e-9 && wrap_angle(p.theta - t.theta).abs() < 1e-9);
+            assert!(
+                (p.x - t.x).abs() < 1e-9
+                    && (p.y - t.y).abs() < 1e-9
+                    && wrap_angle(p.theta - t.theta).abs() < 1e-9
+            );
         }
     }
 }
@@ -210,7 +247,9 @@ fn dense_gauss_newton(g: &PoseGraph, iterations: usize) -> Vec<Pose2> {
             }
         }
         for c in 0..n {
-            let p = (c..n).max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs())).unwrap();
+            let p = (c..n)
+                .max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs()))
+                .unwrap();
             a.swap(c, p);
             for r in c + 1..n {
                 let f = a[r][c] / a[c][c];
@@ -225,7 +264,11 @@ fn dense_gauss_newton(g: &PoseGraph, iterations: usize) -> Vec<Pose2> {
         }
         for (col, &node) in free.iter().enumerate() {
             let p = &mut x[node];
-            *p = Pose2::new(p.x + d[3 * col], p.y + d[3 * col + 1], wrap_angle(p.theta + d[3 * col + 2]));
+            *p = Pose2::new(
+                p.x + d[3 * col],
+                p.y + d[3 * col + 1],
+                wrap_angle(p.theta + d[3 * col + 2]),
+            );
         }
     }
     x
@@ -249,8 +292,12 @@ fn noisy_ring(n: usize, loop_every: usize, noise: f64, seed: u64) -> (PoseGraph,
     let mut g = PoseGraph::new();
     g.add_node(truth[0]).unwrap(); // fixed: the optimum of a consistent graph is the truth
     for t in &truth[1..] {
-        g.add_node(Pose2::new(t.x + rng.range(-0.3, 0.3), t.y + rng.range(-0.3, 0.3), t.theta + rng.range(-0.2, 0.2)))
-            .unwrap();
+        g.add_node(Pose2::new(
+            t.x + rng.range(-0.3, 0.3),
+            t.y + rng.range(-0.3, 0.3),
+            t.theta + rng.range(-0.2, 0.2),
+        ))
+        .unwrap();
     }
     let mut pairs: Vec<(usize, usize)> = (0..n).map(|k| (k, (k + 1) % n)).collect();
     pairs.extend((0..n).step_by(loop_every).map(|k| (k, (k + n / 2) % n)));
@@ -268,10 +315,18 @@ fn noisy_ring(n: usize, loop_every: usize, noise: f64, seed: u64) -> (PoseGraph,
 
 #[test]
 fn inconsistent_graph_matches_dense_gauss_newton() {
-    let cases = [(1, noisy_ring(12, 3, 0.05, 1).0, Damping::Diagonal), (2, graph_noisy_square(), Damping::Identity)];
+    let cases = [
+        (1, noisy_ring(12, 3, 0.05, 1).0, Damping::Diagonal),
+        (2, graph_noisy_square(), Damping::Identity),
+    ];
     for (seed, g0, damping) in cases {
         let mut g = g0.clone();
-        let report = g.optimize(&LmOptions { damping, ..LmOptions::default() }).unwrap();
+        let report = g
+            .optimize(&LmOptions {
+                damping,
+                ..LmOptions::default()
+            })
+            .unwrap();
         assert!(report.converged, "seed {seed}: {report:?}");
         assert!(report.final_chi2 > 1e-3, "the graph should be inconsistent");
         // Gradient of chi2, numerically, at the solution: ~0 relative to its scale.
@@ -294,9 +349,17 @@ fn inconsistent_graph_matches_dense_gauss_newton() {
         assert!(worst < 1e-4, "seed {seed}: gradient {worst}");
         let reference = dense_gauss_newton(&g0, 30);
         let chi2_ref = chi2_at(&g0, &reference);
-        assert!((report.final_chi2 - chi2_ref).abs() <= 1e-9 * chi2_ref, "{} vs {chi2_ref}", report.final_chi2);
+        assert!(
+            (report.final_chi2 - chi2_ref).abs() <= 1e-9 * chi2_ref,
+            "{} vs {chi2_ref}",
+            report.final_chi2
+        );
         for (p, q) in x.iter().zip(&reference) {
-            assert!((p.x - q.x).abs() < 1e-7 && (p.y - q.y).abs() < 1e-7 && wrap_angle(p.theta - q.theta).abs() < 1e-7);
+            assert!(
+                (p.x - q.x).abs() < 1e-7
+                    && (p.y - q.y).abs() < 1e-7
+                    && wrap_angle(p.theta - q.theta).abs() < 1e-7
+            );
         }
     }
 }
@@ -317,10 +380,19 @@ fn robust_kernel_down_weights_a_wrong_loop_closure() {
     let (clean, truth) = noisy_ring(16, 4, 0.0, 3);
     let n_ring = 16;
     let mut with_outlier = clean.clone();
-    let outlier = with_outlier.add_edge(Edge::new(2, 9, Pose2::new(4.0, -3.0, 2.0), INFO)).unwrap();
-    let error_to_truth =
-        |g: &PoseGraph| g.nodes().iter().zip(&truth).fold(0.0f64, |m, (p, t)| m.max((p.x - t.x).hypot(p.y - t.y)));
-    let opts = LmOptions { max_iterations: 300, ..LmOptions::default() };
+    let outlier = with_outlier
+        .add_edge(Edge::new(2, 9, Pose2::new(4.0, -3.0, 2.0), INFO))
+        .unwrap();
+    let error_to_truth = |g: &PoseGraph| {
+        g.nodes()
+            .iter()
+            .zip(&truth)
+            .fold(0.0f64, |m, (p, t)| m.max((p.x - t.x).hypot(p.y - t.y)))
+    };
+    let opts = LmOptions {
+        max_iterations: 300,
+        ..LmOptions::default()
+    };
     let mut plain = with_outlier.clone();
     plain.optimize(&opts).unwrap();
     // Without a kernel the outlier drags the poses by metres.
@@ -332,7 +404,11 @@ fn robust_kernel_down_weights_a_wrong_loop_closure() {
     cauchy.set_kernel_all(Robust::Cauchy(1.0)).unwrap();
     let report = cauchy.optimize(&opts).unwrap();
     assert!(report.converged && report.final_cost < report.initial_cost);
-    assert!(error_to_truth(&cauchy) < 0.01, "Cauchy: {} (plain {e_plain})", error_to_truth(&cauchy));
+    assert!(
+        error_to_truth(&cauchy) < 0.01,
+        "Cauchy: {} (plain {e_plain})",
+        error_to_truth(&cauchy)
+    );
 
     // Huber on the loop closures only (odometry edges unrobustified, the usual practice): its
     // influence is bounded but not zero, so a small pull remains (0.18 m here).
@@ -342,14 +418,21 @@ fn robust_kernel_down_weights_a_wrong_loop_closure() {
     }
     let report = huber.optimize(&opts).unwrap();
     assert!(report.converged);
-    assert!(error_to_truth(&huber) < 0.1 * e_plain, "Huber: {} (plain {e_plain})", error_to_truth(&huber));
+    assert!(
+        error_to_truth(&huber) < 0.1 * e_plain,
+        "Huber: {} (plain {e_plain})",
+        error_to_truth(&huber)
+    );
 }
 
 #[test]
 fn optimization_is_deterministic_and_cache_reuse_changes_nothing() {
     let (g0, _) = noisy_ring(60, 5, 0.05, 9);
     let bits = |g: &PoseGraph| -> Vec<u64> {
-        g.nodes().iter().flat_map(|p| [p.x.to_bits(), p.y.to_bits(), p.theta.to_bits()]).collect()
+        g.nodes()
+            .iter()
+            .flat_map(|p| [p.x.to_bits(), p.y.to_bits(), p.theta.to_bits()])
+            .collect()
     };
     let (mut a, mut b) = (g0.clone(), g0.clone());
     let ra = a.optimize(&LmOptions::default()).unwrap();
@@ -368,7 +451,8 @@ fn optimization_is_deterministic_and_cache_reuse_changes_nothing() {
     assert_eq!(bits(&d), bits(&a));
 
     // Adding an edge changes the structure: rebuilt; re-running is a warm start.
-    d.add_edge(Edge::new(3, 40, Pose2::new(0.5, 0.2, 0.1), INFO)).unwrap();
+    d.add_edge(Edge::new(3, 40, Pose2::new(0.5, 0.2, 0.1), INFO))
+        .unwrap();
     let re = lm.optimize(&mut d).unwrap();
     assert!(!re.reused_symbolic && re.converged);
     let rf = lm.optimize(&mut d).unwrap();
@@ -391,14 +475,23 @@ fn degenerate_graphs_do_not_fail() {
     let r = g.optimize(&opts).unwrap();
     assert_eq!(r.termination, Termination::NothingToOptimize);
 
-    let init = [truth[0], Pose2::new(1.2, 0.1, 1.4), Pose2::new(0.9, 1.1, 3.0), Pose2::new(0.1, 0.9, -1.4)];
+    let init = [
+        truth[0],
+        Pose2::new(1.2, 0.1, 1.4),
+        Pose2::new(0.9, 1.1, 3.0),
+        Pose2::new(0.1, 0.9, -1.4),
+    ];
     let mut g = graph_from(&truth, &SQUARE_EDGES, &init);
     g.add_node(Pose2::new(7.0, 7.0, 0.0)).unwrap();
-    g.add_edge(Edge::new(2, 2, Pose2::new(0.1, 0.0, 0.0), INFO)).unwrap();
+    g.add_edge(Edge::new(2, 2, Pose2::new(0.1, 0.0, 0.0), INFO))
+        .unwrap();
     let r = g.optimize(&opts).unwrap();
     assert!(r.converged, "{r:?}");
     assert_eq!(g.nodes()[4], Pose2::new(7.0, 7.0, 0.0));
-    let self_loop = quadratic_form(&INFO, &edge_error(&g.nodes()[2], &g.nodes()[2], &Pose2::new(0.1, 0.0, 0.0)));
+    let self_loop = quadratic_form(
+        &INFO,
+        &edge_error(&g.nodes()[2], &g.nodes()[2], &Pose2::new(0.1, 0.0, 0.0)),
+    );
     assert!((r.final_chi2 - self_loop).abs() < 1e-9);
 
     let mut free = graph_from(&truth, &SQUARE_EDGES, &init);
@@ -407,7 +500,11 @@ fn degenerate_graphs_do_not_fail() {
     assert!(r.final_chi2 < 1e-12, "{r:?}");
 
     assert!(LevenbergMarquardt::new(LmOptions { tau: 0.0, ..opts }).is_err());
-    assert!(LevenbergMarquardt::new(LmOptions { relative_cost_tolerance: f64::NAN, ..opts }).is_err());
+    assert!(LevenbergMarquardt::new(LmOptions {
+        relative_cost_tolerance: f64::NAN,
+        ..opts
+    })
+    .is_err());
 }
 
 #[test]
@@ -430,15 +527,26 @@ fn remove_edges_where_sees_the_mahalanobis_error() {
         g.add_node(Pose2::new(x, 0.0, 0.0)).unwrap();
     }
     let info = [[100.0, 0.0, 0.0], [0.0, 100.0, 0.0], [0.0, 0.0, 100.0]];
-    g.add_edge(Edge::new(0, 1, Pose2::new(1.0, 0.0, 0.0), info)).unwrap(); // exact
-    g.add_edge(Edge::new(1, 2, Pose2::new(1.0, 0.2, 0.0), info)).unwrap(); // 0.2 m off: d2 = 4
-    g.add_edge(Edge::new(0, 2, Pose2::new(2.0, 0.0, 0.1), info)).unwrap(); // 0.1 rad off: d2 = 1
+    g.add_edge(Edge::new(0, 1, Pose2::new(1.0, 0.0, 0.0), info))
+        .unwrap(); // exact
+    g.add_edge(Edge::new(1, 2, Pose2::new(1.0, 0.2, 0.0), info))
+        .unwrap(); // 0.2 m off: d2 = 4
+    g.add_edge(Edge::new(0, 2, Pose2::new(2.0, 0.0, 0.1), info))
+        .unwrap(); // 0.1 rad off: d2 = 1
     let mut seen = Vec::new();
     let removed = g.remove_edges_where(|e, d2| {
         seen.push((e.from, e.to, d2));
         d2 > 2.0
     });
     assert_eq!(removed, 1);
-    assert_eq!(g.edges().iter().map(|e| (e.from, e.to)).collect::<Vec<_>>(), vec![(0, 1), (0, 2)]);
-    assert!((seen[0].2).abs() < 1e-12 && (seen[1].2 - 4.0).abs() < 1e-9 && (seen[2].2 - 1.0).abs() < 1e-9, "{seen:?}");
+    assert_eq!(
+        g.edges().iter().map(|e| (e.from, e.to)).collect::<Vec<_>>(),
+        vec![(0, 1), (0, 2)]
+    );
+    assert!(
+        (seen[0].2).abs() < 1e-12
+            && (seen[1].2 - 4.0).abs() < 1e-9
+            && (seen[2].2 - 1.0).abs() < 1e-9,
+        "{seen:?}"
+    );
 }

@@ -37,7 +37,11 @@ impl Found {
 
 /// "None found" within a squared distance `max_d2`: any point at most that far comes before it.
 pub(super) const fn none_within(max_d2: f64) -> Found {
-    Found { d2: max_d2, index: u32::MAX, slot: NO_SLOT }
+    Found {
+        d2: max_d2,
+        index: u32::MAX,
+        slot: NO_SLOT,
+    }
 }
 
 /// The search order: nearer first, then the lower original index.
@@ -155,17 +159,28 @@ enum Node {
 impl KdTree2 {
     /// The tree over `points` (finite, fewer than 2^32).
     pub fn new(points: &[[f64; 2]]) -> KdTree2 {
-        let mut items: Vec<([f64; 2], u32)> = points.iter().enumerate().map(|(i, &p)| (p, i as u32)).collect();
+        let mut items: Vec<([f64; 2], u32)> = points
+            .iter()
+            .enumerate()
+            .map(|(i, &p)| (p, i as u32))
+            .collect();
         let mut nodes = Vec::with_capacity(2 * points.len() / LEAF_SIZE + 1);
         Self::build(&mut nodes, &mut items, 0);
         let (points, index) = items.into_iter().unzip();
-        KdTree2 { points, index, nodes }
+        KdTree2 {
+            points,
+            index,
+            nodes,
+        }
     }
 
     /// Appends the nodes of `items` (slots `start..`) in preorder, reordering `items`.
     fn build(nodes: &mut Vec<Node>, items: &mut [([f64; 2], u32)], start: usize) {
         if items.len() <= LEAF_SIZE {
-            nodes.push(Node::Leaf { start: start as u32, end: (start + items.len()) as u32 });
+            nodes.push(Node::Leaf {
+                start: start as u32,
+                end: (start + items.len()) as u32,
+            });
             return;
         }
         let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
@@ -180,12 +195,20 @@ impl KdTree2 {
         items.select_nth_unstable_by(mid, |a, b| a.0[axis].total_cmp(&b.0[axis]));
         let value = items[mid].0[axis];
         let me = nodes.len();
-        nodes.push(Node::Split { axis: axis as u8, value, right: 0 });
+        nodes.push(Node::Split {
+            axis: axis as u8,
+            value,
+            right: 0,
+        });
         let (left, right) = items.split_at_mut(mid);
         Self::build(nodes, left, start);
         let right_node = nodes.len() as u32;
         Self::build(nodes, right, start + mid);
-        nodes[me] = Node::Split { axis: axis as u8, value, right: right_node };
+        nodes[me] = Node::Split {
+            axis: axis as u8,
+            value,
+            right: right_node,
+        };
     }
 
     /// Offers `state` every point of the leaves under `node` that may hold one within its
@@ -196,13 +219,21 @@ impl KdTree2 {
                 for s in start as usize..end as usize {
                     let d = self.d2(s, q);
                     if d <= state.worst() {
-                        state.offer(Found { d2: d, index: self.index[s], slot: s as u32 });
+                        state.offer(Found {
+                            d2: d,
+                            index: self.index[s],
+                            slot: s as u32,
+                        });
                     }
                 }
             }
             Node::Split { axis, value, right } => {
                 let diff = q[axis as usize] - value;
-                let (near, far) = if diff < 0.0 { (node + 1, right as usize) } else { (right as usize, node + 1) };
+                let (near, far) = if diff < 0.0 {
+                    (node + 1, right as usize)
+                } else {
+                    (right as usize, node + 1)
+                };
                 self.search_from(near, q, state);
                 // `<=`: a point exactly as far may still win on its index.
                 if diff * diff <= state.worst() {
@@ -276,12 +307,20 @@ impl Fan {
     /// the same way) and turn less than a full circle from the first to the last; at least
     /// three points, none at the origin, coordinates below 1e150 (their products finite).
     pub fn new(points: &[[f64; 2]]) -> Option<Fan> {
-        if points.len() < 3 || !points.iter().all(|p| p[0].abs() < 1e150 && p[1].abs() < 1e150) {
+        if points.len() < 3
+            || !points
+                .iter()
+                .all(|p| p[0].abs() < 1e150 && p[1].abs() < 1e150)
+        {
             return None;
         }
         let cross = |a: [f64; 2], b: [f64; 2]| a[0] * b[1] - a[1] * b[0];
         let l1 = |a: [f64; 2]| a[0].abs() + a[1].abs();
-        let turn = if cross(points[0], points[1]) > 0.0 { 1.0 } else { -1.0 };
+        let turn = if cross(points[0], points[1]) > 0.0 {
+            1.0
+        } else {
+            -1.0
+        };
         let first = points[0];
         let mut past_half = false;
         for w in points.windows(2) {
@@ -303,14 +342,29 @@ impl Fan {
                 return None; // back at the first point's direction
             }
         }
-        let norms = points.iter().map(|&p| [p[0] * p[0] + p[1] * p[1], l1(p)]).collect();
-        Some(Fan { points: points.to_vec(), norms, turn })
+        let norms = points
+            .iter()
+            .map(|&p| [p[0] * p[0] + p[1] * p[1], l1(p)])
+            .collect();
+        Some(Fan {
+            points: points.to_vec(),
+            norms,
+            turn,
+        })
     }
 
     /// Does the walk `walk` (turning `turn` away from `x`) end at slot `j`, given the worst
     /// kept squared distance? Arms the walk. `x_norms`: `|x|^2, FAN_EPSILON (|x_x| + |x_y|)`.
     #[inline(always)]
-    fn ends(&self, x: [f64; 2], x_norms: [f64; 2], j: usize, turn: f64, walk: &mut Walk, worst: f64) -> bool {
+    fn ends(
+        &self,
+        x: [f64; 2],
+        x_norms: [f64; 2],
+        j: usize,
+        turn: f64,
+        walk: &mut Walk,
+        worst: f64,
+    ) -> bool {
         let p = self.points[j];
         let [r2, l1] = self.norms[j];
         // Products of x and p within `e` of their exact values.
@@ -337,11 +391,18 @@ impl Nearest for Fan {
 
     fn search<S: SearchState + ?Sized>(&self, x: [f64; 2], hint: usize, state: &mut S) {
         let n = self.points.len();
-        let x_norms = [x[0] * x[0] + x[1] * x[1], FAN_EPSILON * (x[0].abs() + x[1].abs())];
+        let x_norms = [
+            x[0] * x[0] + x[1] * x[1],
+            FAN_EPSILON * (x[0].abs() + x[1].abs()),
+        ];
         let offer = |state: &mut S, j: usize| {
             let d = self.d2(j, x);
             if d <= state.worst() {
-                state.offer(Found { d2: d, index: j as u32, slot: j as u32 });
+                state.offer(Found {
+                    d2: d,
+                    index: j as u32,
+                    slot: j as u32,
+                });
             }
         };
         // The next slots of the forward and backward walks, and how many are not looked at.
@@ -387,12 +448,26 @@ pub(super) mod tests {
         let mut rng = Rng(77);
         let mut cases = Vec::new();
         for n in [1, 2, 7, 8, 9, 17, 100, 1000] {
-            cases.push((0..n).map(|_| [rng.uniform(-5.0, 5.0), rng.uniform(-3.0, 3.0)]).collect());
+            cases.push(
+                (0..n)
+                    .map(|_| [rng.uniform(-5.0, 5.0), rng.uniform(-3.0, 3.0)])
+                    .collect(),
+            );
         }
-        cases.push((0..300).map(|i| [0.01 * i as f64, 2.0 - 0.003 * i as f64]).collect());
+        cases.push(
+            (0..300)
+                .map(|i| [0.01 * i as f64, 2.0 - 0.003 * i as f64])
+                .collect(),
+        );
         cases.push(scan(&room(), &Pose2::new(0.3, -0.2, 0.4), 720, 20.0));
-        cases.push((0..400).map(|i| [(i % 20) as f64 * 0.1, (i / 20) as f64 * 0.1]).collect());
-        let mut dup: Vec<[f64; 2]> = (0..50).map(|i| [(i % 5) as f64, 0.5 * (i % 3) as f64]).collect();
+        cases.push(
+            (0..400)
+                .map(|i| [(i % 20) as f64 * 0.1, (i / 20) as f64 * 0.1])
+                .collect(),
+        );
+        let mut dup: Vec<[f64; 2]> = (0..50)
+            .map(|i| [(i % 5) as f64, 0.5 * (i % 3) as f64])
+            .collect();
         dup.extend(vec![[1.0, 1.0]; 30]);
         cases.push(dup);
         cases
@@ -404,7 +479,14 @@ pub(super) mod tests {
     pub fn fans() -> Vec<Vec<[f64; 2]>> {
         let world = room();
         let mut out = Vec::new();
-        for (k, pose) in [Pose2::new(0.3, -0.2, 0.4), Pose2::new(-4.0, 3.5, 2.0), Pose2::new(3.9, -3.0, -0.7)].iter().enumerate() {
+        for (k, pose) in [
+            Pose2::new(0.3, -0.2, 0.4),
+            Pose2::new(-4.0, 3.5, 2.0),
+            Pose2::new(3.9, -3.0, -0.7),
+        ]
+        .iter()
+        .enumerate()
+        {
             let full = scan(&world, pose, 720, 20.0);
             // Whole centimetres, as Intel's ranges are.
             let cm: Vec<[f64; 2]> = full
@@ -436,8 +518,12 @@ pub(super) mod tests {
     /// The `k` points of `points` nearest to `q` within `max_d2`, by brute force: sorted
     /// by distance, then index (a stable sort of the index order).
     fn brute(points: &[[f64; 2]], q: [f64; 2], k: usize, max_d2: f64) -> Vec<(f64, u32)> {
-        let mut all: Vec<(f64, u32)> =
-            points.iter().enumerate().map(|(i, &p)| (d2(q, p), i as u32)).filter(|e| e.0 <= max_d2).collect();
+        let mut all: Vec<(f64, u32)> = points
+            .iter()
+            .enumerate()
+            .map(|(i, &p)| (d2(q, p), i as u32))
+            .filter(|e| e.0 <= max_d2)
+            .collect();
         all.sort_by(|a, b| a.0.total_cmp(&b.0));
         all.truncate(k);
         all
@@ -446,10 +532,17 @@ pub(super) mod tests {
     /// Queries around `points`: uniform over their box and beyond, and the points
     /// themselves and points near them (at and between the points, as ICP asks).
     fn queries(rng: &mut Rng, points: &[[f64; 2]]) -> Vec<[f64; 2]> {
-        let mut q: Vec<[f64; 2]> = (0..100).map(|_| [rng.uniform(-8.0, 8.0), rng.uniform(-6.0, 6.0)]).collect();
+        let mut q: Vec<[f64; 2]> = (0..100)
+            .map(|_| [rng.uniform(-8.0, 8.0), rng.uniform(-6.0, 6.0)])
+            .collect();
         q.extend(points.iter().copied().take(100));
         let step = (points.len() / 100).max(1);
-        q.extend(points.iter().step_by(step).map(|p| [p[0] + 0.05 * rng.gaussian(), p[1] + 0.05 * rng.gaussian()]));
+        q.extend(
+            points
+                .iter()
+                .step_by(step)
+                .map(|p| [p[0] + 0.05 * rng.gaussian(), p[1] + 0.05 * rng.gaussian()]),
+        );
         q.push([0.0, 0.0]);
         q
     }
@@ -465,8 +558,15 @@ pub(super) mod tests {
     ) {
         let got = nn.nearest_n::<N>(q, max_d2, hint);
         let want = brute(points, q, N, max_d2);
-        let found: Vec<(f64, u32)> = got.iter().filter(|f| f.is_some()).map(|f| (f.d2, f.index)).collect();
-        assert_eq!(found, want, "N = {N}, q = {q:?}, max_d2 = {max_d2}, hint = {hint}");
+        let found: Vec<(f64, u32)> = got
+            .iter()
+            .filter(|f| f.is_some())
+            .map(|f| (f.d2, f.index))
+            .collect();
+        assert_eq!(
+            found, want,
+            "N = {N}, q = {q:?}, max_d2 = {max_d2}, hint = {hint}"
+        );
         for f in &got {
             if f.is_some() {
                 assert_eq!(index(f.slot as usize), f.index);
@@ -477,7 +577,12 @@ pub(super) mod tests {
         }
     }
 
-    fn check_all<T: Nearest>(nn: &T, index: impl Fn(usize) -> u32 + Copy, points: &[[f64; 2]], rng: &mut Rng) {
+    fn check_all<T: Nearest>(
+        nn: &T,
+        index: impl Fn(usize) -> u32 + Copy,
+        points: &[[f64; 2]],
+        rng: &mut Rng,
+    ) {
         let mut found = Vec::new();
         for q in queries(rng, points) {
             let hint = (rng.next() * (points.len() + 2) as f64) as usize; // sometimes out of range
@@ -491,7 +596,11 @@ pub(super) mod tests {
             for k in [1, 9, 20] {
                 nn.nearest_k(q, k, hint, &mut found);
                 let got: Vec<(f64, u32)> = found.iter().map(|f| (f.d2, f.index)).collect();
-                assert_eq!(got, brute(points, q, k, f64::INFINITY), "k = {k}, q = {q:?}");
+                assert_eq!(
+                    got,
+                    brute(points, q, k, f64::INFINITY),
+                    "k = {k}, q = {q:?}"
+                );
             }
             // The bound is inclusive.
             let [best] = nn.nearest_n::<1>(q, f64::INFINITY, hint);
@@ -508,7 +617,11 @@ pub(super) mod tests {
         let mut rng = Rng(78);
         for points in point_sets().into_iter().chain(fans()) {
             let tree = KdTree2::new(&points);
-            assert!(tree.index.iter().enumerate().all(|(s, &i)| tree.points[s] == points[i as usize]));
+            assert!(tree
+                .index
+                .iter()
+                .enumerate()
+                .all(|(s, &i)| tree.points[s] == points[i as usize]));
             check_all(&tree, |s| tree.index[s], &points, &mut rng);
         }
     }
@@ -517,7 +630,8 @@ pub(super) mod tests {
     fn fan_equals_brute_force() {
         let mut rng = Rng(79);
         for points in fans() {
-            let fan = Fan::new(&points).unwrap_or_else(|| panic!("a fan: {} points from {:?}", points.len(), points[0]));
+            let fan = Fan::new(&points)
+                .unwrap_or_else(|| panic!("a fan: {} points from {:?}", points.len(), points[0]));
             check_all(&fan, |s| s as u32, &points, &mut rng);
         }
     }
@@ -545,10 +659,16 @@ pub(super) mod tests {
     fn only_fans_are_fans() {
         // Random points, a grid (with the origin), duplicates; a line is a fan.
         let sets = point_sets();
-        for p in sets.iter().filter(|p| p.len() >= 7 && p.len() != 300 && p.len() != 720) {
+        for p in sets
+            .iter()
+            .filter(|p| p.len() >= 7 && p.len() != 300 && p.len() != 720)
+        {
             assert!(Fan::new(p).is_none(), "{} points", p.len());
         }
-        assert!(Fan::new(&sets.iter().find(|p| p.len() == 300).unwrap()[..]).is_some(), "a line");
+        assert!(
+            Fan::new(&sets.iter().find(|p| p.len() == 300).unwrap()[..]).is_some(),
+            "a line"
+        );
         let mut fan = fans()[0].clone();
         assert!(Fan::new(&fan).is_some());
         fan.swap(10, 11); // one step backwards
@@ -563,10 +683,15 @@ pub(super) mod tests {
         let mut fan = fans()[0].clone();
         fan.insert(11, fan[10]); // a repeated point
         assert!(Fan::new(&fan).is_none());
-        let huge: Vec<[f64; 2]> = fans()[0].iter().map(|p| [p[0] * 1e150, p[1] * 1e150]).collect();
+        let huge: Vec<[f64; 2]> = fans()[0]
+            .iter()
+            .map(|p| [p[0] * 1e150, p[1] * 1e150])
+            .collect();
         assert!(Fan::new(&huge).is_none(), "products would overflow");
         // A circle of points closed on itself (the last point at the first's angle).
-        let mut circle: Vec<[f64; 2]> = (0..36).map(|i| [(i as f64 * 0.1745).cos(), (i as f64 * 0.1745).sin()]).collect();
+        let mut circle: Vec<[f64; 2]> = (0..36)
+            .map(|i| [(i as f64 * 0.1745).cos(), (i as f64 * 0.1745).sin()])
+            .collect();
         assert!(Fan::new(&circle).is_some());
         circle.push([2.0, 0.0]);
         assert!(Fan::new(&circle).is_none());
