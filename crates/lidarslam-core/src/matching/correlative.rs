@@ -303,6 +303,81 @@ mod tests {
     }
 
     #[test]
+    fn the_search_equals_a_per_candidate_search() {
+        // The row-sliced sums of every angle, in parallel: the optimum must equal a
+        // per-candidate search with `search::score` bit for bit, on a grid of random
+        // values, with points near and far (many angles) and windows that leave the grid
+        // on every side.
+        let mut rng = Rng(11);
+        let g = GridGeometry::new([-2.0, -1.5], 10.0, 40, 30).unwrap();
+        let values: Vec<f32> = (0..1200).map(|_| rng.next() as f32).collect();
+        let grid = ProbabilityGrid::from_values(
+            g,
+            values,
+            ProbabilityOptions {
+                unknown: 0.2,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        for case in 0..12 {
+            let n = 5 + case * 7;
+            let scan: Vec<[f64; 2]> = (0..n)
+                .map(|i| {
+                    let (a, r) = (
+                        rng.uniform(-3.1, 3.1),
+                        if i == 0 { 3.0 } else { rng.uniform(0.05, 2.5) },
+                    );
+                    [r * a.cos(), r * a.sin()]
+                })
+                .collect();
+            let initial = Pose2::new(
+                rng.uniform(-2.0, 2.0),
+                rng.uniform(-1.5, 1.5),
+                rng.uniform(-3.1, 3.1),
+            );
+            let window = SearchWindow {
+                linear: [0.1, 0.3, 0.5, 0.7][case % 4],
+                angular: 1.5,
+            };
+            let r = matcher(window.linear, window.angular, 0.0)
+                .match_scan(&grid, &scan, &initial)
+                .unwrap();
+            let space = search::prepare_space(&grid, &scan, &initial, &window).unwrap();
+            assert!(
+                space.angular_steps > 40,
+                "case {case}: {} steps",
+                space.angular_steps
+            );
+            let view = grid.view();
+            let mut best: Option<Candidate> = None;
+            for k in -space.angular_steps..=space.angular_steps {
+                let cells = search::rotate(&grid, &scan, &space, k).unwrap().cells;
+                for dy in -space.linear_steps..=space.linear_steps {
+                    for dx in -space.linear_steps..=space.linear_steps {
+                        let c = Candidate {
+                            angle: k,
+                            dx,
+                            dy,
+                            score: score(&view, &cells, dx, dy),
+                        };
+                        if best.is_none_or(|b| c.beats(&b)) {
+                            best = Some(c);
+                        }
+                    }
+                }
+            }
+            let best = best.unwrap();
+            let pose = space.pose(&best);
+            assert_eq!(
+                (r.pose.x, r.pose.y, r.pose.theta, r.score),
+                (pose.x, pose.y, pose.theta, best.score),
+                "case {case}"
+            );
+        }
+    }
+
+    #[test]
     fn recovers_fifty_random_poses() {
         // Map: the room seen from five places; scans from random poses within the window.
         // Tolerance: one cell (5 cm) per axis (the search resolves the cell, not the place
