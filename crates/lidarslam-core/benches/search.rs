@@ -20,7 +20,7 @@ use lidarslam_core::matching::branch_and_bound::{
 };
 use lidarslam_core::matching::correlative::{CorrelativeMatcher, CorrelativeOptions};
 use lidarslam_core::matching::icp::{Icp, IcpMetric, IcpOptions, IcpTarget, DEFAULT_NEIGHBOURS};
-use lidarslam_core::matching::search::SearchWindow;
+use lidarslam_core::matching::search::{self, SearchWindow};
 use lidarslam_core::matching::ScanMatcher;
 use lidarslam_core::Pose2;
 
@@ -74,12 +74,13 @@ fn searches(c: &mut Criterion) {
     let p = pruned.match_scan(&target, &s, &initial).unwrap();
     assert_eq!((a.pose, a.score), (p.pose, p.score));
     eprintln!(
-        "grid {} x {}, scan {} points; exhaustive scored {} candidates, branch and bound {} nodes; pose {:?} (truth {truth:?})",
+        "grid {} x {}, scan {} points; exhaustive scored {} candidates, branch and bound {} nodes ({} pruned below the minimum score); pose {:?} (truth {truth:?})",
         grid.width(),
         grid.height(),
         s.len(),
         a.iterations,
         b.iterations,
+        p.iterations,
         b.pose
     );
     let mut g = c.benchmark_group("search_1m_30deg_5cm");
@@ -90,6 +91,36 @@ fn searches(c: &mut Criterion) {
                 .match_scan(black_box(&grid), black_box(&s), &initial)
                 .unwrap()
         })
+    });
+    // The plain exhaustive search (Olson 2009's baseline): every candidate scored on its
+    // own, one lookup per point, instead of the correlative matcher's row sums.
+    let per_candidate = |grid: &ProbabilityGrid, scan: &[[f64; 2]], initial: &Pose2| {
+        let space = search::prepare_space(grid, scan, initial, &exhaustive.options.window).unwrap();
+        let view = grid.view();
+        let w = space.linear_steps;
+        let mut best: Option<search::Candidate> = None;
+        for k in -space.angular_steps..=space.angular_steps {
+            let cells = search::rotate(grid, scan, &space, k).unwrap().cells;
+            for dy in -w..=w {
+                for dx in -w..=w {
+                    let c = search::Candidate {
+                        angle: k,
+                        dx,
+                        dy,
+                        score: search::score(&view, &cells, dx, dy),
+                    };
+                    if best.is_none_or(|b| c.beats(&b)) {
+                        best = Some(c);
+                    }
+                }
+            }
+        }
+        let best = best.unwrap();
+        (space.pose(&best), best.score)
+    };
+    assert_eq!(per_candidate(&grid, &s, &initial), (a.pose, a.score));
+    g.bench_function("exhaustive_per_candidate", |bench| {
+        bench.iter(|| per_candidate(black_box(&grid), black_box(&s), &initial))
     });
     g.bench_function("branch_and_bound", |bench| {
         bench.iter(|| {
