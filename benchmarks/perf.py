@@ -1,7 +1,8 @@
 """Regenerates the speed tables of BENCHMARKS.md in one command.
 
     python benchmarks/perf.py [--logs intel,fr079,fr-clinic] [--threads 1,2] [--repeats 1]
-                              [--skip-criterion] [--skip-pattern] [--skip-profile] [--no-write]
+                              [--skip-criterion] [--skip-pattern] [--skip-profile]
+                              [--skip-scale] [--skip-peers] [--no-write]
 
 What it measures (each part writes its own marked block of BENCHMARKS.md, so a part
 that is skipped keeps its last table):
@@ -25,6 +26,10 @@ that is skipped keeps its last table):
 - ``pattern``: the ``pattern_speed`` example: the study's pattern match, fast
   implementation against the naive transcription of its loops, 50 to 500 cells/m,
   identical results checked.
+- ``scale``: ``benchmarks/scale.py`` (the long simulated run), which writes its own block.
+- ``peers``: ``benchmarks/icp_peers.py`` (our ICP against small_gicp and Open3D on the
+  Intel scan pairs), if both peers import (``pip install '.[bench]'``); skipped with a
+  message otherwise, keeping the last tables.
 
 The machine, the commit and the command line are written above every table. Raw
 results go to ``benchmarks/out/perf/`` (not tracked). The bags are read from
@@ -458,6 +463,35 @@ Fast: median of {res['fast_runs']} runs; naive: one run; {res['threads']} rayon 
     return text, res
 
 
+def scale_part(args: argparse.Namespace) -> None:
+    """Runs benchmarks/scale.py, which writes its own block (its command and provenance)."""
+    cmd = [sys.executable, str(ROOT / "benchmarks" / "scale.py")] + (["--no-write"] if args.no_write else [])
+    print(f"[scale] {' '.join(cmd)} ...", file=sys.stderr, flush=True)
+    p = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+    (args.out / "scale.log").write_text(p.stdout + p.stderr)
+    if p.returncode != 0:
+        raise RuntimeError(f"scale.py failed ({p.returncode}): {p.stderr[-2000:]}")
+    print(p.stdout, flush=True)
+
+
+def peers_part(args: argparse.Namespace) -> tuple[str, dict[str, Any]] | None:
+    """benchmarks/icp_peers.py's tables, if small_gicp and Open3D import."""
+    check = subprocess.run([sys.executable, "-c", "import small_gicp, open3d"], capture_output=True, text=True)
+    if check.returncode != 0:
+        why = (check.stderr.strip().splitlines() or ["?"])[-1]
+        print(f"[peers] skipped: the ICP peers do not import ({why}); pip install '.[bench]' "
+              "(Open3D also needs the system's libusb-1.0)", file=sys.stderr, flush=True)  # fmt: skip
+        return None
+    cmd = [sys.executable, str(ROOT / "benchmarks" / "icp_peers.py"), "--data", str(args.data)]
+    print(f"[peers] {' '.join(cmd)} (about a minute) ...", file=sys.stderr, flush=True)
+    p = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+    (args.out / "icp_peers.log").write_text(p.stderr)
+    if p.returncode != 0 or not p.stdout.strip():
+        raise RuntimeError(f"icp_peers.py failed ({p.returncode}): {p.stderr[-2000:]}")
+    text = f"Command: `python benchmarks/icp_peers.py` (run by `benchmarks/perf.py`).\n\n{p.stdout.strip()}"
+    return text, {"stdout": p.stdout}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0], formatter_class=argparse.RawDescriptionHelpFormatter,
                                  epilog="\n".join(__doc__.splitlines()[1:]))  # fmt: skip
@@ -469,6 +503,8 @@ def main() -> None:
     ap.add_argument("--skip-profile", action="store_true", help="no perf profile")
     ap.add_argument("--skip-criterion", action="store_true", help="no criterion benches")
     ap.add_argument("--skip-pattern", action="store_true", help="no fast-vs-naive pattern match")
+    ap.add_argument("--skip-scale", action="store_true", help="no long simulated run (benchmarks/scale.py)")
+    ap.add_argument("--skip-peers", action="store_true", help="no ICP against small_gicp and Open3D")
     ap.add_argument("--profile-log", default="intel", choices=list(LOGS))
     ap.add_argument("--profile-threads", type=int, default=2)
     ap.add_argument("--profile-hz", type=int, default=199)
@@ -499,6 +535,10 @@ def main() -> None:
         parts.append(("pattern", lambda: pattern_part(args)))
     if not args.skip_criterion:
         parts.append(("criterion", lambda: criterion_part(args)))
+    if not args.skip_peers:
+        parts.append(("peers", lambda: peers_part(args)))
+    if not args.skip_scale:
+        parts.append(("scale", lambda: scale_part(args)))
     raw: dict[str, Any] = {}
     for name, fn in parts:
         t0 = time.perf_counter()
