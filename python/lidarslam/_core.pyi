@@ -83,6 +83,7 @@ def icp_match(
     translation_tolerance: float = 1e-5,
     rotation_tolerance: float = 1e-5,
     prior_weight: tuple[float, float] = (0.0, 0.0),
+    prior_fade: float = 0.0,
     neighbours: int = 5,
 ) -> MatchResult:
     """ICP of ``scan_points`` (M, 2) against ``target`` ((N, 2) points or an IcpTarget)

@@ -92,6 +92,7 @@ class SlamConfig:
     retry_window_angular_deg: float = 25.0  # frontend retry window, degrees
     icp_prior_translation: float = 10.0  # ICP pull toward the prediction, per m^2 (pins degenerate directions)
     icp_prior_rotation: float = 1.0  # ICP pull toward the prediction, per rad^2
+    icp_prior_fade: float = 3.0  # the translation pull fades as fade / (fade + the scan's information per m^2) in each direction (0 = no fading)
     min_translation: float = 0.1  # motion filter: a node every this many metres...
     min_rotation_deg: float = 2.0  # ...or degrees...
     max_interval: float = 5.0  # ...or seconds

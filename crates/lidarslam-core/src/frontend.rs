@@ -11,7 +11,7 @@
 //!    correlative search (Olson 2009) in a small window around the prediction, then
 //!    point-to-line ICP (Censi 2008) against the submap's fused points, held toward
 //!    the prediction by a prior (`icp.prior_weight`: it pins what the scan cannot see,
-//!    such as a corridor's axis). With `correlative = Fallback` the search runs only
+//!    such as a corridor's axis; `icp.prior_fade` fades it where the scan does see). With `correlative = Fallback` the search runs only
 //!    when ICP from the prediction scores below `icp_min_score`. A match scoring below
 //!    `retry_below_score` is searched again in the wider `retry_window` (a sudden turn
 //!    the prediction missed: the hospital log turns up to 21 degrees between scans) and
@@ -100,6 +100,7 @@ impl Default for FrontendOptions {
                 max_correspondence_distance: 0.3,
                 kernel_scale: 0.05,
                 prior_weight: [10.0, 1.0],
+                prior_fade: 3.0,
                 ..IcpOptions::default()
             },
             icp_min_score: 0.7,
@@ -184,8 +185,9 @@ impl Frontend {
         &self.options
     }
 
-    /// Step 2: the scan's pose in the local frame, and its score.
-    fn track(&mut self, points: &[[f64; 2]], predicted: &Pose2) -> Result<(Pose2, f64)> {
+    /// Step 2: the scan's pose in the local frame, its score, and whether its search
+    /// missed (ICP left the searched window's optimum: the pose lies outside the window).
+    fn track(&mut self, points: &[[f64; 2]], predicted: &Pose2) -> Result<(Pose2, f64, bool)> {
         let o = self.options;
         let target = self.active[0];
         let submap = &mut self.submaps[target];
@@ -202,7 +204,7 @@ impl Frontend {
             && direct.score >= o.icp_min_score
             && near(&direct.pose, &initial, o.window.linear, o.window.angular);
         if direct_ok && o.correlative == Correlative::Fallback {
-            return Ok((anchor.compose(&direct.pose), direct.score));
+            return Ok((anchor.compose(&direct.pose), direct.score, false));
         }
         self.correlative_runs += 1;
         let submap = &self.submaps[target];
@@ -228,7 +230,7 @@ impl Frontend {
         })?;
         // Correlative search in `window`, then ICP held toward the prediction; the
         // refinement may not leave the cell and angular step the search resolved.
-        let search_and_refine = |window: SearchWindow| -> Result<(Pose2, f64)> {
+        let search_and_refine = |window: SearchWindow| -> Result<(Pose2, f64, bool)> {
             let search = CorrelativeMatcher {
                 options: CorrelativeOptions {
                     window,
@@ -239,27 +241,28 @@ impl Frontend {
             let refined = icp.match_with_prior(icp_target, points, &coarse.pose, &initial)?;
             let cell = 2.0 * o.submap.resolution;
             if near(&refined.pose, &coarse.pose, cell, 2f64.to_radians()) {
-                Ok((refined.pose, refined.score))
+                Ok((refined.pose, refined.score, false))
             } else {
-                Ok((coarse.pose, refined.score))
+                // The refinement left the window's optimum: the window missed the scan's pose.
+                Ok((coarse.pose, refined.score, true))
             }
         };
-        let (best, refined_score) = search_and_refine(o.window)?;
+        let (best, refined_score, missed) = search_and_refine(o.window)?;
         let mut score = refined_score.max(if direct_ok { direct.score } else { 0.0 });
-        let mut pose = if direct_ok && direct.score > refined_score {
-            direct.pose
+        let (mut pose, mut missed) = if direct_ok && direct.score > refined_score {
+            (direct.pose, false)
         } else {
-            best
+            (best, missed)
         };
         let retry = score < o.retry_below_score;
         if retry {
-            let (wide, wide_score) = search_and_refine(o.retry_window)?;
+            let (wide, wide_score, wide_missed) = search_and_refine(o.retry_window)?;
             if wide_score > score {
-                (pose, score) = (wide, wide_score);
+                (pose, score, missed) = (wide, wide_score, wide_missed);
             }
         }
         self.retries += retry as usize;
-        Ok((anchor.compose(&pose), score))
+        Ok((anchor.compose(&pose), score, missed))
     }
 
     /// The pose predicted for a scan at `stamp` (with its odometry pose, if given).
@@ -304,22 +307,24 @@ impl Frontend {
             Some(predicted) if points.is_empty() => (predicted, 0.0),
             Some(predicted) => {
                 let t0 = std::time::Instant::now();
-                let mut tracked = self.track(points, &predicted)?;
+                let (mut pose, mut score, missed) = self.track(points, &predicted)?;
                 if let Some(cv) = fallback {
                     let o = &self.options;
                     let d = predicted.between(&cv);
                     let apart =
                         d.x.hypot(d.y) > o.window.linear || d.theta.abs() > o.window.angular;
-                    if apart && tracked.1 < o.retry_below_score {
-                        let other = self.track(points, &cv)?;
+                    if apart && (score < o.retry_below_score || missed) {
+                        let (other, other_score, _) = self.track(points, &cv)?;
                         self.odometry_fallbacks += 1;
-                        if other.1 > tracked.1 + ODOMETRY_FALLBACK_MARGIN {
-                            tracked = other;
+                        if other_score > score + ODOMETRY_FALLBACK_MARGIN
+                            || (missed && other_score >= score)
+                        {
+                            (pose, score) = (other, other_score);
                         }
                     }
                 }
                 self.match_seconds.push(t0.elapsed().as_secs_f32());
-                tracked
+                (pose, score)
             }
         };
         if let Some((t, p)) = self.last {

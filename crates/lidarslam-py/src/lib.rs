@@ -327,6 +327,7 @@ fn set_option(o: &mut SlamOptions, name: &str, v: &Bound<'_, PyAny>) -> PyResult
         "icp_iterations" => fe.icp.max_iterations = n()?,
         "icp_prior_translation" => fe.icp.prior_weight[0] = f()?,
         "icp_prior_rotation" => fe.icp.prior_weight[1] = f()?,
+        "icp_prior_fade" => fe.icp.prior_fade = f()?,
         "min_translation" => fe.min_translation = f()?,
         "min_rotation_deg" => fe.min_rotation = deg()?,
         "max_interval" => fe.max_interval = f()?,
@@ -567,7 +568,7 @@ enum IcpTargetArg<'py> {
 #[pyo3(signature = (
     target, scan_points, initial=(0.0, 0.0, 0.0), *, metric="point_to_line", kernel="cauchy",
     kernel_scale=0.05, max_correspondence_distance=0.5, max_iterations=50,
-    translation_tolerance=1e-5, rotation_tolerance=1e-5, prior_weight=(0.0, 0.0),
+    translation_tolerance=1e-5, rotation_tolerance=1e-5, prior_weight=(0.0, 0.0), prior_fade=0.0,
     neighbours=lidarslam_core::matching::icp::DEFAULT_NEIGHBOURS,
 ))]
 #[allow(clippy::too_many_arguments)]
@@ -584,6 +585,7 @@ fn icp_match<'py>(
     translation_tolerance: f64,
     rotation_tolerance: f64,
     prior_weight: (f64, f64),
+    prior_fade: f64,
     neighbours: usize,
 ) -> PyResult<MatchResult> {
     use lidarslam_core::matching::icp::{Icp, IcpMetric, IcpOptions, IcpTarget, RobustKernel};
@@ -617,6 +619,7 @@ fn icp_match<'py>(
             translation_tolerance,
             rotation_tolerance,
             prior_weight: [prior_weight.0, prior_weight.1],
+            prior_fade,
         },
     };
     let scan = rows::<2>("scan_points", &scan_points)?;

@@ -76,6 +76,14 @@ pub struct IcpOptions {
     /// It pins directions the scan cannot observe (a corridor's axis) at the prediction
     /// instead of letting them drift, as Cartographer's translation/rotation weights do.
     pub prior_weight: [f64; 2],
+    /// Fading of the translational prior where the scan observes the position: in the
+    /// directions of the eigenvectors of the normal equations' translation block, with
+    /// eigenvalues `λ` (the scan's information, per m²), the weight is
+    /// `w_t · fade / (fade + λ)`: nearly `w_t` along a corridor's axis (`λ` near 0), a
+    /// small fraction of it where many points pin the position, so that a wrong
+    /// prediction (a robot that starts or stops turning) no longer biases what the scan
+    /// does observe. 0 = no fading (the isotropic `w_t`).
+    pub prior_fade: f64,
 }
 
 impl Default for IcpOptions {
@@ -89,8 +97,35 @@ impl Default for IcpOptions {
             translation_tolerance: 1e-5,
             rotation_tolerance: 1e-5,
             prior_weight: [0.0, 0.0],
+            prior_fade: 0.0,
         }
     }
+}
+
+/// The translational prior's 2x2 information matrix (see [`IcpOptions::prior_fade`]):
+/// `w Σ fade / (fade + λ_i) v_i v_iᵀ` over the eigenpairs `(λ_i, v_i)` of `h`'s
+/// translation block, or `w I` when `fade` is 0.
+fn translation_prior(h: &[[f64; 3]; 3], w: f64, fade: f64) -> [[f64; 2]; 2] {
+    if fade <= 0.0 || w == 0.0 {
+        return [[w, 0.0], [0.0, w]];
+    }
+    let (a, b, c) = (h[0][0], h[0][1], h[1][1]);
+    let (mean, half) = (0.5 * (a + c), (0.25 * (a - c) * (a - c) + b * b).sqrt());
+    let (l1, l2) = (mean + half, mean - half);
+    // The eigenvector of l1: (b, l1 - a), or an axis when the block is diagonal.
+    let v1 = if b != 0.0 {
+        let n = b.hypot(l1 - a);
+        [b / n, (l1 - a) / n]
+    } else if a >= c {
+        [1.0, 0.0]
+    } else {
+        [0.0, 1.0]
+    };
+    let v2 = [-v1[1], v1[0]];
+    let f = |l: f64| w * fade / (fade + l.max(0.0));
+    let (f1, f2) = (f(l1), f(l2));
+    let m = |i: usize, j: usize| f1 * v1[i] * v1[j] + f2 * v2[i] * v2[j];
+    [[m(0, 0), m(0, 1)], [m(1, 0), m(1, 1)]]
 }
 
 /// The target scan, indexed, with a line normal per point.
@@ -607,6 +642,7 @@ impl Icp {
         positive("rotation_tolerance", o.rotation_tolerance)?;
         non_negative("prior_weight", o.prior_weight[0])?;
         non_negative("prior_weight", o.prior_weight[1])?;
+        non_negative("prior_fade", o.prior_fade)?;
         Ok(())
     }
 }
@@ -679,10 +715,15 @@ impl Icp {
                 pose.y - centre.y,
                 wrap_angle(pose.theta - centre.theta),
             ];
-            for (i, w) in [wt, wt, wr].into_iter().enumerate() {
-                ne.h[i][i] += w;
-                ne.g[i] += w * prior[i];
+            let pt = translation_prior(&ne.h, wt, o.prior_fade);
+            for i in 0..2 {
+                for j in 0..2 {
+                    ne.h[i][j] += pt[i][j];
+                    ne.g[i] += pt[i][j] * prior[j];
+                }
             }
+            ne.h[2][2] += wr;
+            ne.g[2] += wr * prior[2];
             let Some(l) = factor(&ne.h) else { break };
             let mut d = solve(&l, [-ne.g[0], -ne.g[1], -ne.g[2]]);
             if !d.iter().all(|v| v.is_finite()) {
