@@ -124,13 +124,12 @@ def test_demo_writes_everything(tmp_path):
     assert "ATE RMSE" in p.stdout and "ΔE" in p.stdout
     for f in ("trajectory.tum", "ground_truth.tum", "map.pgm", "map.yaml", "map.png", "metrics.json"):
         assert (tmp_path / "d" / f).exists(), f
-    # The demo is deterministic: 0.0467 m here (4.9 mm before the ICP prior on the
-    # prediction, which the real logs need; BENCHMARKS.md). Its tracking is sensitive
-    # (the prior's weight moves it between 7 and 64 mm), so another machine's last bits
-    # of sin/cos may move it too: a bound that notices a gross regression, as nothing
-    # did for that one, without failing on that.
+    # The demo is deterministic: 5.9 mm here with the ICP prior faded where the scan
+    # observes the position (46.7 mm with the prior at full weight everywhere, which is
+    # what 94fd711 brought in unnoticed; BENCHMARKS.md). A bound at 5x that, so that
+    # another machine's last bits of sin/cos do not fail it but a loss like that one does.
     m = json.loads((tmp_path / "d" / "metrics.json").read_text())
-    assert m["ate_rmse"] < 0.1 and m["slam"]["loop_closures"] >= 50
+    assert m["ate_rmse"] < 0.03 and m["slam"]["loop_closures"] >= 50
 
 
 def test_sweep_small(tmp_path):
