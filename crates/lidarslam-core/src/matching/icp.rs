@@ -792,6 +792,79 @@ mod tests {
     }
 
     #[test]
+    fn the_translation_prior_fades_along_observed_directions() {
+        // Without fading: w I.
+        let h = [[50.0, 20.0, 0.0], [20.0, 10.0, 0.0], [0.0, 0.0, 1.0]];
+        assert_eq!(translation_prior(&h, 10.0, 0.0), [[10.0, 0.0], [0.0, 10.0]]);
+        // A corridor along (cos a, sin a): no information along it, 200 per m² across.
+        for a in [0.0f64, 0.3, 1.2, -2.0, std::f64::consts::FRAC_PI_2] {
+            let (u, n) = ([a.cos(), a.sin()], [-a.sin(), a.cos()]);
+            let h = [
+                [200.0 * n[0] * n[0], 200.0 * n[0] * n[1], 0.0],
+                [200.0 * n[1] * n[0], 200.0 * n[1] * n[1], 0.0],
+                [0.0, 0.0, 5.0],
+            ];
+            let p = translation_prior(&h, 10.0, 3.0);
+            let along = |v: [f64; 2]| {
+                let pv = [
+                    p[0][0] * v[0] + p[0][1] * v[1],
+                    p[1][0] * v[0] + p[1][1] * v[1],
+                ];
+                (pv[0] * v[0] + pv[1] * v[1], pv[0] * v[1] - pv[1] * v[0])
+            };
+            // Full weight along the axis, 10 * 3 / 203 across; both are eigenvectors.
+            let (wa, ca) = along(u);
+            let (wn, cn) = along(n);
+            assert!(
+                (wa - 10.0).abs() < 1e-9 && ca.abs() < 1e-9,
+                "a {a}: {wa} {ca}"
+            );
+            assert!(
+                (wn - 30.0 / 203.0).abs() < 1e-9 && cn.abs() < 1e-9,
+                "a {a}: {wn} {cn}"
+            );
+            assert!((p[0][1] - p[1][0]).abs() < 1e-12);
+        }
+        // Isotropic information: isotropic prior of w * fade / (fade + λ).
+        let p = translation_prior(
+            &[[7.0, 0.0, 0.0], [0.0, 7.0, 0.0], [0.0, 0.0, 1.0]],
+            10.0,
+            3.0,
+        );
+        assert_eq!(p, [[3.0, 0.0], [0.0, 3.0]]);
+    }
+
+    #[test]
+    fn a_faded_prior_still_pins_a_corridor_s_axis() {
+        // A featureless corridor: the scan fixes y and the heading, not x. From a guess
+        // 0.2 m off along the axis and 0.1 m across, with the prior on the guess: x stays
+        // at the guess (the faded prior keeps its full weight there) and y is the truth's.
+        let world = crate::matching::search::scenes::corridor();
+        let target = IcpTarget::new(
+            &scan(&world, &Pose2::IDENTITY, 720, 15.0),
+            DEFAULT_NEIGHBOURS,
+        )
+        .unwrap();
+        let truth = Pose2::new(0.0, 0.3, 0.02);
+        let points = scan(&world, &truth, 720, 15.0);
+        let initial = Pose2::new(0.2, 0.2, 0.0);
+        let icp = Icp {
+            options: IcpOptions {
+                prior_weight: [10.0, 1.0],
+                prior_fade: 3.0,
+                ..Default::default()
+            },
+        };
+        let r = icp.match_scan(&target, &points, &initial).unwrap();
+        assert!((r.pose.x - initial.x).abs() < 0.01, "{:?}", r.pose);
+        assert!(
+            (r.pose.y - truth.y).abs() < 0.005 && (r.pose.theta - truth.theta).abs() < 0.002,
+            "{:?}",
+            r.pose
+        );
+    }
+
+    #[test]
     fn kept_correspondences_equal_fresh_searches() {
         // Random walks of a scan point over each point set, in steps from 0.1 mm to 20 cm,
         // every 7th step snapped to a 5 cm grid (exact ties on the grid case): at every step
