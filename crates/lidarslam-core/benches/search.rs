@@ -95,27 +95,8 @@ fn searches(c: &mut Criterion) {
     // The plain exhaustive search (Olson 2009's baseline): every candidate scored on its
     // own, one lookup per point, instead of the correlative matcher's row sums.
     let per_candidate = |grid: &ProbabilityGrid, scan: &[[f64; 2]], initial: &Pose2| {
-        let space = search::prepare_space(grid, scan, initial, &exhaustive.options.window).unwrap();
-        let view = grid.view();
-        let w = space.linear_steps;
-        let mut best: Option<search::Candidate> = None;
-        for k in -space.angular_steps..=space.angular_steps {
-            let cells = search::rotate(grid, scan, &space, k).unwrap().cells;
-            for dy in -w..=w {
-                for dx in -w..=w {
-                    let c = search::Candidate {
-                        angle: k,
-                        dx,
-                        dy,
-                        score: search::score(&view, &cells, dx, dy),
-                    };
-                    if best.is_none_or(|b| c.beats(&b)) {
-                        best = Some(c);
-                    }
-                }
-            }
-        }
-        let best = best.unwrap();
+        let (space, best) =
+            search::best_candidate(grid, scan, initial, &exhaustive.options.window).unwrap();
         (space.pose(&best), best.score)
     };
     assert_eq!(per_candidate(&grid, &s, &initial), (a.pose, a.score));

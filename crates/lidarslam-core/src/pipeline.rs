@@ -769,9 +769,8 @@ impl Slam {
 mod tests {
     use super::*;
 
-    /// Two laps of a circle in a furnished room, scans every 3 cm: loops close.
-    fn two_laps(options: SlamOptions) -> (Vec<(f64, Pose2)>, SlamStats) {
-        use crate::sim::{scan_points, World};
+    /// A 12 m x 9 m room with three partition walls and the given round pillars.
+    fn furnished_room(pillars: Vec<[f64; 3]>) -> crate::sim::World {
         let walls = vec![
             [0.0, 0.0, 12.0, 0.0],
             [12.0, 0.0, 12.0, 9.0],
@@ -781,11 +780,13 @@ mod tests {
             [8.0, 9.0, 8.5, 6.0],
             [0.0, 5.0, 1.5, 5.5],
         ];
-        let world = World::new(
-            walls,
-            vec![[6.0, 4.5, 0.6], [10.0, 2.0, 0.3], [2.5, 7.5, 0.4]],
-        )
-        .unwrap();
+        crate::sim::World::new(walls, pillars).unwrap()
+    }
+
+    /// Two laps of a circle in a furnished room, scans every 3 cm: loops close.
+    fn two_laps(options: SlamOptions) -> (Vec<(f64, Pose2)>, SlamStats) {
+        use crate::sim::scan_points;
+        let world = furnished_room(vec![[6.0, 4.5, 0.6], [10.0, 2.0, 0.3], [2.5, 7.5, 0.4]]);
         let mut slam = Slam::new(options).unwrap();
         let steps = 2 * 1000;
         for k in 0..steps {
@@ -828,20 +829,8 @@ mod tests {
         // A straight drive through a furnished room at 5 cm per scan, with the log's
         // odometry right except at four scans, where it is 0.5 m ahead (an odometry
         // message attached at a wrong stamp): beyond the frontend's windows.
-        use crate::sim::{scan_points, World};
-        let walls = vec![
-            [0.0, 0.0, 12.0, 0.0],
-            [12.0, 0.0, 12.0, 9.0],
-            [12.0, 9.0, 0.0, 9.0],
-            [0.0, 9.0, 0.0, 0.0],
-            [4.0, 0.0, 4.0, 2.5],
-            [8.0, 9.0, 8.5, 6.0],
-        ];
-        let world = World::new(
-            walls,
-            vec![[6.0, 6.5, 0.6], [9.0, 2.0, 0.3], [2.5, 7.5, 0.4]],
-        )
-        .unwrap();
+        use crate::sim::scan_points;
+        let world = furnished_room(vec![[6.0, 6.5, 0.6], [9.0, 2.0, 0.3], [2.5, 7.5, 0.4]]);
         let options = SlamOptions {
             loop_closure_enabled: false,
             ..SlamOptions::default()

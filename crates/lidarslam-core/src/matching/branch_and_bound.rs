@@ -364,22 +364,10 @@ mod tests {
             (b.pose, b.score, b.converged),
             "depth {depth}, initial {initial:?}"
         );
-        let (space, scans) =
-            search::prepare(grid, scan, initial, &SearchWindow { linear, angular }).unwrap();
-        let (view, w) = (grid.view(), space.linear_steps);
         let mut all = Vec::new();
-        for s in &scans {
-            for dy in -w..=w {
-                for dx in -w..=w {
-                    all.push(Candidate {
-                        angle: s.angle,
-                        dx,
-                        dy,
-                        score: search::score(&view, &s.cells, dx, dy),
-                    });
-                }
-            }
-        }
+        let window = SearchWindow { linear, angular };
+        let space =
+            search::for_each_candidate(grid, scan, initial, &window, |c| all.push(c)).unwrap();
         let best = all
             .iter()
             .copied()

@@ -343,31 +343,12 @@ mod tests {
             let r = matcher(window.linear, window.angular, 0.0)
                 .match_scan(&grid, &scan, &initial)
                 .unwrap();
-            let space = search::prepare_space(&grid, &scan, &initial, &window).unwrap();
+            let (space, best) = search::best_candidate(&grid, &scan, &initial, &window).unwrap();
             assert!(
                 space.angular_steps > 40,
                 "case {case}: {} steps",
                 space.angular_steps
             );
-            let view = grid.view();
-            let mut best: Option<Candidate> = None;
-            for k in -space.angular_steps..=space.angular_steps {
-                let cells = search::rotate(&grid, &scan, &space, k).unwrap().cells;
-                for dy in -space.linear_steps..=space.linear_steps {
-                    for dx in -space.linear_steps..=space.linear_steps {
-                        let c = Candidate {
-                            angle: k,
-                            dx,
-                            dy,
-                            score: score(&view, &cells, dx, dy),
-                        };
-                        if best.is_none_or(|b| c.beats(&b)) {
-                            best = Some(c);
-                        }
-                    }
-                }
-            }
-            let best = best.unwrap();
             let pose = space.pose(&best);
             assert_eq!(
                 (r.pose.x, r.pose.y, r.pose.theta, r.score),

@@ -257,6 +257,51 @@ pub fn rotate(
     })
 }
 
+/// The plain exhaustive search (Olson 2009's baseline): every candidate of the
+/// discretised window scored on its own with [`score`], passed to `visit` in angle,
+/// `dy`, `dx` order. The reference the fast searches are tested and benchmarked against.
+pub fn for_each_candidate(
+    grid: &ProbabilityGrid,
+    scan: &[[f64; 2]],
+    initial: &Pose2,
+    window: &SearchWindow,
+    mut visit: impl FnMut(Candidate),
+) -> Result<SearchSpace> {
+    let space = prepare_space(grid, scan, initial, window)?;
+    let (view, w) = (grid.view(), space.linear_steps);
+    for k in -space.angular_steps..=space.angular_steps {
+        let cells = rotate(grid, scan, &space, k)?.cells;
+        for dy in -w..=w {
+            for dx in -w..=w {
+                visit(Candidate {
+                    angle: k,
+                    dx,
+                    dy,
+                    score: score(&view, &cells, dx, dy),
+                });
+            }
+        }
+    }
+    Ok(space)
+}
+
+/// The best candidate of [`for_each_candidate`] by the total order ([`Candidate::beats`]),
+/// and the search space.
+pub fn best_candidate(
+    grid: &ProbabilityGrid,
+    scan: &[[f64; 2]],
+    initial: &Pose2,
+    window: &SearchWindow,
+) -> Result<(SearchSpace, Candidate)> {
+    let mut best: Option<Candidate> = None;
+    let space = for_each_candidate(grid, scan, initial, window, |c| {
+        if best.is_none_or(|b| c.beats(&b)) {
+            best = Some(c);
+        }
+    })?;
+    Ok((space, best.expect("a window has at least one candidate")))
+}
+
 /// The shared result: the best candidate's pose and score; `converged` if it reaches `min_score`.
 pub fn finish(
     space: &SearchSpace,
