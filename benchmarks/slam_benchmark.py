@@ -7,12 +7,17 @@ motion), and prints a Markdown table of the relations metric beside the publishe
 figures, with wall time and real-time factor.
 
     python benchmarks/slam_benchmark.py [--data ../shared/data] [--only intel] [--no-odometry-row]
-        [--perturb N]
+        [--perturb N] [--angle-convention carmen]
 
 ``--perturb N`` adds N runs of each log (no odometry) with every range multiplied by
 ``1 + 1e-9 * g`` (g standard normal, seed k for run k): a change far below any sensor's
 precision that shows how far the result moves with the tie-breaks and rounding of the
 matching on each log (the spread of the figure, not a different experiment).
+
+``--angle-convention carmen`` reads the bags with CARMEN's beam spacing (1 deg for 180
+beams, 0.5 deg for 360) instead of the messages' pi/(n-1), which the converter of the
+Intel and Freiburg 079 bags chose (`read_bag`); the hospital's messages already hold
+its laser's 1 deg steps.
 """
 
 from __future__ import annotations
@@ -79,7 +84,9 @@ def main() -> None:
     ap.add_argument("--only", choices=list(DATASETS), action="append")
     ap.add_argument("--no-odometry-row", action="store_true", help="skip the runs with odometry")
     ap.add_argument("--perturb", type=int, default=0, metavar="N", help="N extra runs per log with ranges perturbed by 1e-9")
+    ap.add_argument("--angle-convention", choices=["message", "carmen"], default="message", help="beam angles of the bags (read_bag)")
     args = ap.parse_args()
+    angles = args.angle_convention
     cfg = Config()
     print(
         "| dataset | odometry | ours trans (m) | ours rot (deg) | goal | Cartographer 2016 | Graph Mapping 2009 "
@@ -90,7 +97,7 @@ def main() -> None:
     unperturbed: dict[str, float] = {}
     for key, odo in runs:
         name, bag_path, _, goal, carto, gm, _ = DATASETS[key]
-        bag = read_bag(Path(args.data) / bag_path, odometry=odo)
+        bag = read_bag(Path(args.data) / bag_path, odometry=odo, angle_convention=angles)
         t0 = time.perf_counter()
         offset = bag.info.laser_offset or (0.0, 0.0, 0.0)
         r = run_slam(bag, cfg, laser_offset=offset, odometry=odo)
@@ -113,7 +120,7 @@ def main() -> None:
             name, bag_path = DATASETS[key][0], DATASETS[key][1]
             figures = []
             for k in range(1, args.perturb + 1):
-                bag = read_bag(Path(args.data) / bag_path, odometry=False)
+                bag = read_bag(Path(args.data) / bag_path, odometry=False, angle_convention=angles)
                 offset = bag.info.laser_offset or (0.0, 0.0, 0.0)
                 r = run_slam(perturbed(bag, k), cfg, laser_offset=offset)
                 figures.append(score(key, Path(args.data), r.trajectory, offset)[0]["trans_abs_mean"])

@@ -100,6 +100,8 @@ def test_bad_input_file_is_one_line_and_exit_2(tmp_path):
         (["config", "--config", "{tmp}/missing.toml"], "missing.toml"),
         (["run", "{sim}", "--config", "{tmp}/bad_slam.toml"], "bad_slam.toml: [slam]"),
         (["run", "{tmp}/junk.bag"], "not a ROS bag"),
+        (["run", "{tmp}/junk.bag", "--angle-convention", "uniform"], "does not apply to a bag (choose message or carmen)"),
+        (["run", "{sim}", "--angle-convention", "message"], "does not apply to a CARMEN log (choose carmen or uniform)"),
     ],
 )
 def test_bad_arguments_exit_2(args, needle, tmp_path, simulated):

@@ -26,6 +26,7 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore  # noqa: E
 from lidarslam.errors import InputError  # noqa: E402
 from lidarslam.io import BagInfo, bag_info, read_bag  # noqa: E402
 from lidarslam.io import _ros1, rosbag  # noqa: E402
+from lidarslam.types import Scan  # noqa: E402
 
 SCAN, ODOM, TF = "sensor_msgs/msg/LaserScan", "nav_msgs/msg/Odometry", "tf2_msgs/msg/TFMessage"
 T0 = 1_700_000_000 * 10**9 + 250_000_000  # ns
@@ -251,6 +252,25 @@ def test_odometry_can_be_skipped(ros1_bag: Path):
     scans = read_bag(ros1_bag, odometry=False)
     assert scans.info.odometry_topic is None
     check_scans(list(scans), odom=False)
+
+
+def test_carmen_angle_convention(ros1_bag: Path):
+    """"carmen": 1 deg steps for 180/181 beams from the message's angle_min, the rest as read."""
+    as_read = list(read_bag(ros1_bag))
+    scans = read_bag(ros1_bag, angle_convention="carmen")
+    assert scans.angle_convention == "carmen"
+    got = list(scans)
+    for s, r in zip(got, as_read):
+        assert s.angle_increment == math.pi / 180 != r.angle_increment  # the float32 of 1 deg before
+        assert s.angle_min == r.angle_min and s.timestamp == r.timestamp and s.odometry == r.odometry
+        np.testing.assert_array_equal(s.ranges, r.ranges)
+    uniform = Scan(0.0, np.ones(359), -math.pi / 2, math.pi / 358)
+    assert rosbag._carmen_angles(uniform) is uniform  # beam counts CARMEN has no rule for
+    for n, step in ((180, 1.0), (181, 1.0), (360, 0.5), (361, 0.5)):
+        s = rosbag._carmen_angles(Scan(0.0, np.ones(n), -math.pi / 2, math.pi / (n - 1)))
+        assert s.angle_increment == math.radians(step)
+    with pytest.raises(ValueError, match="angle convention"):
+        read_bag(ros1_bag, angle_convention="uniform")
 
 
 def test_streams_lazily(ros1_bag: Path):
@@ -632,7 +652,8 @@ def test_real_intel(shared_data: Path, real):
     assert stamps.min() == info.first_stamp and stamps.max() == info.last_stamp
     assert {len(s.ranges) for s in scans} == {180}
     (inc,) = {s.angle_increment for s in scans}  # one layout throughout
-    assert inc == pytest.approx(math.pi / 179, abs=1e-8)
+    assert inc == pytest.approx(math.pi / 179, abs=1e-8)  # the converter's spacing; CARMEN's is 1 deg:
+    assert next(iter(read_bag(info.path, odometry=False, angle_convention="carmen"))).angle_increment == math.pi / 180
     assert {s.range_max for s in scans} == {80.0}
     ranges = np.concatenate([s.ranges for s in scans])
     assert ranges.max() == pytest.approx(81.83, abs=1e-4)  # max-range readings: no return

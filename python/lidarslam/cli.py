@@ -171,7 +171,26 @@ def _parse_offset(text: str | None, option: str = "--laser-offset") -> tuple[flo
     return (x, y, yaw)
 
 
-def _load_input(path: Path, topic: str | None = None, laser_offset: str | None = None, odometry: bool = False) -> _Input:
+ANGLE_CONVENTIONS = {"bag": ("message", "carmen"), "CARMEN log": ("carmen", "uniform")}
+
+
+def _angle_convention(kind: str, given: str | None, path: Path) -> str:
+    """The beam-angle convention for an input of ``kind`` (its first is the default)."""
+    known = ANGLE_CONVENTIONS[kind]
+    if given is None:
+        return known[0]
+    if given not in known:
+        raise InputError(f"--angle-convention {given!r} does not apply to a {kind} (choose {' or '.join(known)})", path)
+    return given
+
+
+def _load_input(
+    path: Path,
+    topic: str | None = None,
+    laser_offset: str | None = None,
+    odometry: bool = False,
+    angle_convention: str | None = None,
+) -> _Input:
     """The scans of INPUT, its ground truth (or None), and the laser's mounting offset.
     With ``odometry`` the scans carry the log's odometry (an error if it has none)."""
     from lidarslam.io import read_bag, read_carmen, read_tum
@@ -181,7 +200,8 @@ def _load_input(path: Path, topic: str | None = None, laser_offset: str | None =
     offset = _parse_offset(laser_offset)
     is_ros2 = path.is_dir() and (path / "metadata.yaml").exists()
     if path.suffix.lower() in (".bag", ".db3", ".mcap") or is_ros2:
-        bag = read_bag(path, topic=topic, odometry=odometry)
+        convention = _angle_convention("bag", angle_convention, path)
+        bag = read_bag(path, topic=topic, odometry=odometry, angle_convention=convention)
         if odometry and bag.info.odometry_topic is None:
             raise InputError("--odometry: the bag has no nav_msgs/Odometry topic", path)
         if offset is None:
@@ -195,7 +215,7 @@ def _load_input(path: Path, topic: str | None = None, laser_offset: str | None =
         if (path / "ground_truth.tum").exists():
             gt = read_tum(path / "ground_truth.tum")
         path = log
-    scans = list(read_carmen(path))
+    scans = list(read_carmen(path, angle_convention=_angle_convention("CARMEN log", angle_convention, path)))
     if odometry and not any(s.odometry is not None for s in scans):
         raise InputError("--odometry: the log has no odometry", path)
     return _Input(scans, gt, str(path), offset or (0.0, 0.0, 0.0), len(scans))
@@ -245,6 +265,13 @@ def run(
     topic: Annotated[Optional[str], typer.Option(help="LaserScan topic of a bag (default: the only one).")] = None,
     laser_offset: Annotated[Optional[str], typer.Option(help="Laser pose on the robot, x,y,yaw (default: the bag's tf_static, else 0,0,0).")] = None,
     odometry: Annotated[bool, typer.Option("--odometry", help="Predict each scan's motion from the log's odometry (default: ignored).")] = False,
+    angle_convention: Annotated[
+        Optional[str],
+        typer.Option(
+            help="Beam angles. Bags: message (default, the LaserScan's) or carmen (1 deg / 0.5 deg steps for 180/181 and "
+            "360/361 beams, for bags converted from CARMEN logs). CARMEN logs' FLASER lines: carmen (default) or uniform (pi/(n-1))."
+        ),
+    ] = None,
     config: ConfigOpt = None,
 ) -> None:
     """Run SLAM on a log: writes trajectory.tum, map.pgm/.yaml/.png, graph.g2o (slam) and metrics.json into OUT."""
@@ -253,7 +280,7 @@ def run(
     cfg = load_config(config)
     _check_slam_options(cfg, config)
     matcher = matcher or cfg.run.matcher
-    inp = _load_input(input, topic, laser_offset, odometry)
+    inp = _load_input(input, topic, laser_offset, odometry, angle_convention)
     result = _run_matcher(inp, matcher, cfg, matcher, odometry)
     with err_console.status("writing the map"):
         m = write_outputs(

@@ -10,7 +10,9 @@ own message definitions, so types that rosbags' built-in ROS1 store lacks (such 
   (``topic=`` picks one when there are several). Each message becomes one
   :class:`~lidarslam.types.Scan` with its own ``angle_min`` and
   ``angle_increment``: the layout can change between messages (the Freiburg
-  hospital bag mixes 181 beams from -90 deg with 180 beams from -89.75 deg).
+  hospital bag mixes 181 beams from -90 deg with 180 beams from -89.75 deg);
+  ``angle_convention="carmen"`` gives 180/360-beam scans CARMEN's 1/0.5 deg steps
+  instead, for bags converted from CARMEN logs (see :func:`read_bag`).
   ``Scan.timestamp`` is ``header.stamp``. A reading at or beyond ``range_max`` is
   no return (:meth:`Scan.valid` drops it).
 - Order: scans come in the order the sensor produced them. Bags are stored in
@@ -56,6 +58,7 @@ import numpy as np
 
 from lidarslam.errors import InputError
 from lidarslam.io._files import PathLike
+from lidarslam.io.carmen import flaser_angles
 from lidarslam.io._ros1 import (
     LASERSCAN_MD5,
     MAGIC,
@@ -74,6 +77,7 @@ TF_STATIC_TOPIC = "/tf_static"
 BASE_FRAMES = ("base_link", "base_footprint")
 REORDER_WINDOW = 64  # scans: the farthest a scan may sit from its sequence position and be put back
 MAX_PENDING = 1000  # scans held back at most while waiting for the odometry that follows them
+BAG_ANGLE_CONVENTIONS = ("message", "carmen")
 
 _SQLITE_MAGIC = b"SQLite format 3\0"
 _MCAP_MAGIC = b"\x89MCAP0\r\n"
@@ -119,11 +123,17 @@ class BagInfo:
 class BagScans:
     """The scans of one bag topic: ``len()`` from the index, iteration streams the bag.
 
-    Each iteration reads the bag afresh; ``info`` is the :class:`BagInfo`.
+    Each iteration reads the bag afresh; ``info`` is the :class:`BagInfo`;
+    ``angle_convention`` is as :func:`read_bag` takes it.
     """
 
-    def __init__(self, info: BagInfo):
+    def __init__(self, info: BagInfo, angle_convention: str = "message"):
+        if angle_convention not in BAG_ANGLE_CONVENTIONS:
+            raise ValueError(
+                f"angle convention must be one of {', '.join(BAG_ANGLE_CONVENTIONS)}, got {angle_convention!r}"
+            )
         self.info = info
+        self.angle_convention = angle_convention
 
     def __len__(self) -> int:
         return self.info.scan_count
@@ -132,7 +142,8 @@ class BagScans:
         info = self.info
         backend = _open(Path(info.path), walker=info.reader == _WalkerBackend.name)
         try:
-            yield from _stream(backend, info)
+            scans = _stream(backend, info)
+            yield from (_carmen_angles(s) for s in scans) if self.angle_convention == "carmen" else scans
         except InputError:
             raise
         except Exception as e:
@@ -144,27 +155,48 @@ class BagScans:
         return f"BagScans({self.info.path!r}, topic={self.info.scan_topic!r}, scans={len(self)})"
 
 
+def _carmen_angles(scan: Scan) -> Scan:
+    """``scan`` with CARMEN's beam spacing for its beam count (``angle_min`` kept)."""
+    n = len(scan.ranges)
+    if n not in (180, 181, 360, 361):
+        return scan
+    increment = flaser_angles(n, "carmen")[1]
+    return scan if increment == scan.angle_increment else replace(scan, angle_increment=increment)
+
+
 def read_bag(
     path: PathLike,
     *,
     topic: str | None = None,
     odometry_topic: str | None = None,
     odometry: bool = True,
+    angle_convention: str = "message",
 ) -> BagScans:
     """The laser scans of a ROS1 or ROS2 bag (see the module docstring).
 
     ``topic`` selects the LaserScan topic (required when the bag has several);
     ``odometry_topic`` the Odometry topic (default: the only one, or ``/odom``).
     ``odometry=False`` skips odometry (``Scan.odometry`` stays None; faster).
+    ``angle_convention``: ``"message"`` (default) takes each LaserScan's
+    ``angle_increment``; ``"carmen"`` gives scans of 180/181 beams 1 deg steps and
+    of 360/361 beams 0.5 deg steps from the message's ``angle_min``, and leaves
+    other beam counts as the message has them (as the CARMEN
+    reader does for FLASER lines, :func:`~lidarslam.io.carmen.flaser_angles`), for
+    bags converted from CARMEN logs whose converter spread n beams over pi/(n-1)
+    (the Intel and Freiburg 079 bags: BENCHMARKS.md measures the difference).
     The bag, the topics and the first scan are checked at once (InputError);
     damage met later raises InputError during the iteration.
     """
+    if angle_convention not in BAG_ANGLE_CONVENTIONS:
+        raise ValueError(
+            f"angle convention must be one of {', '.join(BAG_ANGLE_CONVENTIONS)}, got {angle_convention!r}"
+        )
     info = bag_info(path, topic, odometry_topic=odometry_topic)
     if info.scan_count == 0:
         raise InputError(f"topic {info.scan_topic} has no messages", path)
     if not odometry:
         info = replace(info, odometry_topic=None)
-    return BagScans(info)
+    return BagScans(info, angle_convention)
 
 
 def bag_info(
