@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 import shutil
 import struct
+import sys
 import time
 from pathlib import Path
 
@@ -183,6 +184,8 @@ def check_info(info: BagInfo, fmt: str, *, odom=True, tf_static=True):
         assert info.odometry_topic == "/odom" and info.topics["/odom"] == (ODOM, 3)
     else:
         assert info.odometry_topic is None
+    assert info.first_layout == (181, f32(SCANS[0]["angle_min"]), f32(DEG))
+    assert not info.spread_like_a_converted_carmen_log
     if tf_static:
         assert info.base_frame == "base_link"
         assert info.laser_offset == pytest.approx(LASER_OFFSET, abs=1e-12)
@@ -271,6 +274,23 @@ def test_carmen_angle_convention(ros1_bag: Path):
         assert s.angle_increment == math.radians(step)
     with pytest.raises(ValueError, match="angle convention"):
         read_bag(ros1_bag, angle_convention="uniform")
+
+
+def test_run_notes_a_converted_carmen_layout(tmp_path: Path, monkeypatch, capsys):
+    """`run` on a bag whose 180 beams are spread over pi/179 (a converted FLASER log)
+    says how to read them at CARMEN's 1 deg; not when the convention is given."""
+    from lidarslam import cli
+
+    spread = [dict(SCANS[0], n=180, inc=math.pi / 179), dict(SCANS[1], n=180, inc=math.pi / 179)]
+    monkeypatch.setattr(sys.modules[__name__], "SCANS", spread)
+    bag = write_ros1(tmp_path / "converted.bag")
+    assert bag_info(bag).spread_like_a_converted_carmen_log
+    cli._load_input(bag)
+    note = capsys.readouterr().err
+    assert "converted.bag's scans have 180 beams 1.0056 deg apart" in note and "--angle-convention carmen" in note
+    for given in ("message", "carmen"):
+        cli._load_input(bag, angle_convention=given)
+        assert capsys.readouterr().err == ""
 
 
 def test_streams_lazily(ros1_bag: Path):
@@ -651,6 +671,7 @@ def test_real_intel(shared_data: Path, real):
     assert np.count_nonzero(np.diff(stamps) < 0) == 631
     assert stamps.min() == info.first_stamp and stamps.max() == info.last_stamp
     assert {len(s.ranges) for s in scans} == {180}
+    assert info.spread_like_a_converted_carmen_log
     (inc,) = {s.angle_increment for s in scans}  # one layout throughout
     assert inc == pytest.approx(math.pi / 179, abs=1e-8)  # the converter's spacing; CARMEN's is 1 deg:
     assert next(iter(read_bag(info.path, odometry=False, angle_convention="carmen"))).angle_increment == math.pi / 180
@@ -666,6 +687,7 @@ def test_real_fr079(shared_data: Path, real):
     assert info.scan_count == len(scans) == 4934
     assert info.laser_offset == pytest.approx((0.04, 0.0, 0.0), abs=1e-9)
     assert {len(s.ranges) for s in scans} == {360}
+    assert info.spread_like_a_converted_carmen_log
     assert info.first_stamp == pytest.approx(1211.52, abs=0.01)
     assert info.last_stamp == pytest.approx(2272.97, abs=0.01)
     # the first odometry message is stamped 10 ms after the first scan
@@ -679,6 +701,7 @@ def test_real_fr_clinic_mixed_layouts(shared_data: Path, real):
     layouts = {(len(s.ranges), round(math.degrees(s.angle_min), 3)) for s in scans}
     assert layouts == {(181, -90.0), (180, -89.75), (180, -89.5), (180, -89.25)}
     assert {round(math.degrees(s.angle_increment), 4) for s in scans} == {1.0}
+    assert not info.spread_like_a_converted_carmen_log  # its messages carry the laser's angles
     assert info.first_stamp == pytest.approx(1232658478.16, abs=0.01)
     assert info.last_stamp == pytest.approx(1232663298.32, abs=0.01)
 

@@ -206,6 +206,14 @@ def _load_input(
             raise InputError("--odometry: the bag has no nav_msgs/Odometry topic", path)
         if offset is None:
             offset = bag.info.laser_offset or (0.0, 0.0, 0.0)
+        if angle_convention is None and bag.info.spread_like_a_converted_carmen_log:
+            n, _, inc = bag.info.first_layout or (0, 0.0, 0.0)
+            err_console.print(
+                f"note: {path.name}'s scans have {n} beams {math.degrees(inc):.4f} deg apart; if the bag was converted from "
+                f"a CARMEN log (read at {180 / n:g} deg steps by CARMEN), --angle-convention carmen reads it that way",
+                highlight=False,
+                soft_wrap=True,
+            )
         return _Input(bag, None, str(path), offset, len(bag))
     gt = None
     if path.is_dir():

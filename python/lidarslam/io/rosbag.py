@@ -98,6 +98,7 @@ class BagInfo:
     without ``/tf_static`` or when it does not connect the laser frame to a base.
     ``first_stamp`` / ``last_stamp`` are the header stamps of the first and last
     scan (in bag order). ``reader`` is ``"rosbags"`` or ``"ros1-walker"``.
+    ``first_layout`` is the first scan's ``(beams, angle_min, angle_increment)``.
     """
 
     path: str
@@ -112,6 +113,17 @@ class BagInfo:
     odometry_topic: str | None
     first_stamp: float | None
     last_stamp: float | None
+    first_layout: tuple[int, float, float] | None = None
+
+    @property
+    def spread_like_a_converted_carmen_log(self) -> bool:
+        """The first scan has 180 or 360 beams spread over exactly 180 degrees: the
+        layout a converter gives CARMEN FLASER lines, whose laser stepped 1 or 0.5
+        degrees (``read_bag(..., angle_convention="carmen")``)."""
+        if self.first_layout is None:
+            return False
+        n, _, inc = self.first_layout
+        return n in (180, 360) and abs(inc - math.pi / (n - 1)) <= 1e-6 * inc
 
     @property
     def duration(self) -> float:
@@ -635,10 +647,12 @@ def _gather_info(b: _Backend, path: Path, topic: str | None, odometry_topic: str
     decode = _scan_decoder(b, scan_topic)
     first_stamp = last_stamp = None
     laser_frame = None
+    layout = None
     raw = b.first(scan_topic)
     if raw is not None:
         _ns, laser_frame, scan = decode(raw)
         first_stamp = scan.timestamp
+        layout = (len(scan.ranges), float(scan.angle_min), float(scan.angle_increment))
         last_raw = b.last(scan_topic)
         last_stamp = decode(last_raw)[2].timestamp if last_raw is not None else first_stamp
     odom_child = None
@@ -660,6 +674,7 @@ def _gather_info(b: _Backend, path: Path, topic: str | None, odometry_topic: str
         odometry_topic=odom_topic,
         first_stamp=first_stamp,
         last_stamp=last_stamp,
+        first_layout=layout,
     )
 
 
