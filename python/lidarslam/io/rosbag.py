@@ -140,10 +140,7 @@ class BagScans:
     """
 
     def __init__(self, info: BagInfo, angle_convention: str = "message"):
-        if angle_convention not in BAG_ANGLE_CONVENTIONS:
-            raise ValueError(
-                f"angle convention must be one of {', '.join(BAG_ANGLE_CONVENTIONS)}, got {angle_convention!r}"
-            )
+        _check_angle_convention(angle_convention)
         self.info = info
         self.angle_convention = angle_convention
 
@@ -165,6 +162,13 @@ class BagScans:
 
     def __repr__(self) -> str:
         return f"BagScans({self.info.path!r}, topic={self.info.scan_topic!r}, scans={len(self)})"
+
+
+def _check_angle_convention(angle_convention: str) -> None:
+    if angle_convention not in BAG_ANGLE_CONVENTIONS:
+        raise ValueError(
+            f"angle convention must be one of {', '.join(BAG_ANGLE_CONVENTIONS)}, got {angle_convention!r}"
+        )
 
 
 def _carmen_angles(scan: Scan) -> Scan:
@@ -199,10 +203,7 @@ def read_bag(
     The bag, the topics and the first scan are checked at once (InputError);
     damage met later raises InputError during the iteration.
     """
-    if angle_convention not in BAG_ANGLE_CONVENTIONS:
-        raise ValueError(
-            f"angle convention must be one of {', '.join(BAG_ANGLE_CONVENTIONS)}, got {angle_convention!r}"
-        )
+    _check_angle_convention(angle_convention)
     info = bag_info(path, topic, odometry_topic=odometry_topic)
     if info.scan_count == 0:
         raise InputError(f"topic {info.scan_topic} has no messages", path)
