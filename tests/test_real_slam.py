@@ -75,6 +75,32 @@ def test_intel_whole_log_meets_the_benchmark_targets(shared_data):
     assert e["rot_abs_mean"] < INTEL_BOUND_ROT, e
 
 
+def turn_scale(trajectory, rel: Relations, max_gap: int = 30) -> float:
+    """Least-squares factor of our turn over the relation's, over the relations at most
+    ``max_gap`` scans apart that turn more than 0.1 rad."""
+    t = trajectory.timestamps
+    i = np.abs(t[None, :] - rel.t1[:, None]).argmin(axis=1)
+    j = np.abs(t[None, :] - rel.t2[:, None]).argmin(axis=1)
+    ours = np.angle(np.exp(1j * (trajectory.poses[j, 2] - trajectory.poses[i, 2])))
+    keep = (np.abs(j - i) <= max_gap) & (np.abs(rel.yaw) > 0.1)
+    return float(np.sum(ours[keep] * rel.yaw[keep]) / np.sum(rel.yaw[keep] ** 2))
+
+
+def test_intel_at_carmen_beam_spacing_turns_as_its_relations(shared_data):
+    """The Intel bag's converter spread 180 beams over pi/179; read at CARMEN's 1 deg
+    steps, the estimated turns match the relations' scale (1.0002 measured; 1.0030 at the
+    messages' spacing, whose angles are 0.56% too wide), and the error drops (0.0142 m
+    measured against 0.0161 m: BENCHMARKS.md)."""
+    bag = read_bag(shared_data / "intel" / "intel.orig.bag", odometry=False, angle_convention="carmen")
+    r = run_slam(bag, Config(), laser_offset=bag.info.laser_offset)
+    rel = read_relations(shared_data / "intel" / "intel.relations")
+    e = metrics.relations_error(r.trajectory, rel)
+    scale = turn_scale(r.trajectory, rel)
+    print(f"\nIntel at 1 deg steps: {e['trans_abs_mean']:.4f} m, {e['rot_abs_mean']:.3f} deg, turn scale {scale:.5f}")
+    assert abs(scale - 1.0) < 0.0012, scale
+    assert e["trans_abs_mean"] < INTEL_BOUND_TRANS and e["rot_abs_mean"] < INTEL_BOUND_ROT, e
+
+
 def test_freiburg_079_look_alike_offices_do_not_bend_the_map(shared_data):
     """Twice the loop searches (every 5th node) on the whole Freiburg 079 log. Its rows of
     identical offices then give four closures 2.4-3.7 m off that agree with each other, so
