@@ -171,12 +171,17 @@ def _parse_offset(text: str | None, option: str = "--laser-offset") -> tuple[flo
     return (x, y, yaw)
 
 
-ANGLE_CONVENTIONS = {"bag": ("message", "carmen"), "CARMEN log": ("carmen", "uniform")}
+def _angle_conventions() -> dict[str, tuple[str, ...]]:
+    """Each input kind's beam-angle conventions, its default first (the readers' own)."""
+    from lidarslam.io.carmen import ANGLE_CONVENTIONS
+    from lidarslam.io.rosbag import BAG_ANGLE_CONVENTIONS
+
+    return {"bag": BAG_ANGLE_CONVENTIONS, "CARMEN log": ANGLE_CONVENTIONS}
 
 
 def _angle_convention(kind: str, given: str | None, path: Path) -> str:
     """The beam-angle convention for an input of ``kind`` (its first is the default)."""
-    known = ANGLE_CONVENTIONS[kind]
+    known = _angle_conventions()[kind]
     if given is None:
         return known[0]
     if given not in known:

@@ -38,6 +38,8 @@ from lidarslam.types import Scan, Trajectory
 
 LASER_MESSAGES = ("FLASER", "ROBOTLASER1", "RAWLASER1", "RAWLASER2", "RAWLASER3", "RAWLASER4")
 ANGLE_CONVENTIONS = ("carmen", "uniform")
+# The beam counts CARMEN has a step for (1 deg or 0.5 deg), and the step.
+CARMEN_INCREMENTS = {180: math.pi / 180.0, 181: math.pi / 180.0, 360: math.pi / 360.0, 361: math.pi / 360.0}
 HEADER_PREFIX = "# lidarslam FLASER"
 HOST = "lidarslam"
 
@@ -67,10 +69,8 @@ def flaser_angles(n: int, angle_convention: str = "carmen") -> tuple[float, floa
         )
     if n < 2:
         inc = math.pi / 180.0
-    elif angle_convention == "carmen" and n in (180, 181):
-        inc = math.pi / 180.0
-    elif angle_convention == "carmen" and n in (360, 361):
-        inc = math.pi / 360.0
+    elif angle_convention == "carmen" and n in CARMEN_INCREMENTS:
+        inc = CARMEN_INCREMENTS[n]
     else:
         inc = math.pi / (n - 1)
     return -math.pi / 2.0, inc

@@ -58,7 +58,7 @@ import numpy as np
 
 from lidarslam.errors import InputError
 from lidarslam.io._files import PathLike
-from lidarslam.io.carmen import flaser_angles
+from lidarslam.io.carmen import CARMEN_INCREMENTS
 from lidarslam.io._ros1 import (
     LASERSCAN_MD5,
     MAGIC,
@@ -173,11 +173,10 @@ def _check_angle_convention(angle_convention: str) -> None:
 
 def _carmen_angles(scan: Scan) -> Scan:
     """``scan`` with CARMEN's beam spacing for its beam count (``angle_min`` kept)."""
-    n = len(scan.ranges)
-    if n not in (180, 181, 360, 361):
+    increment = CARMEN_INCREMENTS.get(len(scan.ranges))
+    if increment is None or increment == scan.angle_increment:
         return scan
-    increment = flaser_angles(n, "carmen")[1]
-    return scan if increment == scan.angle_increment else replace(scan, angle_increment=increment)
+    return replace(scan, angle_increment=increment)
 
 
 def read_bag(
