@@ -86,6 +86,66 @@ pub struct LoopClosureOptions {
     pub max_std: f64,
     /// Largest ratio of the largest to the smallest translational standard deviation.
     pub max_anisotropy: f64,
+    /// The search that does not trust the current estimate (see [`GlobalSearchOptions`]).
+    pub global: GlobalSearchOptions,
+}
+
+/// Options of the global search: a node that no closure has tied to the map for a while
+/// is searched against finished submaps far beyond the local windows, over each
+/// submap's whole extent and every heading, on a coarse grid first (Hess et al. 2016's
+/// branch and bound on a coarser pyramid), then verified as a local closure.
+///
+/// Tracking that jumps (a turn mis-matched where a passer-by fills the scan) leaves the
+/// estimate tens of metres off by the time the robot comes back, beyond any window
+/// around it: the Freiburg hospital's return is 90-130 m away from where it is
+/// estimated. A global closure is never taken on its own: it waits for one from a later
+/// node that agrees with it through the tracking between the two (see `Slam`, which
+/// also searches the submaps where a waiting closure puts later nodes).
+///
+/// Off by default (`every` = 0). On the hospital, with every far submap searched
+/// (`max_candidates` 400), it ties the return to the first loop (4.64 -> 0.21 m) but
+/// triples the wall time, and only one search node finds the closure; Intel and
+/// Freiburg 079 are unchanged (BENCHMARKS.md, "A global search").
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GlobalSearchOptions {
+    /// Search from every n-th node (a multiple of the loop search's `every` is searched;
+    /// 0 = no global search)...
+    pub every: usize,
+    /// ...once this many nodes have passed without an accepted closure.
+    pub after: usize,
+    /// Cell of the coarse grid, metres.
+    pub resolution: f64,
+    /// Heading window, ± radians (pi = every heading).
+    pub angular: f64,
+    /// Minimum coarse score of a candidate (it is then verified as a local closure).
+    pub min_score: f64,
+    /// Submaps are searched when their anchor lies within the local search's reach plus
+    /// this fraction of the path since the last closure tying this stretch to them.
+    pub drift_rate: f64,
+    /// Searched submaps' anchors lie at least this far apart (metres): neighbours
+    /// cover nearly the same place.
+    pub spacing: f64,
+    /// At most this many submaps per search (the nearest, spaced).
+    pub max_candidates: usize,
+    /// The query is the node's scan fused with this many nodes before it (their
+    /// tracked poses): a few metres of travel tell places apart better than one scan.
+    pub query_nodes: usize,
+}
+
+impl Default for GlobalSearchOptions {
+    fn default() -> Self {
+        GlobalSearchOptions {
+            every: 0,
+            after: 100,
+            resolution: 0.2,
+            angular: std::f64::consts::PI,
+            min_score: 0.6,
+            drift_rate: 0.25,
+            spacing: 8.0,
+            max_candidates: 48,
+            query_nodes: 20,
+        }
+    }
 }
 
 impl Default for LoopClosureOptions {
@@ -120,6 +180,7 @@ impl Default for LoopClosureOptions {
             candidate_spacing: 1,
             max_std: 0.02,
             max_anisotropy: 2.0,
+            global: GlobalSearchOptions::default(),
         }
     }
 }
@@ -229,9 +290,220 @@ pub fn search(
     }))
 }
 
+/// Pyramid depth of the global search's coarse grids (blocks of up to 64 cells).
+const GLOBAL_DEPTH: usize = 6;
+/// The global search's heading sectors are at most this wide (radians).
+const SECTOR: f64 = std::f64::consts::FRAC_PI_4;
+/// At most this many of the sectors' best coarse candidates are verified.
+const GLOBAL_VERIFIED: usize = 3;
+/// At most about this many query points are scored (every n-th of the query).
+const GLOBAL_QUERY_POINTS: usize = 200;
+
+/// The global search of one finished submap (see [`GlobalSearchOptions`]): `query`
+/// (robot frame, see [`global_query`]) searched over the submap's whole extent at
+/// headings within `options.global.angular` of `heading` on a coarse grid; a candidate
+/// reaching `global.min_score` is then searched again at full resolution in a small
+/// window, with the node's own scan `points`, and checked as [`search`] checks.
+pub fn global_search(
+    options: &LoopClosureOptions,
+    submap: &LoopTarget,
+    query: &[[f64; 2]],
+    points: &[[f64; 2]],
+    heading: f64,
+) -> Result<Option<Closure>> {
+    let g = &options.global;
+    let near = submap.points();
+    if near.is_empty() || query.is_empty() {
+        return Ok(None);
+    }
+    let coarse = submap.build_coarse_bnb(g.resolution, GLOBAL_DEPTH)?;
+    let stride = query.len().div_ceil(GLOBAL_QUERY_POINTS.max(1)).max(1);
+    let query: Vec<[f64; 2]> = query.iter().step_by(stride).copied().collect();
+    let query = &query[..];
+    let mut b = [
+        f64::INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::NEG_INFINITY,
+    ];
+    for p in near {
+        b = [
+            b[0].min(p[0]),
+            b[1].min(p[1]),
+            b[2].max(p[0]),
+            b[3].max(p[1]),
+        ];
+    }
+    // The heading window in sectors of at most `SECTOR`, each searched for its own best:
+    // one best over all headings can be a look-alike that fails verification while the
+    // truth, a little lower on the coarse grid, lies at another heading.
+    let sectors = ((2.0 * g.angular.min(std::f64::consts::PI)) / SECTOR)
+        .ceil()
+        .max(1.0) as usize;
+    let half = g.angular.min(std::f64::consts::PI) / sectors as f64;
+    let mut hits = Vec::new();
+    for k in 0..sectors {
+        let centre_heading =
+            heading - g.angular.min(std::f64::consts::PI) + (2 * k + 1) as f64 * half;
+        let centre = Pose2::new(0.5 * (b[0] + b[2]), 0.5 * (b[1] + b[3]), centre_heading);
+        let window = SearchWindow {
+            linear: 0.5 * (b[2] - b[0]).max(b[3] - b[1]),
+            angular: half,
+        };
+        let found = BranchAndBoundMatcher {
+            options: BranchAndBoundOptions {
+                window,
+                min_score: g.min_score,
+                prune_below_min_score: true,
+            },
+        }
+        .match_scan(&coarse, query, &centre)?;
+        if found.converged {
+            hits.push(found);
+        }
+    }
+    if hits.is_empty() {
+        return Ok(None);
+    }
+    // Best coarse score first; ties in sector order.
+    hits.sort_by(|a, b| b.score.total_cmp(&a.score));
+    drop(coarse);
+    let fine = submap.build_bnb()?;
+    let step = crate::matching::search::angular_step(g.resolution, submap.grid_range);
+    let local = SearchWindow {
+        linear: 2.0 * g.resolution,
+        angular: (2.0 * step).max(2f64.to_radians()),
+    };
+    let strict = LoopClosureOptions {
+        min_score: options.min_score,
+        wide_min_score: options.min_score,
+        window: local,
+        ..*options
+    };
+    // The verified candidate that scores best at full resolution.
+    let mut best: Option<Closure> = None;
+    for hit in hits.iter().take(GLOBAL_VERIFIED) {
+        if let Some(c) = search(&strict, submap, &fine, points, &hit.pose, local)? {
+            if best.is_none_or(|b| c.score > b.score) {
+                best = Some(c);
+            }
+        }
+    }
+    Ok(best)
+}
+
+/// The global search's query: the points of `nodes` (each `(pose, points)`, poses in
+/// one frame, the last being the query node), in the last node's frame, only returns
+/// within `grid_range` of their own scan, one per cell of `resolution` (the first in
+/// order).
+pub fn global_query(
+    nodes: &[(Pose2, &[[f64; 2]])],
+    grid_range: f64,
+    resolution: f64,
+) -> Vec<[f64; 2]> {
+    let Some(&(last, _)) = nodes.last() else {
+        return Vec::new();
+    };
+    let r2 = grid_range * grid_range;
+    let mut seen = std::collections::HashSet::new();
+    let mut out = Vec::new();
+    for &(pose, points) in nodes.iter().rev() {
+        let rel = last.between(&pose);
+        for q in points.iter().filter(|p| p[0] * p[0] + p[1] * p[1] <= r2) {
+            let p = rel.transform_point(*q);
+            let cell = (
+                (p[0] / resolution).floor() as i64,
+                (p[1] / resolution).floor() as i64,
+            );
+            if seen.insert(cell) {
+                out.push(p);
+            }
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sim::{scan_points, World};
+    use crate::submap::{Submap, SubmapOptions};
+
+    /// The pipeline tests' furnished room (no symmetry to alias).
+    fn room() -> World {
+        crate::pipeline::tests::furnished_room(vec![
+            [6.0, 4.5, 0.6],
+            [10.0, 2.0, 0.3],
+            [2.5, 7.5, 0.4],
+        ])
+    }
+
+    /// A finished submap of scans along a short drive, anchored at the first pose.
+    fn submap_of(world: &World, poses: &[Pose2]) -> LoopTarget {
+        let mut submap = Submap::new(0, Pose2::IDENTITY, &SubmapOptions::default()).unwrap();
+        for p in poses {
+            submap
+                .insert(&poses[0].between(p), &scan_points(world, p, 360, 20.0))
+                .unwrap();
+        }
+        submap.finish().unwrap();
+        submap.loop_target().unwrap()
+    }
+
+    /// A node 5 m away and turned 110 degrees from where the estimate puts it (far
+    /// beyond any local window) is found, at the exact pose, by the global search over
+    /// every heading, and not when the heading window leaves the truth out.
+    #[test]
+    fn the_global_search_finds_a_node_whatever_the_estimate() {
+        let world = room();
+        let poses: Vec<Pose2> = (0..30)
+            .map(|k| Pose2::new(2.5 + 0.25 * k as f64, 3.0 + 0.05 * k as f64, 0.1))
+            .collect();
+        let target = submap_of(&world, &poses);
+        let truth_world = Pose2::new(8.0, 4.0, 2.2);
+        let truth = poses[0].between(&truth_world);
+        let points = scan_points(&world, &truth_world, 360, 20.0);
+        let query = global_query(&[(Pose2::IDENTITY, &points[..])], 30.0, 0.2);
+        assert!(query.len() < points.len() && !query.is_empty());
+        let estimate = truth.theta + 110f64.to_radians();
+        let options = LoopClosureOptions::default();
+        let found = global_search(&options, &target, &query, &points, estimate)
+            .unwrap()
+            .expect("a closure");
+        let d = truth.between(&found.pose);
+        assert!(
+            d.x.hypot(d.y) < 0.03 && d.theta.abs() < 0.5f64.to_radians(),
+            "{:?} against {truth:?}",
+            found.pose
+        );
+        let narrow = LoopClosureOptions {
+            global: GlobalSearchOptions {
+                angular: 45f64.to_radians(),
+                ..options.global
+            },
+            ..options
+        };
+        let missed = global_search(&narrow, &target, &query, &points, estimate).unwrap();
+        assert!(
+            missed.is_none_or(|c| truth.between(&c.pose).x.hypot(truth.between(&c.pose).y) > 0.5),
+            "{missed:?}"
+        );
+    }
+
+    #[test]
+    fn the_global_query_fuses_nodes_in_the_last_frame_one_point_per_cell() {
+        let a = [[1.0, 0.0], [1.05, 0.02], [40.0, 0.0]];
+        let b = [[0.5, 0.0]];
+        let nodes = [
+            (Pose2::new(0.0, 0.0, 0.0), &a[..]),
+            (Pose2::new(0.5, 0.0, 0.0), &b[..]),
+        ];
+        let q = global_query(&nodes, 30.0, 0.2);
+        // b's point at 0.5 ahead of the last node is a's 1.0 and 1.05 (one cell, b's
+        // first), the 40 m return is beyond the grid range.
+        assert_eq!(q, vec![[0.5, 0.0]]);
+        assert!(global_query(&[], 30.0, 0.2).is_empty());
+    }
 
     #[test]
     fn window_grows_with_travel_up_to_the_wide_window() {

@@ -75,6 +75,13 @@ impl Default for SlamOptions {
 /// Branch-and-bound targets kept at once (each a grid and its pyramid).
 const BNB_CACHE: usize = 4;
 
+/// The minimum branch-and-bound and ICP scores of a search around a waiting global
+/// closure's hypothesis (see [`LoopJob::Hypothesis`]): its query, the node's scan fused
+/// with the nodes before it, covers more than the old pass saw, so it scores lower than
+/// a single scan would (the hospital's confirming match: 0.598 and 0.875).
+const HYPOTHESIS_MIN_SCORE: f64 = 0.5;
+const HYPOTHESIS_MIN_ICP_SCORE: f64 = 0.6;
+
 /// A background optimization's poses enter the graph this many search rounds after it started.
 const OPTIMIZATION_LAG: usize = 2;
 
@@ -85,6 +92,17 @@ type Job = Box<dyn FnOnce() + Send>;
 /// What one node's searches found, in candidate order.
 type Found = Vec<Result<Option<loop_closure::Closure>>>;
 
+/// One search of a node against a finished submap.
+enum LoopJob {
+    /// In a window around the current estimate, on the submap's (cached) target.
+    Local(BnbCell, SearchWindow),
+    /// As `Local`, around where a waiting global closure puts the node, with the node's
+    /// scan fused with the nodes before it (see [`Slam::hypotheses`]).
+    Hypothesis(BnbCell, SearchWindow),
+    /// Over the whole submap ([`loop_closure::global_search`]).
+    Global,
+}
+
 /// The loop-closure searches of one node. They run on a background thread while the
 /// frontend tracks the next scans, and what they found enters the graph when the next
 /// search node arrives (or at `finish`): a point fixed by the node count, so the result
@@ -93,8 +111,8 @@ type Found = Vec<Result<Option<loop_closure::Closure>>>;
 struct LoopSearch {
     node: usize,
     weak: bool,
-    /// (submap, window) of each search.
-    jobs: Vec<(usize, SearchWindow)>,
+    /// (submap, window) of each search; no window: a global search.
+    jobs: Vec<(usize, Option<SearchWindow>)>,
     pending: Pending<(Found, f64)>,
 }
 
@@ -134,6 +152,21 @@ struct Optimization {
     pending: Pending<Result<(Vec<Pose2>, f64)>>,
 }
 
+/// The centroid of a scan's returns within `range` (robot frame); the origin if none.
+fn view_centroid(points: &[[f64; 2]], range: f64) -> [f64; 2] {
+    let r2 = range * range;
+    let (mut sum, mut n) = ([0.0, 0.0], 0usize);
+    for p in points.iter().filter(|p| p[0] * p[0] + p[1] * p[1] <= r2) {
+        sum = [sum[0] + p[0], sum[1] + p[1]];
+        n += 1;
+    }
+    if n == 0 {
+        [0.0, 0.0]
+    } else {
+        [sum[0] / n as f64, sum[1] / n as f64]
+    }
+}
+
 fn information(sigma: [f64; 2]) -> [[f64; 3]; 3] {
     let (t, r) = (1.0 / (sigma[0] * sigma[0]), 1.0 / (sigma[1] * sigma[1]));
     [[t, 0.0, 0.0], [0.0, t, 0.0], [0.0, 0.0, r]]
@@ -147,6 +180,10 @@ pub struct SlamStats {
     pub submaps: usize,
     pub loop_searches: usize,
     pub loop_closures: usize,
+    /// Global searches (one node against one far submap) and the closures they found
+    /// that were accepted (see [`loop_closure::GlobalSearchOptions`]).
+    pub global_searches: usize,
+    pub global_closures: usize,
     /// Closures removed as outliers by the final optimization.
     pub closures_removed: usize,
     /// Closures found that move their node beyond the drift allowed (accepted only once
@@ -184,6 +221,8 @@ struct Tentative {
     accepted: bool,
     /// It moves its node beyond the drift allowed (see `within_drift`).
     beyond: bool,
+    /// Found by the global search.
+    global: bool,
 }
 
 struct ScanRecord {
@@ -219,6 +258,8 @@ pub struct Slam {
     closure_log: Vec<(usize, usize)>,
     /// Closures from grown windows awaiting (or having had) confirmation.
     tentative: Vec<Tentative>,
+    /// The anchor of the last submap the global search took in turn.
+    global_cursor: usize,
     stats: SlamStats,
 }
 
@@ -244,6 +285,7 @@ impl Slam {
             node_path: Vec::new(),
             closure_log: Vec::new(),
             tentative: Vec::new(),
+            global_cursor: 0,
             stats: SlamStats::default(),
         })
     }
@@ -436,7 +478,7 @@ impl Slam {
         // than `candidate_spacing` apart in time are near-duplicates of each other, and
         // the nearest few are usually all from the pass just made, while a revisit after
         // a long tour (and its drift) lies in a much older one.
-        let mut jobs: Vec<(usize, SearchWindow)> = Vec::with_capacity(lc.max_candidates);
+        let mut jobs: Vec<(usize, Option<SearchWindow>)> = Vec::with_capacity(lc.max_candidates);
         for (_, s, window) in candidates {
             if jobs.len() >= lc.max_candidates {
                 break;
@@ -445,31 +487,117 @@ impl Slam {
                 .iter()
                 .all(|&(t, _)| t.abs_diff(s) >= lc.candidate_spacing)
             {
-                jobs.push((s, window));
+                jobs.push((s, Some(window)));
             }
         }
+        let mut heres = vec![here; jobs.len()];
+        let base = jobs.len();
+        // Where waiting global closures say the node is: the nearest submaps there are
+        // searched in the base window, around that pose. If the closure was right, the
+        // node matches them, and that closure confirms it.
+        let view = view_centroid(
+            &self.node_points[node],
+            self.options.frontend.submap.grid_range,
+        );
+        for h in self.hypotheses(node) {
+            // Submaps that saw what the node sees: their points' centroid near the node's
+            // (a pass the other way round is anchored tens of metres off).
+            let seen = h.transform_point(view);
+            let mut near: Vec<(f64, usize)> = (0..self.frontend.submaps.len())
+                .filter_map(|s| {
+                    let submap = &self.frontend.submaps[s];
+                    if !submap.is_finished()
+                        || submap.anchor + lc.min_node_gap > node
+                        || jobs.iter().any(|&(t, _)| t == s)
+                    {
+                        return None;
+                    }
+                    let c =
+                        self.graph.nodes()[submap.anchor].transform_point(submap.view_centroid()?);
+                    let d = (c[0] - seen[0]).hypot(c[1] - seen[1]);
+                    (d <= lc.max_distance).then_some((d, s))
+                })
+                .collect();
+            near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+            for (_, s) in near.into_iter().take(lc.max_candidates) {
+                jobs.push((s, Some(lc.window)));
+                heres.push(h);
+            }
+        }
+        let locals = jobs.len();
+        let hypothesis_jobs = base..locals;
+        let global = self.global_candidates(node, &jobs);
+        if let Some(&last) = global.last() {
+            self.global_cursor = self.frontend.submaps[last].anchor;
+        }
+        jobs.extend(global.iter().map(|&s| (s, None)));
+        heres.resize(jobs.len(), here);
         let mut work = Vec::with_capacity(jobs.len());
-        for &(s, window) in &jobs {
+        for (k, (&(s, window), here)) in jobs.iter().zip(&heres).enumerate() {
             let submap = &self.frontend.submaps[s];
             let target = submap.loop_target().ok_or(crate::Error::EmptyScan {
                 what: "finished submap points",
             })?;
-            let initial = self.graph.nodes()[submap.anchor].between(&here);
-            work.push((target, self.cache_target(s), initial, window));
+            let initial = self.graph.nodes()[submap.anchor].between(here);
+            let kind = match window {
+                Some(w) if hypothesis_jobs.contains(&k) => {
+                    LoopJob::Hypothesis(self.cache_target(s), w)
+                }
+                Some(w) => LoopJob::Local(self.cache_target(s), w),
+                None => LoopJob::Global,
+            };
+            work.push((target, initial, kind));
         }
         let points = self.node_points[node].clone();
+        let fuse = |resolution: f64| {
+            let first = (node + 1).saturating_sub(lc.global.query_nodes.max(1));
+            let nodes: Vec<(Pose2, &[[f64; 2]])> = (first..=node)
+                .map(|k| (self.frontend.nodes_local[k], &self.node_points[k][..]))
+                .collect();
+            loop_closure::global_query(&nodes, self.options.frontend.submap.grid_range, resolution)
+        };
+        let query = if jobs.len() > locals {
+            fuse(lc.global.resolution)
+        } else {
+            Vec::new()
+        };
+        let fused = if hypothesis_jobs.is_empty() {
+            Vec::new()
+        } else {
+            fuse(self.options.frontend.submap.voxel)
+        };
         // The searches are independent: run them in parallel; what they found is added
         // in candidate order (the same graph whatever the thread count and timing).
         let run = move || {
             let t0 = Instant::now();
             let found: Found = work
                 .par_iter()
-                .map(|(target, bnb, initial, window)| {
-                    let bnb = bnb
-                        .get_or_init(|| target.build_bnb())
-                        .as_ref()
-                        .map_err(Clone::clone)?;
-                    loop_closure::search(&lc, target, bnb, &points, initial, *window)
+                .map(|(target, initial, kind)| match kind {
+                    LoopJob::Local(bnb, window) => {
+                        let bnb = bnb
+                            .get_or_init(|| target.build_bnb())
+                            .as_ref()
+                            .map_err(Clone::clone)?;
+                        loop_closure::search(&lc, target, bnb, &points, initial, *window)
+                    }
+                    LoopJob::Hypothesis(bnb, window) => {
+                        let bnb = bnb
+                            .get_or_init(|| target.build_bnb())
+                            .as_ref()
+                            .map_err(Clone::clone)?;
+                        // The fused scans reach beyond what the old pass saw: a lower bar
+                        // in the small window around one hypothesis.
+                        let relaxed = LoopClosureOptions {
+                            min_score: HYPOTHESIS_MIN_SCORE,
+                            wide_min_score: HYPOTHESIS_MIN_SCORE,
+                            min_icp_score: HYPOTHESIS_MIN_ICP_SCORE,
+                            ..lc
+                        };
+                        loop_closure::search(&relaxed, target, bnb, &fused, initial, *window)
+                    }
+                    LoopJob::Global => {
+                        loop_closure::global_search(&lc, target, &query, &points, initial.theta)
+                    }
                 })
                 .collect();
             (found, t0.elapsed().as_secs_f64())
@@ -482,6 +610,108 @@ impl Slam {
             jobs,
             pending,
         })
+    }
+
+    /// The finished submaps node `node` is searched against globally, if it is due
+    /// (see [`loop_closure::GlobalSearchOptions`]): beyond the local searches `jobs`,
+    /// anchored within the local reach plus the drift the unclosed path allows, the
+    /// nearest first, anchors at least `spacing` apart.
+    fn global_candidates(
+        &mut self,
+        node: usize,
+        jobs: &[(usize, Option<SearchWindow>)],
+    ) -> Vec<usize> {
+        let lc = &self.options.loop_closure;
+        let g = &lc.global;
+        let last_closed = self.closure_log.iter().map(|&(_, n)| n).max();
+        if g.every == 0
+            || g.max_candidates == 0
+            || node % g.every != 0
+            || node < last_closed.unwrap_or(0) + g.after
+        {
+            return Vec::new();
+        }
+        let here = self.graph.nodes()[node];
+        let reach = lc.max_distance + (lc.wide_window.linear - lc.window.linear).max(0.0);
+        // Submaps are in anchor order.
+        let candidates = (0..self.frontend.submaps.len()).filter(|&s| {
+            let submap = &self.frontend.submaps[s];
+            if !submap.is_finished()
+                || submap.anchor + lc.min_node_gap > node
+                || jobs.iter().any(|&(t, _)| t == s)
+            {
+                return false;
+            }
+            let anchor = self.graph.nodes()[submap.anchor];
+            let d = (anchor.x - here.x).hypot(anchor.y - here.y);
+            d > reach && d <= reach + g.drift_rate * self.unclosed_path(submap.anchor, node)
+        });
+        // One submap per place: in anchor order, each at least `spacing` from those kept.
+        let anchor_of = |s: usize| self.graph.nodes()[self.frontend.submaps[s].anchor];
+        let mut spaced: Vec<usize> = Vec::new();
+        for s in candidates {
+            let a = anchor_of(s);
+            if spaced.iter().all(|&t| {
+                let b = anchor_of(t);
+                (a.x - b.x).hypot(a.y - b.y) >= g.spacing
+            }) {
+                spaced.push(s);
+            }
+        }
+        // First the places of global closures still waiting for confirmation, then the
+        // rest in turns: each search takes the next `max_candidates` (the estimate is
+        // too far off to say which are near).
+        let waiting: Vec<Pose2> = self
+            .tentative
+            .iter()
+            .filter(|t| t.global && !t.accepted && t.node + lc.confirm_within >= node)
+            .map(|t| self.graph.nodes()[t.anchor])
+            .collect();
+        let near_waiting = |s: usize| {
+            let a = anchor_of(s);
+            waiting
+                .iter()
+                .any(|b| (a.x - b.x).hypot(a.y - b.y) < 2.0 * g.spacing)
+        };
+        let mut chosen: Vec<usize> = spaced
+            .iter()
+            .copied()
+            .filter(|&s| near_waiting(s))
+            .collect();
+        chosen.truncate(g.max_candidates);
+        let rest: Vec<usize> = spaced
+            .iter()
+            .copied()
+            .filter(|&s| !near_waiting(s))
+            .collect();
+        if !rest.is_empty() {
+            // `rest` is in anchor order: go on after the last anchor searched.
+            let start = rest
+                .iter()
+                .position(|&s| self.frontend.submaps[s].anchor > self.global_cursor)
+                .unwrap_or(0);
+            let take = (g.max_candidates - chosen.len()).min(rest.len());
+            chosen.extend((0..take).map(|k| rest[(start + k) % rest.len()]));
+        }
+        chosen
+    }
+
+    /// The global poses of node `node` that the global closures waiting for confirmation
+    /// give it (through the tracking since their nodes).
+    fn hypotheses(&self, node: usize) -> Vec<Pose2> {
+        let lc = &self.options.loop_closure;
+        self.tentative
+            .iter()
+            .filter(|t| {
+                t.global && !t.accepted && t.node < node && t.node + lc.confirm_within >= node
+            })
+            .map(|t| {
+                let local = &self.frontend.nodes_local;
+                self.graph.nodes()[t.anchor]
+                    .compose(&t.pose)
+                    .compose(&local[t.node].between(&local[node]))
+            })
+            .collect()
     }
 
     /// Runs `work` on the background thread (started the first time; it ends when the
@@ -530,12 +760,17 @@ impl Slam {
         self.stats.loop_search_seconds += seconds;
         let lc = self.options.loop_closure;
         for ((s, window), result) in jobs.into_iter().zip(found) {
-            self.stats.loop_searches += 1;
+            let global = window.is_none();
+            if global {
+                self.stats.global_searches += 1;
+            } else {
+                self.stats.loop_searches += 1;
+            }
             let Some(c) = result? else { continue };
             let anchor = self.frontend.submaps[s].anchor;
-            let beyond = !weak && !self.within_drift(anchor, node, &c.pose);
+            let beyond = global || (!weak && !self.within_drift(anchor, node, &c.pose));
             self.stats.closures_beyond_drift += beyond as usize;
-            let checked = lc.is_grown(&window) || lc.confirm_all;
+            let checked = window.is_none_or(|w| lc.is_grown(&w)) || lc.confirm_all;
             if !beyond
                 && (!checked
                     || lc.confirm_within == 0
@@ -550,6 +785,8 @@ impl Slam {
             // drift allowed needs that second closure to be to another pass through the
             // place (anchors at least `min_node_gap` apart): a look-alike place repeats
             // within one pass (Freiburg 079's offices), a tracking error shows from every pass.
+            // A global closure is confirmed by any later one that agrees (the return of a
+            // long loop may pass only one earlier pass).
             self.tentative
                 .retain(|t| t.node + lc.confirm_within >= node);
             let mut confirmed = false;
@@ -558,16 +795,21 @@ impl Slam {
                 if t.node == node || !self.agrees(&t, anchor, node, &c.pose) {
                     continue;
                 }
-                if (beyond || t.beyond) && t.anchor.abs_diff(anchor) < lc.min_node_gap {
+                if (beyond || t.beyond)
+                    && !(global || t.global)
+                    && t.anchor.abs_diff(anchor) < lc.min_node_gap
+                {
                     continue;
                 }
                 confirmed = true;
                 if !t.accepted {
                     self.tentative[k].accepted = true;
+                    self.stats.global_closures += t.global as usize;
                     self.accept_closure(t.anchor, t.node, t.pose)?;
                 }
             }
             if confirmed {
+                self.stats.global_closures += global as usize;
                 self.accept_closure(anchor, node, c.pose)?;
             }
             self.tentative.push(Tentative {
@@ -576,6 +818,7 @@ impl Slam {
                 pose: c.pose,
                 accepted: confirmed,
                 beyond,
+                global,
             });
         }
         self.stats.loop_seconds += t0.elapsed().as_secs_f64();
@@ -766,11 +1009,11 @@ impl Slam {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     /// A 12 m x 9 m room with three partition walls and the given round pillars.
-    fn furnished_room(pillars: Vec<[f64; 3]>) -> crate::sim::World {
+    pub(crate) fn furnished_room(pillars: Vec<[f64; 3]>) -> crate::sim::World {
         let walls = vec![
             [0.0, 0.0, 12.0, 0.0],
             [12.0, 0.0, 12.0, 9.0],
@@ -821,6 +1064,42 @@ mod tests {
         assert_eq!(
             (stats_one.loop_closures, stats_one.loop_searches),
             (stats_two.loop_closures, stats_two.loop_searches)
+        );
+    }
+
+    /// With the global search on (every 20th node, whatever the closures), the run is
+    /// still the same with one thread and with background searches, the searches run,
+    /// and the laps' loops close.
+    #[test]
+    fn the_global_search_is_deterministic_too() {
+        let pool = |n| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(n)
+                .build()
+                .unwrap()
+        };
+        let mut options = SlamOptions::default();
+        // A local reach shorter than the room, so that the global search has submaps
+        // beyond it.
+        options.loop_closure.max_distance = 2.0;
+        options.loop_closure.wide_window = options.loop_closure.window;
+        options.loop_closure.global = loop_closure::GlobalSearchOptions {
+            every: 20,
+            after: 0,
+            max_candidates: 8,
+            ..options.loop_closure.global
+        };
+        let (one, stats_one) = pool(1).install(|| two_laps(options));
+        let (two, stats_two) = pool(2).install(|| two_laps(options));
+        assert!(
+            stats_one.global_searches >= 5 && stats_one.global_closures >= 1,
+            "{stats_one:?}"
+        );
+        assert!(stats_one.loop_closures > 5, "{stats_one:?}");
+        assert_eq!(format!("{one:?}"), format!("{two:?}"));
+        assert_eq!(
+            (stats_one.global_searches, stats_one.global_closures),
+            (stats_two.global_searches, stats_two.global_closures)
         );
     }
 
@@ -927,6 +1206,7 @@ mod tests {
             pose: truth[0].between(&truth[2]),
             accepted: false,
             beyond: false,
+            global: false,
         };
         assert!(slam.agrees(&t, 1, 3, &truth[1].between(&truth[3])));
         let off = truth[1]

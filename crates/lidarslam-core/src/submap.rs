@@ -244,6 +244,21 @@ impl Submap {
         self.grid_range
     }
 
+    /// The centroid of a finished submap's points within its grid range (anchor frame):
+    /// the middle of what its scans saw. `None` while active or empty.
+    pub fn view_centroid(&self) -> Option<[f64; 2]> {
+        let target = self.loop_target()?;
+        let points = target.points();
+        if points.is_empty() {
+            return None;
+        }
+        let n = points.len() as f64;
+        let s = points
+            .iter()
+            .fold([0.0, 0.0], |a, p| [a[0] + p[0], a[1] + p[1]]);
+        Some([s[0] / n, s[1] / n])
+    }
+
     /// The ICP target if it is built (finished submaps always have one).
     pub fn built_icp_target(&self) -> Option<&IcpTarget> {
         self.icp.as_deref()
@@ -276,6 +291,17 @@ impl LoopTarget {
             self.grid_options,
             self.depth,
         )
+    }
+
+    /// A coarse branch-and-bound target over the same points: cells of `resolution`
+    /// metres, the kernel widened to two cells (a candidate lies up to half a cell and half
+    /// an angular step from the truth), `depth` levels (the global search).
+    pub fn build_coarse_bnb(&self, resolution: f64, depth: usize) -> Result<BranchAndBoundTarget> {
+        let options = ProbabilityOptions {
+            sigma: self.grid_options.sigma.max(2.0 * resolution),
+            ..self.grid_options
+        };
+        bnb_from_points(self.points(), resolution, options, depth)
     }
 }
 

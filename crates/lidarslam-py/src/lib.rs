@@ -354,6 +354,15 @@ fn set_option(o: &mut SlamOptions, name: &str, v: &Bound<'_, PyAny>) -> PyResult
         "loop_max_candidates" => lc.max_candidates = n()?,
         "loop_max_std" => lc.max_std = f()?,
         "loop_max_anisotropy" => lc.max_anisotropy = f()?,
+        "global_every" => lc.global.every = n()?,
+        "global_after" => lc.global.after = n()?,
+        "global_resolution" => lc.global.resolution = f()?,
+        "global_angular_deg" => lc.global.angular = deg()?,
+        "global_min_score" => lc.global.min_score = f()?,
+        "global_drift_rate" => lc.global.drift_rate = f()?,
+        "global_spacing" => lc.global.spacing = f()?,
+        "global_max_candidates" => lc.global.max_candidates = n()?,
+        "global_query_nodes" => lc.global.query_nodes = n()?,
         "odometry_sigma_xy" => o.odometry_sigma[0] = f()?,
         "odometry_sigma_theta_deg" => o.odometry_sigma[1] = deg()?,
         "closure_sigma_xy" => o.closure_sigma[0] = f()?,
@@ -446,6 +455,8 @@ impl Slam {
         d.set_item("loop_closures", s.loop_closures)?;
         d.set_item("closures_removed", s.closures_removed)?;
         d.set_item("closures_beyond_drift", s.closures_beyond_drift)?;
+        d.set_item("global_searches", s.global_searches)?;
+        d.set_item("global_closures", s.global_closures)?;
         d.set_item("optimizations", s.optimizations)?;
         d.set_item("correlative_runs", s.correlative_runs)?;
         d.set_item("retries", s.retries)?;
