@@ -104,8 +104,8 @@ pub struct LoopClosureOptions {
 ///
 /// Off by default (`every` = 0). On the hospital, with every far submap searched
 /// (`max_candidates` 400), it ties the return to the first loop (4.64 -> 0.21 m) but
-/// triples the wall time, and only one search node finds the closure; Intel and
-/// Freiburg 079 are unchanged (BENCHMARKS.md, "A global search").
+/// nearly quadruples the wall time, and only one search node finds the closure; Intel
+/// and Freiburg 079 are unchanged (BENCHMARKS.md, "A global search").
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct GlobalSearchOptions {
     /// Search from every n-th node (a multiple of the loop search's `every` is searched;
@@ -297,7 +297,7 @@ const SECTOR: f64 = std::f64::consts::FRAC_PI_4;
 /// At most this many of the sectors' best coarse candidates are verified.
 const GLOBAL_VERIFIED: usize = 3;
 /// At most about this many query points are scored (every n-th of the query).
-const GLOBAL_QUERY_POINTS: usize = 200;
+const GLOBAL_QUERY_POINTS: usize = 100;
 
 /// The global search of one finished submap (see [`GlobalSearchOptions`]): `query`
 /// (robot frame, see [`global_query`]) searched over the submap's whole extent at
