@@ -301,9 +301,11 @@ const GLOBAL_QUERY_POINTS: usize = 100;
 
 /// The global search of one finished submap (see [`GlobalSearchOptions`]): `query`
 /// (robot frame, see [`global_query`]) searched over the submap's whole extent at
-/// headings within `options.global.angular` of `heading` on a coarse grid; a candidate
-/// reaching `global.min_score` is then searched again at full resolution in a small
-/// window, with the node's own scan `points`, and checked as [`search`] checks.
+/// headings within `options.global.angular` of `heading` on a coarse grid, each
+/// 45-degree sector for its own best; the best three of those reaching
+/// `global.min_score` are searched again at full resolution in a small window, with
+/// the node's own scan `points`, and checked as [`search`] checks; the verified one
+/// scoring best is returned.
 pub fn global_search(
     options: &LoopClosureOptions,
     submap: &LoopTarget,
