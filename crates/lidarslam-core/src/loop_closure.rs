@@ -322,31 +322,16 @@ pub fn global_search(
     let stride = query.len().div_ceil(GLOBAL_QUERY_POINTS.max(1)).max(1);
     let query: Vec<[f64; 2]> = query.iter().step_by(stride).copied().collect();
     let query = &query[..];
-    let mut b = [
-        f64::INFINITY,
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-        f64::NEG_INFINITY,
-    ];
-    for p in near {
-        b = [
-            b[0].min(p[0]),
-            b[1].min(p[1]),
-            b[2].max(p[0]),
-            b[3].max(p[1]),
-        ];
-    }
+    let b = crate::grid::bounding_box(near.iter().copied())?;
     // The heading window in sectors of at most `SECTOR`, each searched for its own best:
     // one best over all headings can be a look-alike that fails verification while the
     // truth, a little lower on the coarse grid, lies at another heading.
-    let sectors = ((2.0 * g.angular.min(std::f64::consts::PI)) / SECTOR)
-        .ceil()
-        .max(1.0) as usize;
-    let half = g.angular.min(std::f64::consts::PI) / sectors as f64;
+    let angular = g.angular.min(std::f64::consts::PI);
+    let sectors = (2.0 * angular / SECTOR).ceil().max(1.0) as usize;
+    let half = angular / sectors as f64;
     let mut hits = Vec::new();
     for k in 0..sectors {
-        let centre_heading =
-            heading - g.angular.min(std::f64::consts::PI) + (2 * k + 1) as f64 * half;
+        let centre_heading = heading - angular + (2 * k + 1) as f64 * half;
         let centre = Pose2::new(0.5 * (b[0] + b[2]), 0.5 * (b[1] + b[3]), centre_heading);
         let window = SearchWindow {
             linear: 0.5 * (b[2] - b[0]).max(b[3] - b[1]),

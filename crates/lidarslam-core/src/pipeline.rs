@@ -76,7 +76,7 @@ impl Default for SlamOptions {
 const BNB_CACHE: usize = 4;
 
 /// The minimum branch-and-bound and ICP scores of a search around a waiting global
-/// closure's hypothesis (see [`LoopJob::Hypothesis`]): its query, the node's scan fused
+/// closure's hypothesis (see [`LoopJob::Local`]): its query, the node's scan fused
 /// with the nodes before it, covers more than the old pass saw, so it scores lower than
 /// a single scan would (the hospital's confirming match: 0.598 and 0.875).
 const HYPOTHESIS_MIN_SCORE: f64 = 0.5;
@@ -94,11 +94,15 @@ type Found = Vec<Result<Option<loop_closure::Closure>>>;
 
 /// One search of a node against a finished submap.
 enum LoopJob {
-    /// In a window around the current estimate, on the submap's (cached) target.
-    Local(BnbCell, SearchWindow),
-    /// As `Local`, around where a waiting global closure puts the node, with the node's
-    /// scan fused with the nodes before it (see [`Slam::hypotheses`]).
-    Hypothesis(BnbCell, SearchWindow),
+    /// In a window around the initial pose, on the submap's (cached) target. `fused`:
+    /// around where a waiting global closure puts the node, with the node's scan fused
+    /// with the nodes before it and the lower bar of `HYPOTHESIS_MIN_SCORE` (see
+    /// [`Slam::hypotheses`]); otherwise around the current estimate, with its own scan.
+    Local {
+        bnb: BnbCell,
+        window: SearchWindow,
+        fused: bool,
+    },
     /// Over the whole submap ([`loop_closure::global_search`]).
     Global,
 }
@@ -495,11 +499,16 @@ impl Slam {
         // Where waiting global closures say the node is: the nearest submaps there are
         // searched in the base window, around that pose. If the closure was right, the
         // node matches them, and that closure confirms it.
-        let view = view_centroid(
-            &self.node_points[node],
-            self.options.frontend.submap.grid_range,
-        );
-        for h in self.hypotheses(node) {
+        let hypotheses = self.hypotheses(node);
+        let view = if hypotheses.is_empty() {
+            [0.0, 0.0]
+        } else {
+            view_centroid(
+                &self.node_points[node],
+                self.options.frontend.submap.grid_range,
+            )
+        };
+        for h in hypotheses {
             // Submaps that saw what the node sees: their points' centroid near the node's
             // (a pass the other way round is anchored tens of metres off).
             let seen = h.transform_point(view);
@@ -540,10 +549,11 @@ impl Slam {
             })?;
             let initial = self.graph.nodes()[submap.anchor].between(here);
             let kind = match window {
-                Some(w) if hypothesis_jobs.contains(&k) => {
-                    LoopJob::Hypothesis(self.cache_target(s), w)
-                }
-                Some(w) => LoopJob::Local(self.cache_target(s), w),
+                Some(window) => LoopJob::Local {
+                    bnb: self.cache_target(s),
+                    window,
+                    fused: hypothesis_jobs.contains(&k),
+                },
                 None => LoopJob::Global,
             };
             work.push((target, initial, kind));
@@ -561,10 +571,18 @@ impl Slam {
         } else {
             Vec::new()
         };
-        let fused = if hypothesis_jobs.is_empty() {
+        let fused_points = if hypothesis_jobs.is_empty() {
             Vec::new()
         } else {
             fuse(self.options.frontend.submap.voxel)
+        };
+        // The fused scans reach beyond what the old pass saw: a lower bar in the small
+        // window around one hypothesis.
+        let relaxed = LoopClosureOptions {
+            min_score: HYPOTHESIS_MIN_SCORE,
+            wide_min_score: HYPOTHESIS_MIN_SCORE,
+            min_icp_score: HYPOTHESIS_MIN_ICP_SCORE,
+            ..lc
         };
         // The searches are independent: run them in parallel; what they found is added
         // in candidate order (the same graph whatever the thread count and timing).
@@ -573,27 +591,17 @@ impl Slam {
             let found: Found = work
                 .par_iter()
                 .map(|(target, initial, kind)| match kind {
-                    LoopJob::Local(bnb, window) => {
+                    LoopJob::Local { bnb, window, fused } => {
                         let bnb = bnb
                             .get_or_init(|| target.build_bnb())
                             .as_ref()
                             .map_err(Clone::clone)?;
-                        loop_closure::search(&lc, target, bnb, &points, initial, *window)
-                    }
-                    LoopJob::Hypothesis(bnb, window) => {
-                        let bnb = bnb
-                            .get_or_init(|| target.build_bnb())
-                            .as_ref()
-                            .map_err(Clone::clone)?;
-                        // The fused scans reach beyond what the old pass saw: a lower bar
-                        // in the small window around one hypothesis.
-                        let relaxed = LoopClosureOptions {
-                            min_score: HYPOTHESIS_MIN_SCORE,
-                            wide_min_score: HYPOTHESIS_MIN_SCORE,
-                            min_icp_score: HYPOTHESIS_MIN_ICP_SCORE,
-                            ..lc
+                        let (options, scan) = if *fused {
+                            (&relaxed, &fused_points)
+                        } else {
+                            (&lc, &points)
                         };
-                        loop_closure::search(&relaxed, target, bnb, &fused, initial, *window)
+                        loop_closure::search(options, target, bnb, scan, initial, *window)
                     }
                     LoopJob::Global => {
                         loop_closure::global_search(&lc, target, &query, &points, initial.theta)
@@ -613,9 +621,10 @@ impl Slam {
     }
 
     /// The finished submaps node `node` is searched against globally, if it is due
-    /// (see [`loop_closure::GlobalSearchOptions`]): beyond the local searches `jobs`,
-    /// anchored within the local reach plus the drift the unclosed path allows, the
-    /// nearest first, anchors at least `spacing` apart.
+    /// (see [`loop_closure::GlobalSearchOptions`]): beyond the local searches `jobs` and
+    /// the local reach, within it plus the drift the unclosed path allows, anchors at
+    /// least `spacing` apart; first those near waiting global closures, then the others
+    /// in turns after `global_cursor`, at most `max_candidates`.
     fn global_candidates(
         &mut self,
         node: usize,
@@ -662,9 +671,7 @@ impl Slam {
         // rest in turns: each search takes the next `max_candidates` (the estimate is
         // too far off to say which are near).
         let waiting: Vec<Pose2> = self
-            .tentative
-            .iter()
-            .filter(|t| t.global && !t.accepted && t.node + lc.confirm_within >= node)
+            .waiting_global(node)
             .map(|t| self.graph.nodes()[t.anchor])
             .collect();
         let near_waiting = |s: usize| {
@@ -696,15 +703,19 @@ impl Slam {
         chosen
     }
 
+    /// The global closures from nodes before `node` still waiting for confirmation
+    /// (within `confirm_within` nodes of it).
+    fn waiting_global(&self, node: usize) -> impl Iterator<Item = &Tentative> {
+        let within = self.options.loop_closure.confirm_within;
+        self.tentative
+            .iter()
+            .filter(move |t| t.global && !t.accepted && t.node < node && t.node + within >= node)
+    }
+
     /// The global poses of node `node` that the global closures waiting for confirmation
     /// give it (through the tracking since their nodes).
     fn hypotheses(&self, node: usize) -> Vec<Pose2> {
-        let lc = &self.options.loop_closure;
-        self.tentative
-            .iter()
-            .filter(|t| {
-                t.global && !t.accepted && t.node < node && t.node + lc.confirm_within >= node
-            })
+        self.waiting_global(node)
             .map(|t| {
                 let local = &self.frontend.nodes_local;
                 self.graph.nodes()[t.anchor]

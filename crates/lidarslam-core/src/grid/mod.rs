@@ -19,6 +19,32 @@ pub struct GridGeometry {
 /// Largest grid we build: 2^30 cells (4 GiB of f32 would be unreasonable).
 const MAX_CELLS: u64 = 1 << 30;
 
+/// `[min x, min y, max x, max y]` of `points`: an error if one is not finite
+/// (`NonFinite`, "map points") or there are none (`EmptyScan`, "map").
+pub fn bounding_box(points: impl IntoIterator<Item = [f64; 2]>) -> Result<[f64; 4]> {
+    let mut b = [
+        f64::INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::NEG_INFINITY,
+    ];
+    for p in points {
+        if !p[0].is_finite() || !p[1].is_finite() {
+            return Err(Error::NonFinite { what: "map points" });
+        }
+        b = [
+            b[0].min(p[0]),
+            b[1].min(p[1]),
+            b[2].max(p[0]),
+            b[3].max(p[1]),
+        ];
+    }
+    if !b[0].is_finite() {
+        return Err(Error::EmptyScan { what: "map" });
+    }
+    Ok(b)
+}
+
 impl GridGeometry {
     pub fn new(
         origin: [f64; 2],
@@ -52,26 +78,7 @@ impl GridGeometry {
         margin: f64,
     ) -> Result<GridGeometry> {
         positive("resolution", resolution)?;
-        let mut b = [
-            f64::INFINITY,
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-            f64::NEG_INFINITY,
-        ];
-        for p in points {
-            if !p[0].is_finite() || !p[1].is_finite() {
-                return Err(Error::NonFinite { what: "map points" });
-            }
-            b = [
-                b[0].min(p[0]),
-                b[1].min(p[1]),
-                b[2].max(p[0]),
-                b[3].max(p[1]),
-            ];
-        }
-        if !b[0].is_finite() {
-            return Err(Error::EmptyScan { what: "map" });
-        }
+        let b = bounding_box(points)?;
         let origin = [
             ((b[0] - margin) * resolution).floor() / resolution,
             ((b[1] - margin) * resolution).floor() / resolution,
