@@ -22,6 +22,9 @@ INTEL_BOUND_TRANS, INTEL_BOUND_ROT = 0.02, 0.30  # the benchmark's targets; meas
 # First 2700 scans; measured 0.0766 m, 0.625 deg (0.43 m with 30 m returns). The hospital is
 # chaotic: ranges perturbed by 1e-9 give 0.076-0.37 m here (median 0.084; 0.11-0.45 with 30 m).
 HOSPITAL_BOUND_TRANS, HOSPITAL_BOUND_ROT = 0.10, 0.78
+# Whole log; measured 0.2098 m, 0.939 deg (4.64 m without the global search); perturbed
+# ranges (seeds 1-8) gave 0.13-0.39 m.
+HOSPITAL_WHOLE_BOUND_TRANS, HOSPITAL_WHOLE_BOUND_ROT = 0.30, 1.2
 FR079_ALIASED_BOUND = 0.05  # laser frame, whole log, twice the loop searches; measured 0.0411 m (0.45 m without the drift limit)
 
 
@@ -131,3 +134,17 @@ def test_hospital_far_returns_hold_the_tracking_outdoors(shared_data):
     assert e["n"] > 1000
     assert e["trans_abs_mean"] < HOSPITAL_BOUND_TRANS, e
     assert e["rot_abs_mean"] < HOSPITAL_BOUND_ROT, e
+
+
+def test_hospital_whole_log_return_is_closed_by_the_global_search(shared_data):
+    """The whole Freiburg hospital log, default config. Its return reaches the first
+    loop's junction 90-110 m and about 20 deg from where tracking puts it, beyond any
+    local window: the global search ties it back (without it: 4.64 m)."""
+    bag = read_bag(shared_data / "fr-clinic" / "fr-clinic_robotlaser.orig.bag", odometry=False)
+    r = run_slam(bag, Config(), laser_offset=bag.info.laser_offset)
+    e = metrics.relations_error(r.trajectory, read_relations(shared_data / "fr-clinic" / "fr-clinic.relations"))
+    print(f"\nhospital: {e['trans_abs_mean']:.4f} m, {e['rot_abs_mean']:.3f} deg, {r.stats['global_closures']} global closures")
+    assert e["n"] == 2820 and e["unmatched"] == 0
+    assert r.stats["global_closures"] >= 2  # one and the one confirming it
+    assert e["trans_abs_mean"] < HOSPITAL_WHOLE_BOUND_TRANS, e
+    assert e["rot_abs_mean"] < HOSPITAL_WHOLE_BOUND_ROT, e

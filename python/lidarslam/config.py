@@ -118,7 +118,7 @@ class SlamConfig:
     loop_max_candidates: int = 3  # at most this many (nearest) submaps searched per node
     loop_max_std: float = 0.02  # closures less certain than this (ICP translational std, metres) are rejected
     loop_max_anisotropy: float = 2.0  # ...and those whose uncertainty is this many times longer one way (corridors)
-    global_every: int = 0  # global search (far beyond the windows, every heading) from every n-th node (0 = off, the default: see BENCHMARKS)...
+    global_every: int = 20  # global search (far beyond the windows, every heading) from every n-th node (0 = off)...
     global_after: int = 100  # ...once this many nodes have passed without a closure
     global_resolution: float = 0.2  # global search's coarse grid cell, metres
     global_angular_deg: float = 180.0  # global search's heading window, degrees (180 = every heading)
@@ -127,6 +127,9 @@ class SlamConfig:
     global_spacing: float = 8.0  # globally searched submaps' anchors at least this far apart, metres
     global_max_candidates: int = 48  # at most this many submaps per global search
     global_query_nodes: int = 20  # the global query fuses the node's scan with this many nodes before it
+    global_path_margin: float = 5.0  # the node is looked for within this many metres of the submap's own path (0 = its whole extent)
+    global_verify_min_score: float = 0.55  # minimum score of a global candidate verified with the node's own scan...
+    global_verify_min_icp_score: float = 0.7  # ...and its minimum ICP inlier fraction (the closure then waits for a second one)
     odometry_sigma_xy: float = 0.02  # tracking constraint standard deviation, metres
     odometry_sigma_theta_deg: float = 0.2  # tracking constraint standard deviation, degrees
     closure_sigma_xy: float = 0.05  # loop-closure constraint standard deviation, metres

@@ -91,8 +91,8 @@ pub struct LoopClosureOptions {
 }
 
 /// Options of the global search: a node that no closure has tied to the map for a while
-/// is searched against finished submaps far beyond the local windows, over each
-/// submap's whole extent and every heading, on a coarse grid first (Hess et al. 2016's
+/// is searched against finished submaps far beyond the local windows, near each
+/// submap's own path and at every heading, on a coarse grid first (Hess et al. 2016's
 /// branch and bound on a coarser pyramid), then verified as a local closure.
 ///
 /// Tracking that jumps (a turn mis-matched where a passer-by fills the scan) leaves the
@@ -100,12 +100,12 @@ pub struct LoopClosureOptions {
 /// around it: the Freiburg hospital's return is 90-130 m away from where it is
 /// estimated. A global closure is never taken on its own: it waits for one from a later
 /// node that agrees with it through the tracking between the two (see `Slam`, which
-/// also searches the submaps where a waiting closure puts later nodes).
+/// also searches the submaps where a waiting closure puts later nodes), and is dropped
+/// when another from the same node puts the node elsewhere (a look-alike place).
 ///
-/// Off by default (`every` = 0). On the hospital, with every far submap searched
-/// (`max_candidates` 400), it ties the return to the first loop (4.64 -> 0.21 m) but
-/// nearly quadruples the wall time, and only one search node finds the closure; Intel
-/// and Freiburg 079 are unchanged (BENCHMARKS.md, "A global search").
+/// On by default (every 20th node). On the hospital it ties the return to the first
+/// loop (4.64 -> 0.21 m, wall 18 -> 58 s); Intel and Freiburg 079 are unchanged
+/// (BENCHMARKS.md, "A global search").
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct GlobalSearchOptions {
     /// Search from every n-th node (a multiple of the loop search's `every` is searched;
@@ -127,6 +127,15 @@ pub struct GlobalSearchOptions {
     pub spacing: f64,
     /// At most this many submaps per search (the nearest, spaced).
     pub max_candidates: usize,
+    /// The node is looked for within this many metres of the submap's own path (its
+    /// nodes' positions), where a revisit passes (0 = over the submap's whole extent).
+    pub path_margin: f64,
+    /// The minimum branch-and-bound and ICP scores of a coarse candidate verified with
+    /// the node's own scan, below the local search's: a node that comes back to a
+    /// place sees it from the edge of what the old pass saw, and the closure waits
+    /// for a second one anyway.
+    pub verify_min_score: f64,
+    pub verify_min_icp_score: f64,
     /// The query is the node's scan fused with this many nodes before it (their
     /// tracked poses): a few metres of travel tell places apart better than one scan.
     pub query_nodes: usize,
@@ -135,7 +144,7 @@ pub struct GlobalSearchOptions {
 impl Default for GlobalSearchOptions {
     fn default() -> Self {
         GlobalSearchOptions {
-            every: 0,
+            every: 20,
             after: 100,
             resolution: 0.2,
             angular: std::f64::consts::PI,
@@ -144,6 +153,9 @@ impl Default for GlobalSearchOptions {
             spacing: 8.0,
             max_candidates: 48,
             query_nodes: 20,
+            path_margin: 5.0,
+            verify_min_score: 0.55,
+            verify_min_icp_score: 0.7,
         }
     }
 }
@@ -300,11 +312,13 @@ const GLOBAL_VERIFIED: usize = 3;
 const GLOBAL_QUERY_POINTS: usize = 100;
 
 /// The global search of one finished submap (see [`GlobalSearchOptions`]): `query`
-/// (robot frame, see [`global_query`]) searched over the submap's whole extent at
-/// headings within `options.global.angular` of `heading` on a coarse grid, each
+/// (robot frame, see [`global_query`]) searched within `global.path_margin` of `path`
+/// (the submap's nodes' positions in its frame; empty = over the submap's whole
+/// extent) at headings within `global.angular` of `heading` on a coarse grid, each
 /// 45-degree sector for its own best; the best three of those reaching
 /// `global.min_score` are searched again at full resolution in a small window, with
-/// the node's own scan `points`, and checked as [`search`] checks; the verified one
+/// the node's own scan `points`, and checked as [`search`] checks, with the bar of
+/// `global.verify_min_score` and `global.verify_min_icp_score`; the verified one
 /// scoring best is returned.
 pub fn global_search(
     options: &LoopClosureOptions,
@@ -312,6 +326,7 @@ pub fn global_search(
     query: &[[f64; 2]],
     points: &[[f64; 2]],
     heading: f64,
+    path: &[[f64; 2]],
 ) -> Result<Option<Closure>> {
     let g = &options.global;
     let near = submap.points();
@@ -323,6 +338,23 @@ pub fn global_search(
     let query: Vec<[f64; 2]> = query.iter().step_by(stride).copied().collect();
     let query = &query[..];
     let b = crate::grid::bounding_box(near.iter().copied())?;
+    // A revisit passes where the robot has been: the node is looked for within
+    // `path_margin` of the submap's own path, inside the submap's extent.
+    let b = if path.is_empty() || g.path_margin <= 0.0 {
+        b
+    } else {
+        let p = crate::grid::bounding_box(path.iter().copied())?;
+        let m = g.path_margin;
+        [
+            (p[0] - m).max(b[0]),
+            (p[1] - m).max(b[1]),
+            (p[2] + m).min(b[2]),
+            (p[3] + m).min(b[3]),
+        ]
+    };
+    if !(b[0] <= b[2] && b[1] <= b[3]) {
+        return Ok(None);
+    }
     // The heading window in sectors of at most `SECTOR`, each searched for its own best:
     // one best over all headings can be a look-alike that fails verification while the
     // truth, a little lower on the coarse grid, lies at another heading.
@@ -361,16 +393,17 @@ pub fn global_search(
         linear: 2.0 * g.resolution,
         angular: (2.0 * step).max(2f64.to_radians()),
     };
-    let strict = LoopClosureOptions {
-        min_score: options.min_score,
-        wide_min_score: options.min_score,
+    let verify = LoopClosureOptions {
+        min_score: g.verify_min_score,
+        wide_min_score: g.verify_min_score,
+        min_icp_score: g.verify_min_icp_score,
         window: local,
         ..*options
     };
     // The verified candidate that scores best at full resolution.
     let mut best: Option<Closure> = None;
     for hit in hits.iter().take(GLOBAL_VERIFIED) {
-        if let Some(c) = search(&strict, submap, &fine, points, &hit.pose, local)? {
+        if let Some(c) = search(&verify, submap, &fine, points, &hit.pose, local)? {
             if best.is_none_or(|b| c.score > b.score) {
                 best = Some(c);
             }
@@ -454,7 +487,7 @@ mod tests {
         assert!(query.len() < points.len() && !query.is_empty());
         let estimate = truth.theta + 110f64.to_radians();
         let options = LoopClosureOptions::default();
-        let found = global_search(&options, &target, &query, &points, estimate)
+        let found = global_search(&options, &target, &query, &points, estimate, &[])
             .unwrap()
             .expect("a closure");
         let d = truth.between(&found.pose);
@@ -470,11 +503,57 @@ mod tests {
             },
             ..options
         };
-        let missed = global_search(&narrow, &target, &query, &points, estimate).unwrap();
+        let missed = global_search(&narrow, &target, &query, &points, estimate, &[]).unwrap();
         assert!(
             missed.is_none_or(|c| truth.between(&c.pose).x.hypot(truth.between(&c.pose).y) > 0.5),
             "{missed:?}"
         );
+    }
+
+    /// The search looks for the node near the submap's own path: found with a path
+    /// that passes within `path_margin` of it, not with one 6 m farther off, and found
+    /// again with that path when the margin is 0 (the whole extent).
+    #[test]
+    fn the_global_search_keeps_to_the_submaps_path() {
+        let world = room();
+        let poses: Vec<Pose2> = (0..30)
+            .map(|k| Pose2::new(2.5 + 0.25 * k as f64, 3.0 + 0.05 * k as f64, 0.1))
+            .collect();
+        let target = submap_of(&world, &poses);
+        let truth_world = Pose2::new(8.0, 4.0, 2.2);
+        let truth = poses[0].between(&truth_world);
+        let points = scan_points(&world, &truth_world, 360, 20.0);
+        let query = global_query(&[(Pose2::IDENTITY, &points[..])], 30.0, 0.2);
+        let estimate = truth.theta + 110f64.to_radians();
+        let options = LoopClosureOptions::default();
+        let margin = options.global.path_margin;
+        // A path along the node's own position, and the same shifted beyond the margin.
+        let along = |dy: f64| -> Vec<[f64; 2]> {
+            (0..5)
+                .map(|k| [truth.x - 1.0 + 0.5 * k as f64, truth.y + dy])
+                .collect()
+        };
+        let is_truth = |c: &Option<Closure>| {
+            c.is_some_and(|c| {
+                let d = truth.between(&c.pose);
+                d.x.hypot(d.y) < 0.03 && d.theta.abs() < 0.5f64.to_radians()
+            })
+        };
+        let near =
+            global_search(&options, &target, &query, &points, estimate, &along(1.0)).unwrap();
+        assert!(is_truth(&near), "{near:?}");
+        let far = along(margin + 6.0);
+        let off = global_search(&options, &target, &query, &points, estimate, &far).unwrap();
+        assert!(!is_truth(&off), "{off:?}");
+        let whole = LoopClosureOptions {
+            global: GlobalSearchOptions {
+                path_margin: 0.0,
+                ..options.global
+            },
+            ..options
+        };
+        let again = global_search(&whole, &target, &query, &points, estimate, &far).unwrap();
+        assert!(is_truth(&again), "{again:?}");
     }
 
     #[test]

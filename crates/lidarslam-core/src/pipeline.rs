@@ -103,8 +103,9 @@ enum LoopJob {
         window: SearchWindow,
         fused: bool,
     },
-    /// Over the whole submap ([`loop_closure::global_search`]).
-    Global,
+    /// Over the submap near its own path: its nodes' positions in its frame
+    /// ([`loop_closure::global_search`]).
+    Global { path: Vec<[f64; 2]> },
 }
 
 /// The loop-closure searches of one node. They run on a background thread while the
@@ -188,6 +189,8 @@ pub struct SlamStats {
     /// that were accepted (see [`loop_closure::GlobalSearchOptions`]).
     pub global_searches: usize,
     pub global_closures: usize,
+    /// Global closures dropped because another from the same node put it elsewhere.
+    pub global_ambiguous: usize,
     /// Closures removed as outliers by the final optimization.
     pub closures_removed: usize,
     /// Closures found that move their node beyond the drift allowed (accepted only once
@@ -273,6 +276,10 @@ impl Slam {
         crate::error::non_negative("closure_outlier", options.closure_outlier)?;
         crate::error::non_negative("loop_max_drift_rate", options.loop_closure.max_drift_rate)?;
         crate::error::positive("grid_range", options.frontend.submap.grid_range)?;
+        crate::error::non_negative(
+            "global_path_margin",
+            options.loop_closure.global.path_margin,
+        )?;
         Ok(Slam {
             options,
             frontend: Frontend::new(options.frontend)?,
@@ -554,7 +561,20 @@ impl Slam {
                     window,
                     fused: hypothesis_jobs.contains(&k),
                 },
-                None => LoopJob::Global,
+                None => {
+                    let a = self.graph.nodes()[submap.anchor];
+                    let last = (submap.anchor + self.options.frontend.scans_per_submap)
+                        .min(self.graph.nodes().len());
+                    LoopJob::Global {
+                        path: self.graph.nodes()[submap.anchor..last]
+                            .iter()
+                            .map(|n| {
+                                let q = a.between(n);
+                                [q.x, q.y]
+                            })
+                            .collect(),
+                    }
+                }
             };
             work.push((target, initial, kind));
         }
@@ -603,9 +623,14 @@ impl Slam {
                         };
                         loop_closure::search(options, target, bnb, scan, initial, *window)
                     }
-                    LoopJob::Global => {
-                        loop_closure::global_search(&lc, target, &query, &points, initial.theta)
-                    }
+                    LoopJob::Global { path } => loop_closure::global_search(
+                        &lc,
+                        target,
+                        &query,
+                        &points,
+                        initial.theta,
+                        path,
+                    ),
                 })
                 .collect();
             (found, t0.elapsed().as_secs_f64())
@@ -770,6 +795,23 @@ impl Slam {
         let (found, seconds) = pending.wait()?;
         self.stats.loop_search_seconds += seconds;
         let lc = self.options.loop_closure;
+        // Where each global closure puts the node; if two disagree, the place is ambiguous
+        // (a look-alike room or corridor elsewhere) and none is kept.
+        let placed: Vec<Pose2> = jobs
+            .iter()
+            .zip(&found)
+            .filter_map(|(&(s, window), result)| match (window, result) {
+                (None, Ok(Some(c))) => {
+                    Some(self.graph.nodes()[self.frontend.submaps[s].anchor].compose(&c.pose))
+                }
+                _ => None,
+            })
+            .collect();
+        let ambiguous = placed.iter().any(|a| {
+            placed
+                .iter()
+                .any(|b| !self.within_confirm_tolerance(&a.between(b)))
+        });
         for ((s, window), result) in jobs.into_iter().zip(found) {
             let global = window.is_none();
             if global {
@@ -778,6 +820,10 @@ impl Slam {
                 self.stats.loop_searches += 1;
             }
             let Some(c) = result? else { continue };
+            if global && ambiguous {
+                self.stats.global_ambiguous += 1;
+                continue;
+            }
             let anchor = self.frontend.submaps[s].anchor;
             let beyond = global || (!weak && !self.within_drift(anchor, node, &c.pose));
             self.stats.closures_beyond_drift += beyond as usize;

@@ -363,6 +363,9 @@ fn set_option(o: &mut SlamOptions, name: &str, v: &Bound<'_, PyAny>) -> PyResult
         "global_spacing" => lc.global.spacing = f()?,
         "global_max_candidates" => lc.global.max_candidates = n()?,
         "global_query_nodes" => lc.global.query_nodes = n()?,
+        "global_path_margin" => lc.global.path_margin = f()?,
+        "global_verify_min_score" => lc.global.verify_min_score = f()?,
+        "global_verify_min_icp_score" => lc.global.verify_min_icp_score = f()?,
         "odometry_sigma_xy" => o.odometry_sigma[0] = f()?,
         "odometry_sigma_theta_deg" => o.odometry_sigma[1] = deg()?,
         "closure_sigma_xy" => o.closure_sigma[0] = f()?,
@@ -457,6 +460,7 @@ impl Slam {
         d.set_item("closures_beyond_drift", s.closures_beyond_drift)?;
         d.set_item("global_searches", s.global_searches)?;
         d.set_item("global_closures", s.global_closures)?;
+        d.set_item("global_ambiguous", s.global_ambiguous)?;
         d.set_item("optimizations", s.optimizations)?;
         d.set_item("correlative_runs", s.correlative_runs)?;
         d.set_item("retries", s.retries)?;
