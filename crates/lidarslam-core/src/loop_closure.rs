@@ -127,8 +127,10 @@ pub struct GlobalSearchOptions {
     pub spacing: f64,
     /// At most this many submaps per search (the nearest, spaced).
     pub max_candidates: usize,
-    /// The node is looked for within this many metres of the submap's own path (its
-    /// nodes' positions), where a revisit passes (0 = over the submap's whole extent).
+    /// The node is looked for near the submap's own path (its nodes' positions), where
+    /// a revisit passes: in the box of the path grown by this many metres, cut to the
+    /// submap's extent, searched as the square centred on that box whose side is the
+    /// box's longer one (0 = over the submap's whole extent).
     pub path_margin: f64,
     /// The minimum branch-and-bound and ICP scores of a coarse candidate verified with
     /// the node's own scan, below the local search's: a node that comes back to a
@@ -312,9 +314,9 @@ const GLOBAL_VERIFIED: usize = 3;
 const GLOBAL_QUERY_POINTS: usize = 100;
 
 /// The global search of one finished submap (see [`GlobalSearchOptions`]): `query`
-/// (robot frame, see [`global_query`]) searched within `global.path_margin` of `path`
-/// (the submap's nodes' positions in its frame; empty = over the submap's whole
-/// extent) at headings within `global.angular` of `heading` on a coarse grid, each
+/// (robot frame, see [`global_query`]) searched near `path` (the submap's nodes'
+/// positions in its frame, see `GlobalSearchOptions::path_margin`; empty = over the
+/// submap's whole extent) at headings within `global.angular` of `heading` on a coarse grid, each
 /// 45-degree sector for its own best; the best three of those reaching
 /// `global.min_score` are searched again at full resolution in a small window, with
 /// the node's own scan `points`, and checked as [`search`] checks, with the bar of
@@ -338,8 +340,9 @@ pub fn global_search(
     let query: Vec<[f64; 2]> = query.iter().step_by(stride).copied().collect();
     let query = &query[..];
     let b = crate::grid::bounding_box(near.iter().copied())?;
-    // A revisit passes where the robot has been: the node is looked for within
-    // `path_margin` of the submap's own path, inside the submap's extent.
+    // A revisit passes where the robot has been: the node is looked for near the
+    // submap's own path, in the box of the path grown by `path_margin` and cut to the
+    // submap's extent (searched as the square on that box, branch and bound's window).
     let b = if path.is_empty() || g.path_margin <= 0.0 {
         b
     } else {
@@ -511,7 +514,8 @@ mod tests {
     }
 
     /// The search looks for the node near the submap's own path: found with a path
-    /// that passes within `path_margin` of it, not with one 6 m farther off, and found
+    /// that passes 1 m from it, not with one 11 m off (the window, the square on the
+    /// path's box grown by `path_margin`, then holds only the room's west end), and found
     /// again with that path when the margin is 0 (the whole extent).
     #[test]
     fn the_global_search_keeps_to_the_submaps_path() {
@@ -526,11 +530,10 @@ mod tests {
         let query = global_query(&[(Pose2::IDENTITY, &points[..])], 30.0, 0.2);
         let estimate = truth.theta + 110f64.to_radians();
         let options = LoopClosureOptions::default();
-        let margin = options.global.path_margin;
-        // A path along the node's own position, and the same shifted beyond the margin.
-        let along = |dy: f64| -> Vec<[f64; 2]> {
+        // A short path through (truth.x - dx, truth.y + dy).
+        let path = |dx: f64, dy: f64| -> Vec<[f64; 2]> {
             (0..5)
-                .map(|k| [truth.x - 1.0 + 0.5 * k as f64, truth.y + dy])
+                .map(|k| [truth.x - dx - 1.0 + 0.5 * k as f64, truth.y + dy])
                 .collect()
         };
         let is_truth = |c: &Option<Closure>| {
@@ -539,10 +542,16 @@ mod tests {
                 d.x.hypot(d.y) < 0.03 && d.theta.abs() < 0.5f64.to_radians()
             })
         };
-        let near =
-            global_search(&options, &target, &query, &points, estimate, &along(1.0)).unwrap();
-        assert!(is_truth(&near), "{near:?}");
-        let far = along(margin + 6.0);
+        let near = global_search(
+            &options,
+            &target,
+            &query,
+            &points,
+            estimate,
+            &path(0.0, 1.0),
+        );
+        assert!(is_truth(near.as_ref().unwrap()), "{near:?}");
+        let far = path(options.global.path_margin + 6.0, 0.0);
         let off = global_search(&options, &target, &query, &points, estimate, &far).unwrap();
         assert!(!is_truth(&off), "{off:?}");
         let whole = LoopClosureOptions {

@@ -562,6 +562,9 @@ impl Slam {
                     fused: hypothesis_jobs.contains(&k),
                 },
                 None => {
+                    // The submap's nodes relative to its anchor, from the graph's estimate
+                    // (its points are in the tracking's frame: the two differ by what the
+                    // optimization bent within one submap, centimetres against the margin).
                     let a = self.graph.nodes()[submap.anchor];
                     let last = (submap.anchor + self.options.frontend.scans_per_submap)
                         .min(self.graph.nodes().len());
