@@ -104,8 +104,8 @@ pub struct LoopClosureOptions {
 /// when another from the same node puts the node elsewhere (a look-alike place).
 ///
 /// On by default (every 20th node). On the hospital it ties the return to the first
-/// loop (4.64 -> 0.21 m, wall 18 -> 58 s); Intel and Freiburg 079 are unchanged
-/// (BENCHMARKS.md, "A global search").
+/// loop (4.64 -> 0.21 m, wall 17 -> 52 s); Intel and Freiburg 079 are unchanged
+/// (BENCHMARKS.md, "Measured in the tenth session").
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct GlobalSearchOptions {
     /// Search from every n-th node (a multiple of the loop search's `every` is searched;
