@@ -15,6 +15,16 @@ pub struct Pose2 {
     pub theta: f64,
 }
 
+/// The mean of `points`, `None` if there are none.
+pub fn centroid(points: impl IntoIterator<Item = [f64; 2]>) -> Option<[f64; 2]> {
+    let (mut sum, mut n) = ([0.0, 0.0], 0usize);
+    for p in points {
+        sum = [sum[0] + p[0], sum[1] + p[1]];
+        n += 1;
+    }
+    (n > 0).then(|| [sum[0] / n as f64, sum[1] / n as f64])
+}
+
 /// Wraps an angle to `[-pi, pi)`.
 pub fn wrap_angle(a: f64) -> f64 {
     let w = (a + PI).rem_euclid(2.0 * PI) - PI;

@@ -200,6 +200,12 @@ impl Default for LoopClosureOptions {
 }
 
 impl LoopClosureOptions {
+    /// Farthest a submap's anchor can be from a node and still be searched locally:
+    /// `max_distance` plus what the widest window adds beyond the base one.
+    pub fn reach(&self) -> f64 {
+        self.max_distance + (self.wide_window.linear - self.window.linear).max(0.0)
+    }
+
     /// Is `window` wider than the base `window` on either axis?
     pub fn is_grown(&self, window: &SearchWindow) -> bool {
         window.linear > self.window.linear || window.angular > self.window.angular
@@ -473,20 +479,43 @@ mod tests {
         submap.loop_target().unwrap()
     }
 
-    /// A node 5 m away and turned 110 degrees from where the estimate puts it (far
-    /// beyond any local window) is found, at the exact pose, by the global search over
-    /// every heading, and not when the heading window leaves the truth out.
-    #[test]
-    fn the_global_search_finds_a_node_whatever_the_estimate() {
+    /// A submap of a short drive through the furnished room, and a node 5 m from its
+    /// anchor: its pose in the submap's frame, its scan and its global query.
+    struct FarNode {
+        target: LoopTarget,
+        truth: Pose2,
+        points: Vec<[f64; 2]>,
+        query: Vec<[f64; 2]>,
+    }
+
+    fn far_node() -> FarNode {
         let world = room();
         let poses: Vec<Pose2> = (0..30)
             .map(|k| Pose2::new(2.5 + 0.25 * k as f64, 3.0 + 0.05 * k as f64, 0.1))
             .collect();
         let target = submap_of(&world, &poses);
         let truth_world = Pose2::new(8.0, 4.0, 2.2);
-        let truth = poses[0].between(&truth_world);
         let points = scan_points(&world, &truth_world, 360, 20.0);
         let query = global_query(&[(Pose2::IDENTITY, &points[..])], 30.0, 0.2);
+        FarNode {
+            target,
+            truth: poses[0].between(&truth_world),
+            points,
+            query,
+        }
+    }
+
+    /// A node 5 m away and turned 110 degrees from where the estimate puts it (far
+    /// beyond any local window) is found, at the exact pose, by the global search over
+    /// every heading, and not when the heading window leaves the truth out.
+    #[test]
+    fn the_global_search_finds_a_node_whatever_the_estimate() {
+        let FarNode {
+            target,
+            truth,
+            points,
+            query,
+        } = far_node();
         assert!(query.len() < points.len() && !query.is_empty());
         let estimate = truth.theta + 110f64.to_radians();
         let options = LoopClosureOptions::default();
@@ -519,15 +548,12 @@ mod tests {
     /// again with that path when the margin is 0 (the whole extent).
     #[test]
     fn the_global_search_keeps_to_the_submaps_path() {
-        let world = room();
-        let poses: Vec<Pose2> = (0..30)
-            .map(|k| Pose2::new(2.5 + 0.25 * k as f64, 3.0 + 0.05 * k as f64, 0.1))
-            .collect();
-        let target = submap_of(&world, &poses);
-        let truth_world = Pose2::new(8.0, 4.0, 2.2);
-        let truth = poses[0].between(&truth_world);
-        let points = scan_points(&world, &truth_world, 360, 20.0);
-        let query = global_query(&[(Pose2::IDENTITY, &points[..])], 30.0, 0.2);
+        let FarNode {
+            target,
+            truth,
+            points,
+            query,
+        } = far_node();
         let estimate = truth.theta + 110f64.to_radians();
         let options = LoopClosureOptions::default();
         // A short path through (truth.x - dx, truth.y + dy).

@@ -160,16 +160,13 @@ struct Optimization {
 /// The centroid of a scan's returns within `range` (robot frame); the origin if none.
 fn view_centroid(points: &[[f64; 2]], range: f64) -> [f64; 2] {
     let r2 = range * range;
-    let (mut sum, mut n) = ([0.0, 0.0], 0usize);
-    for p in points.iter().filter(|p| p[0] * p[0] + p[1] * p[1] <= r2) {
-        sum = [sum[0] + p[0], sum[1] + p[1]];
-        n += 1;
-    }
-    if n == 0 {
-        [0.0, 0.0]
-    } else {
-        [sum[0] / n as f64, sum[1] / n as f64]
-    }
+    crate::geometry::centroid(
+        points
+            .iter()
+            .copied()
+            .filter(|p| p[0] * p[0] + p[1] * p[1] <= r2),
+    )
+    .unwrap_or([0.0, 0.0])
 }
 
 fn information(sigma: [f64; 2]) -> [[f64; 3]; 3] {
@@ -470,13 +467,13 @@ impl Slam {
         let mut candidates: Vec<(f64, usize, SearchWindow)> = (0..self.frontend.submaps.len())
             .filter_map(|s| {
                 let submap = &self.frontend.submaps[s];
-                if !submap.is_finished() || submap.anchor + lc.min_node_gap > node {
+                if !self.searchable(s, node) {
                     return None;
                 }
                 let anchor = self.graph.nodes()[submap.anchor];
                 let d = (anchor.x - here.x).hypot(anchor.y - here.y);
                 // Beyond the widest window's reach no path length can bring it in.
-                if d > lc.max_distance + (lc.wide_window.linear - lc.window.linear).max(0.0) {
+                if d > lc.reach() {
                     return None;
                 }
                 let window = lc.window_for(self.unclosed_path(submap.anchor, node), weak);
@@ -522,10 +519,7 @@ impl Slam {
             let mut near: Vec<(f64, usize)> = (0..self.frontend.submaps.len())
                 .filter_map(|s| {
                     let submap = &self.frontend.submaps[s];
-                    if !submap.is_finished()
-                        || submap.anchor + lc.min_node_gap > node
-                        || jobs.iter().any(|&(t, _)| t == s)
-                    {
+                    if !self.searchable(s, node) || jobs.iter().any(|&(t, _)| t == s) {
                         return None;
                     }
                     let c =
@@ -669,14 +663,11 @@ impl Slam {
             return Vec::new();
         }
         let here = self.graph.nodes()[node];
-        let reach = lc.max_distance + (lc.wide_window.linear - lc.window.linear).max(0.0);
+        let reach = lc.reach();
         // Submaps are in anchor order.
         let candidates = (0..self.frontend.submaps.len()).filter(|&s| {
             let submap = &self.frontend.submaps[s];
-            if !submap.is_finished()
-                || submap.anchor + lc.min_node_gap > node
-                || jobs.iter().any(|&(t, _)| t == s)
-            {
+            if !self.searchable(s, node) || jobs.iter().any(|&(t, _)| t == s) {
                 return false;
             }
             let anchor = self.graph.nodes()[submap.anchor];
@@ -729,6 +720,13 @@ impl Slam {
             chosen.extend((0..take).map(|k| rest[(start + k) % rest.len()]));
         }
         chosen
+    }
+
+    /// Can node `node` be searched against submap `s`? Finished, and anchored at least
+    /// `min_node_gap` nodes before it.
+    fn searchable(&self, s: usize, node: usize) -> bool {
+        let submap = &self.frontend.submaps[s];
+        submap.is_finished() && submap.anchor + self.options.loop_closure.min_node_gap <= node
     }
 
     /// The global closures from nodes before `node` still waiting for confirmation
@@ -1106,14 +1104,15 @@ pub(crate) mod tests {
         (slam.trajectory(), slam.stats())
     }
 
+    fn pool(n: usize) -> rayon::ThreadPool {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build()
+            .unwrap()
+    }
+
     #[test]
     fn the_same_result_with_one_thread_and_with_background_searches() {
-        let pool = |n| {
-            rayon::ThreadPoolBuilder::new()
-                .num_threads(n)
-                .build()
-                .unwrap()
-        };
         let (one, stats_one) = pool(1).install(|| two_laps(SlamOptions::default()));
         let (two, stats_two) = pool(2).install(|| two_laps(SlamOptions::default()));
         assert!(
@@ -1132,12 +1131,6 @@ pub(crate) mod tests {
     /// and the laps' loops close.
     #[test]
     fn the_global_search_is_deterministic_too() {
-        let pool = |n| {
-            rayon::ThreadPoolBuilder::new()
-                .num_threads(n)
-                .build()
-                .unwrap()
-        };
         let mut options = SlamOptions::default();
         // A local reach shorter than the room, so that the global search has submaps
         // beyond it.

@@ -247,16 +247,7 @@ impl Submap {
     /// The centroid of a finished submap's points within its grid range (anchor frame):
     /// the middle of what its scans saw. `None` while active or empty.
     pub fn view_centroid(&self) -> Option<[f64; 2]> {
-        let target = self.loop_target()?;
-        let points = target.points();
-        if points.is_empty() {
-            return None;
-        }
-        let n = points.len() as f64;
-        let s = points
-            .iter()
-            .fold([0.0, 0.0], |a, p| [a[0] + p[0], a[1] + p[1]]);
-        Some([s[0] / n, s[1] / n])
+        crate::geometry::centroid(self.loop_target()?.points().iter().copied())
     }
 
     /// The ICP target if it is built (finished submaps always have one).
