@@ -17,15 +17,15 @@ from lidarslam.pipeline import run_slam
 
 # Bounds leave about 25% room above what the default config measured (deterministic);
 # the figures are printed with `pytest -s`.
-FR079_BOUND_TRANS, FR079_BOUND_ROT = 0.04, 0.42  # laser frame, first 1500 scans; measured 0.0284 m, 0.355 deg
-INTEL_BOUND_TRANS, INTEL_BOUND_ROT = 0.02, 0.30  # the benchmark's targets; measured 0.0159 m, 0.241 deg
-# First 2700 scans; measured 0.0768 m, 0.625 deg (0.43 m with 30 m returns). The hospital is
+FR079_BOUND_TRANS, FR079_BOUND_ROT = 0.04, 0.42  # laser frame, first 1500 scans; measured 0.0291 m, 0.353 deg
+INTEL_BOUND_TRANS, INTEL_BOUND_ROT = 0.02, 0.30  # the benchmark's targets; measured 0.0162 m, 0.260 deg
+# First 2700 scans; measured 0.0751 m, 0.623 deg (0.43 m with 30 m returns). The hospital is
 # chaotic: ranges perturbed by 1e-9 give 0.076-0.37 m here (median 0.084; 0.11-0.45 with 30 m).
 HOSPITAL_BOUND_TRANS, HOSPITAL_BOUND_ROT = 0.10, 0.78
-# Whole log; measured 0.2098 m, 0.939 deg (4.64 m without the global search); perturbed
-# ranges (seeds 1-8) gave 0.13-0.39 m.
-HOSPITAL_WHOLE_BOUND_TRANS, HOSPITAL_WHOLE_BOUND_ROT = 0.30, 1.2
-FR079_ALIASED_BOUND = 0.05  # laser frame, whole log, twice the loop searches; measured 0.0407 m (0.45 m without the drift limit)
+# Whole log; measured 0.1261 m, 0.902 deg (0.2098 m scoring every point, 4.64 m without the
+# global search); perturbed ranges (seeds 1-6) gave 0.126-0.137 m and once 0.389 m.
+HOSPITAL_WHOLE_BOUND_TRANS, HOSPITAL_WHOLE_BOUND_ROT = 0.17, 1.15
+FR079_ALIASED_BOUND = 0.05  # laser frame, whole log, twice the loop searches; measured 0.0415 m (0.45 m without the drift limit)
 
 
 def test_run_on_the_ccny_bag(shared_data, tmp_path):

@@ -110,7 +110,7 @@ class SlamConfig:
     loop_confirm_linear: float = 0.3  # agreement tolerance, metres
     loop_confirm_angular_deg: float = 3.0  # agreement tolerance, degrees
     loop_max_drift_rate: float = 0.05  # a closure moving its node over 0.3 m + this x the path since the last closure needs one to another pass (0 = off)
-    loop_window_growth: float = 0.0  # window growth per metre travelled without a closure (up to the wide window)
+    loop_window_growth: float = 0.01  # window growth per metre travelled without a closure (up to the wide window)
     weak_tracking_score: float = 0.5  # frontend score below which the wide window is used
     loop_min_score: float = 0.65  # minimum branch-and-bound score of a closure
     loop_min_icp_score: float = 0.75  # minimum ICP inlier fraction of a closure
@@ -118,6 +118,7 @@ class SlamConfig:
     loop_max_candidates: int = 3  # at most this many (nearest) submaps searched per node
     loop_max_std: float = 0.02  # closures less certain than this (ICP translational std, metres) are rejected
     loop_max_anisotropy: float = 2.0  # ...and those whose uncertainty is this many times longer one way (corridors)
+    loop_min_seen: float = 0.3  # closure scores count only the points where the submap's scans saw, at least this fraction of them (0 = all points count)
     global_every: int = 20  # global search (far beyond the windows, every heading) from every n-th node (0 = off)...
     global_after: int = 100  # ...once this many nodes have passed without a closure
     global_resolution: float = 0.2  # global search's coarse grid cell, metres

@@ -5,7 +5,11 @@
 //! 1. The node's pose in the submap frame, from the current global estimates, is the
 //!    centre of a branch-and-bound search over the submap's pyramid (exact: the same
 //!    optimum as an exhaustive search of the window).
-//! 2. A match scoring below `min_score` is discarded.
+//! 2. A match scoring below `min_score` is discarded. With `min_seen` (on by default)
+//!    both scores count only the node's points that land where the submap's scans saw
+//!    ([`crate::submap::SeenMask`]), of which there must be at least that fraction: a
+//!    pass through a corridor the other way round, with a lidar that looks ahead, sees
+//!    the far side of what the old pass saw.
 //! 3. The match is refined by point-to-line ICP against the submap's fused points; it
 //!    must keep `min_icp_score` of its points matched, and the refined pose must be
 //!    well determined: the largest translational standard deviation of ICP's
@@ -86,6 +90,12 @@ pub struct LoopClosureOptions {
     pub max_std: f64,
     /// Largest ratio of the largest to the smallest translational standard deviation.
     pub max_anisotropy: f64,
+    /// Scores count only the node's points where the submap's scans saw
+    /// ([`crate::submap::SeenMask`]), and at least this fraction of them must be there
+    /// (0 = every point counts). A pass the other way round through a corridor sees
+    /// the far side of what the old pass saw: at the right pose only a third to a half
+    /// of its points land where the old pass looked, and they alone say how well it fits.
+    pub min_seen: f64,
     /// The search that does not trust the current estimate (see [`GlobalSearchOptions`]).
     pub global: GlobalSearchOptions,
 }
@@ -174,7 +184,7 @@ impl Default for LoopClosureOptions {
                 linear: 5.0,
                 angular: 45f64.to_radians(),
             },
-            window_growth: 0.0,
+            window_growth: 0.01,
             weak_tracking_score: 0.5,
             min_score: 0.65,
             wide_min_score: 0.65,
@@ -194,6 +204,7 @@ impl Default for LoopClosureOptions {
             candidate_spacing: 1,
             max_std: 0.02,
             max_anisotropy: 2.0,
+            min_seen: 0.3,
             global: GlobalSearchOptions::default(),
         }
     }
@@ -257,13 +268,7 @@ pub fn search(
     } else {
         options.min_score
     };
-    let bnb = BranchAndBoundMatcher {
-        options: BranchAndBoundOptions {
-            window,
-            min_score,
-            prune_below_min_score: true,
-        },
-    };
+    let seen_only = options.min_seen > 0.0;
     // The grid holds only returns within the submap's grid range: farther points would
     // only lower the score. ICP uses them all.
     let r2 = submap.grid_range * submap.grid_range;
@@ -278,15 +283,58 @@ pub fn search(
             .collect();
         &near[..]
     };
+    // Over all points, a match scoring `min_score` where the submap saw scores at least
+    // `min_score * min_seen`: the bar branch and bound prunes with.
+    let bar = if seen_only {
+        min_score * options.min_seen.min(1.0)
+    } else {
+        min_score
+    };
+    let bnb = BranchAndBoundMatcher {
+        options: BranchAndBoundOptions {
+            window,
+            min_score: bar,
+            prune_below_min_score: true,
+        },
+    };
     let coarse = bnb.match_scan(target, search_points, initial)?;
     if !coarse.converged {
+        return Ok(None);
+    }
+    // The fraction of the points where the submap saw, and their mean grid value.
+    let (score, seen) = if seen_only {
+        let placed: Vec<[f64; 2]> = coarse
+            .pose
+            .transform_points(search_points)
+            .into_iter()
+            .filter(|p| submap.seen.contains(*p))
+            .collect();
+        let fraction = placed.len() as f64 / search_points.len().max(1) as f64;
+        if placed.is_empty() || fraction < options.min_seen {
+            return Ok(None);
+        }
+        let grid = target.grid();
+        let sum: f64 = placed.iter().map(|p| grid.value_at(*p) as f64).sum();
+        (sum / placed.len() as f64, placed.len())
+    } else {
+        (coarse.score, search_points.len())
+    };
+    if score < min_score {
         return Ok(None);
     }
     let refined = Icp {
         options: options.icp,
     }
     .match_scan(icp_target, points, &coarse.pose)?;
-    if refined.score < options.min_icp_score {
+    // ICP's inlier fraction among the points that can have a correspondence: those
+    // where the submap saw, and the far ones (the submap keeps its far returns for ICP).
+    let icp_score = if seen_only {
+        let matchable = seen + (points.len() - search_points.len());
+        (refined.score * points.len() as f64 / matchable.max(1) as f64).min(1.0)
+    } else {
+        refined.score
+    };
+    if icp_score < options.min_icp_score {
         return Ok(None);
     }
     // Largest eigenvalue of the 2x2 translational covariance.
@@ -305,8 +353,8 @@ pub fn search(
     }
     Ok(Some(Closure {
         pose: refined.pose,
-        score: coarse.score,
-        icp_score: refined.score,
+        score,
+        icp_score,
     }))
 }
 
@@ -407,6 +455,10 @@ pub fn global_search(
         wide_min_score: g.verify_min_score,
         min_icp_score: g.verify_min_icp_score,
         window: local,
+        // Its bars are lowered for the edge of the old pass's view already (measured
+        // with every point counting; scoring only where the submap saw, on top,
+        // accepted wrong global closures on the hospital).
+        min_seen: 0.0,
         ..*options
     };
     // The verified candidate that scores best at full resolution.
@@ -503,6 +555,101 @@ mod tests {
             points,
             query,
         }
+    }
+
+    /// A corridor 40 m long with niches and pillars along it (nothing repeats).
+    fn corridor() -> World {
+        let mut segments = Vec::new();
+        // Walls at y = 0 and y = 3, each broken by niches 0.5 m deep.
+        for (y, out, niches) in [
+            (0.0, -0.5, [(-8.5, 1.2), (-3.0, 0.8), (3.5, 1.5), (11.0, 1.0), (17.5, 0.9)]),
+            (3.0, 0.5, [(-6.0, 1.0), (0.5, 1.3), (7.0, 0.9), (13.5, 1.6), (20.0, 1.1)]),
+        ] {
+            let mut x = -12.0;
+            for (start, width) in niches {
+                segments.push([x, y, start, y]);
+                segments.push([start, y, start, y + out]);
+                segments.push([start, y + out, start + width, y + out]);
+                segments.push([start + width, y + out, start + width, y]);
+                x = start + width;
+            }
+            segments.push([x, y, 28.0, y]);
+        }
+        segments.push([-12.0, 0.0, -12.0, 3.0]);
+        segments.push([28.0, 0.0, 28.0, 3.0]);
+        World::new(
+            segments,
+            vec![[-5.0, 0.6, 0.2], [1.8, 2.3, 0.25], [3.0, 0.8, 0.15], [9.0, 0.7, 0.3], [15.0, 2.2, 0.2]],
+        )
+        .unwrap()
+    }
+
+    /// A lidar that looks ahead (180 degrees), as the Freiburg hospital's.
+    fn ahead(world: &World, pose: &Pose2) -> Vec<[f64; 2]> {
+        scan_points(world, pose, 720, 20.0)
+            .into_iter()
+            .filter(|p| p[0] > 0.0)
+            .collect()
+    }
+
+    /// A pass the other way round along a corridor is found by scoring only the points
+    /// where the old pass saw (`min_seen`), and not without: the node looks back along
+    /// the corridor, half of its points beyond where the old pass looked.
+    #[test]
+    fn a_pass_the_other_way_round_is_scored_where_the_old_pass_saw() {
+        let world = corridor();
+        let poses: Vec<Pose2> = (0..30)
+            .map(|k| Pose2::new(2.0 + 0.2 * k as f64, 1.5, 0.0))
+            .collect();
+        let mut submap = Submap::new(0, Pose2::IDENTITY, &SubmapOptions::default()).unwrap();
+        for p in &poses {
+            submap.insert(&poses[0].between(p), &ahead(&world, p)).unwrap();
+        }
+        submap.finish().unwrap();
+        let target = submap.loop_target().unwrap();
+        let bnb = target.build_bnb().unwrap();
+        let truth_world = Pose2::new(3.6, 1.4, std::f64::consts::PI - 0.05);
+        let truth = poses[0].between(&truth_world);
+        let points = ahead(&world, &truth_world);
+        let initial = truth.compose(&Pose2::new(0.6, -0.4, 4f64.to_radians()));
+        let seen = LoopClosureOptions::default();
+        assert!(seen.min_seen > 0.0);
+        let plain = LoopClosureOptions {
+            min_seen: 0.0,
+            ..seen
+        };
+        let window = plain.window;
+        let fraction = |pose: &Pose2, points: &[[f64; 2]]| {
+            points
+                .iter()
+                .filter(|p| target.seen.contains(pose.transform_point(**p)))
+                .count() as f64
+                / points.len() as f64
+        };
+        let f = fraction(&truth, &points);
+        assert!(f > 0.4 && f < 0.7, "{f}");
+        assert!(search(&plain, &target, &bnb, &points, &initial, window)
+            .unwrap()
+            .is_none());
+        let found = search(&seen, &target, &bnb, &points, &initial, window)
+            .unwrap()
+            .expect("a closure");
+        let d = truth.between(&found.pose);
+        assert!(
+            d.x.hypot(d.y) < 0.05 && d.theta.abs() < 1f64.to_radians(),
+            "{:?} against {truth:?}",
+            found.pose
+        );
+        assert!(found.score >= seen.min_score && found.icp_score >= seen.min_icp_score);
+        // Looking back from before the old pass's start, the node sees almost nothing
+        // the old pass saw: too little to score.
+        let before_world = Pose2::new(0.5, 1.5, std::f64::consts::PI);
+        let before = poses[0].between(&before_world);
+        let points = ahead(&world, &before_world);
+        assert!(fraction(&before, &points) < 0.1);
+        assert!(search(&seen, &target, &bnb, &points, &before, window)
+            .unwrap()
+            .is_none());
     }
 
     /// A node 5 m away and turned 110 degrees from where the estimate puts it (far

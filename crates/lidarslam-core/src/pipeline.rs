@@ -272,6 +272,12 @@ impl Slam {
         crate::error::non_negative("loop_window_growth", options.loop_closure.window_growth)?;
         crate::error::non_negative("closure_outlier", options.closure_outlier)?;
         crate::error::non_negative("loop_max_drift_rate", options.loop_closure.max_drift_rate)?;
+        if !(0.0..=1.0).contains(&options.loop_closure.min_seen) {
+            return Err(crate::Error::InvalidParameter {
+                name: "loop_min_seen",
+                reason: format!("must be in [0, 1], got {}", options.loop_closure.min_seen),
+            });
+        }
         crate::error::positive("grid_range", options.frontend.submap.grid_range)?;
         crate::error::non_negative(
             "global_path_margin",
@@ -599,6 +605,10 @@ impl Slam {
             min_score: HYPOTHESIS_MIN_SCORE,
             wide_min_score: HYPOTHESIS_MIN_SCORE,
             min_icp_score: HYPOTHESIS_MIN_ICP_SCORE,
+            // The fused scans reach beyond what the old pass saw by design, and the bar
+            // is low for it; scoring only where it saw on top confirmed wrong global
+            // closures on the hospital (a 96 m one among them).
+            min_seen: 0.0,
             ..lc
         };
         // The searches are independent: run them in parallel; what they found is added

@@ -89,6 +89,85 @@ pub struct Submap {
     built: (usize, usize),
     finished: bool,
     depth: usize,
+    /// Each inserted scan's origin and its returns within `grid_range` (submap frame),
+    /// kept until the submap is finished to build `seen`.
+    rays: Vec<([f64; 2], Vec<[f64; 2]>)>,
+    /// Where the submap's scans saw (built when it is finished).
+    seen: Option<Arc<SeenMask>>,
+}
+
+/// Cell of a submap's [`SeenMask`], metres: about the gap between neighbouring beams one
+/// degree apart at the 30 m grid range, so that a fan of rays leaves no holes.
+pub const SEEN_CELL: f64 = 0.5;
+
+/// The cells a submap's scans saw: those their rays crossed or ended in, on a coarse
+/// grid of [`SEEN_CELL`]. A scan of the place seen from elsewhere (a corridor driven the
+/// other way round, with a lidar that looks ahead) shares only part of its view with the
+/// submap; its points beyond what the submap saw say nothing about the match.
+#[derive(Clone, Debug)]
+pub struct SeenMask {
+    min: [f64; 2],
+    width: usize,
+    height: usize,
+    bits: Vec<u64>,
+}
+
+impl SeenMask {
+    /// The cells crossed by the rays from each origin to each of its points.
+    pub fn from_rays(rays: &[([f64; 2], Vec<[f64; 2]>)]) -> SeenMask {
+        let all = rays
+            .iter()
+            .flat_map(|(o, pts)| std::iter::once(*o).chain(pts.iter().copied()));
+        let Ok(b) = crate::grid::bounding_box(all) else {
+            return SeenMask {
+                min: [0.0, 0.0],
+                width: 0,
+                height: 0,
+                bits: Vec::new(),
+            };
+        };
+        let min = [b[0] - SEEN_CELL, b[1] - SEEN_CELL];
+        let width = ((b[2] - min[0]) / SEEN_CELL).ceil() as usize + 2;
+        let height = ((b[3] - min[1]) / SEEN_CELL).ceil() as usize + 2;
+        let mut mask = SeenMask {
+            min,
+            width,
+            height,
+            bits: vec![0; (width * height).div_ceil(64)],
+        };
+        for (o, pts) in rays {
+            for p in pts {
+                // Steps of half a cell cross every cell the ray passes through (up to a
+                // corner's clip).
+                let (dx, dy) = (p[0] - o[0], p[1] - o[1]);
+                let n = (dx.hypot(dy) / (0.5 * SEEN_CELL)).ceil() as usize;
+                for k in 0..=n {
+                    let t = if n == 0 { 1.0 } else { k as f64 / n as f64 };
+                    mask.set([o[0] + t * dx, o[1] + t * dy]);
+                }
+            }
+        }
+        mask
+    }
+
+    fn index(&self, p: [f64; 2]) -> Option<usize> {
+        let x = ((p[0] - self.min[0]) / SEEN_CELL).floor();
+        let y = ((p[1] - self.min[1]) / SEEN_CELL).floor();
+        (x >= 0.0 && y >= 0.0 && (x as usize) < self.width && (y as usize) < self.height)
+            .then(|| y as usize * self.width + x as usize)
+    }
+
+    fn set(&mut self, p: [f64; 2]) {
+        if let Some(i) = self.index(p) {
+            self.bits[i / 64] |= 1 << (i % 64);
+        }
+    }
+
+    /// Did the submap's scans see the cell of `p` (submap frame)?
+    pub fn contains(&self, p: [f64; 2]) -> bool {
+        self.index(p)
+            .is_some_and(|i| self.bits[i / 64] & (1 << (i % 64)) != 0)
+    }
 }
 
 impl Submap {
@@ -116,6 +195,8 @@ impl Submap {
             built: (0, 0),
             finished: false,
             depth: options.pyramid_depth,
+            rays: Vec::new(),
+            seen: None,
         })
     }
 
@@ -132,7 +213,11 @@ impl Submap {
             let near_points: Vec<[f64; 2]> = points.iter().copied().filter(near).collect();
             grid.insert_points(pose, &near_points)?;
         }
+        let mut ends = Vec::with_capacity(points.len());
         for (q, p) in points.iter().zip(pose.transform_points(points)) {
+            if near(q) {
+                ends.push(p);
+            }
             if self.voxels.insert((
                 (p[0] / self.voxel).floor() as i64,
                 (p[1] / self.voxel).floor() as i64,
@@ -144,6 +229,7 @@ impl Submap {
                 }
             }
         }
+        self.rays.push(([pose.x, pose.y], ends));
         self.scans += 1;
         if let Some(icp) = self.icp.take() {
             self.previous = Some(icp);
@@ -203,6 +289,8 @@ impl Submap {
             self.voxels = HashSet::new();
             self.points = Vec::new(); // the ICP target holds a copy, in the same order
             self.far_points = Vec::new();
+            self.seen = Some(Arc::new(SeenMask::from_rays(&self.rays)));
+            self.rays = Vec::new();
             self.finished = true;
         }
         Ok(())
@@ -229,6 +317,7 @@ impl Submap {
         match (&self.icp, self.finished) {
             (Some(icp), true) => Some(LoopTarget {
                 icp: Arc::clone(icp),
+                seen: Arc::clone(self.seen.as_ref().expect("built when finished")),
                 near: self.built.0,
                 resolution: self.resolution,
                 grid_options: self.grid_options,
@@ -261,6 +350,8 @@ impl Submap {
 #[derive(Clone)]
 pub struct LoopTarget {
     pub icp: Arc<IcpTarget>,
+    /// Where the submap's scans saw.
+    pub seen: Arc<SeenMask>,
     near: usize,
     resolution: f64,
     grid_options: ProbabilityOptions,
@@ -311,6 +402,25 @@ fn bnb_from_points(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The seen mask holds the cells the rays crossed and ended in, and nothing beside
+    /// or beyond them.
+    #[test]
+    fn the_seen_mask_holds_what_the_rays_crossed() {
+        let rays = vec![([0.0, 0.0], vec![[10.0, 0.0], [0.0, 4.0]])];
+        let mask = SeenMask::from_rays(&rays);
+        for x in [0.1, 2.6, 5.0, 7.4, 9.9] {
+            assert!(mask.contains([x, 0.1]), "{x}");
+        }
+        for y in [0.3, 2.0, 3.9] {
+            assert!(mask.contains([0.1, y]), "{y}");
+        }
+        assert!(!mask.contains([5.0, 1.2]) && !mask.contains([3.0, 3.0]));
+        assert!(!mask.contains([11.2, 0.1]) && !mask.contains([0.1, 5.2]));
+        assert!(!mask.contains([-40.0, 0.0]));
+        let empty = SeenMask::from_rays(&[]);
+        assert!(!empty.contains([0.0, 0.0]));
+    }
 
     /// Returns beyond `grid_range` reach ICP's points, never a grid: neither the active
     /// submap's nor the one rebuilt for loop closure, which stay the size of the near

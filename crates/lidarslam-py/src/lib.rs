@@ -354,6 +354,7 @@ fn set_option(o: &mut SlamOptions, name: &str, v: &Bound<'_, PyAny>) -> PyResult
         "loop_max_candidates" => lc.max_candidates = n()?,
         "loop_max_std" => lc.max_std = f()?,
         "loop_max_anisotropy" => lc.max_anisotropy = f()?,
+        "loop_min_seen" => lc.min_seen = f()?,
         "global_every" => lc.global.every = n()?,
         "global_after" => lc.global.after = n()?,
         "global_resolution" => lc.global.resolution = f()?,
