@@ -148,3 +148,13 @@ def test_hospital_whole_log_return_is_closed_by_the_global_search(shared_data):
     assert r.stats["global_closures"] >= 1
     assert e["trans_abs_mean"] < HOSPITAL_WHOLE_BOUND_TRANS, e
     assert e["rot_abs_mean"] < HOSPITAL_WHOLE_BOUND_ROT, e
+    # The return's drive back along the west corridor to the start, the other way round
+    # (relations from the log's first 300 s to its last 210 s): closed only because the
+    # closure scores count where the first pass saw. Measured 0.37 m (3.28 m before).
+    rel = read_relations(shared_data / "fr-clinic" / "fr-clinic.relations")
+    start, end = r.trajectory.timestamps.min(), r.trajectory.timestamps.max()
+    back = (rel.t1 - start < 300.0) & (end - rel.t2 < 210.0)
+    west = Relations(rel.t1[back], rel.t2[back], rel.x[back], rel.y[back], rel.yaw[back])
+    w = metrics.relations_error(r.trajectory, west)
+    print(f"west corridor's return: {w['trans_abs_mean']:.3f} m over {w['n']} relations")
+    assert w["n"] == 55 and w["trans_abs_mean"] < 0.6, w
