@@ -557,6 +557,15 @@ mod tests {
         }
     }
 
+    /// `pose` within `linear` metres and `degrees` of `truth`.
+    fn assert_near(pose: &Pose2, truth: &Pose2, linear: f64, degrees: f64) {
+        let d = truth.between(pose);
+        assert!(
+            d.x.hypot(d.y) < linear && d.theta.abs() < degrees.to_radians(),
+            "{pose:?} against {truth:?}"
+        );
+    }
+
     /// A corridor 40 m long with niches and pillars along it (nothing repeats).
     fn corridor() -> World {
         let mut segments = Vec::new();
@@ -634,12 +643,7 @@ mod tests {
         let found = search(&seen, &target, &bnb, &points, &initial, window)
             .unwrap()
             .expect("a closure");
-        let d = truth.between(&found.pose);
-        assert!(
-            d.x.hypot(d.y) < 0.05 && d.theta.abs() < 1f64.to_radians(),
-            "{:?} against {truth:?}",
-            found.pose
-        );
+        assert_near(&found.pose, &truth, 0.05, 1.0);
         assert!(found.score >= seen.min_score && found.icp_score >= seen.min_icp_score);
         // Looking back from before the old pass's start, the node sees almost nothing
         // the old pass saw: too little to score.
@@ -669,12 +673,7 @@ mod tests {
         let found = global_search(&options, &target, &query, &points, estimate, &[])
             .unwrap()
             .expect("a closure");
-        let d = truth.between(&found.pose);
-        assert!(
-            d.x.hypot(d.y) < 0.03 && d.theta.abs() < 0.5f64.to_radians(),
-            "{:?} against {truth:?}",
-            found.pose
-        );
+        assert_near(&found.pose, &truth, 0.03, 0.5);
         let narrow = LoopClosureOptions {
             global: GlobalSearchOptions {
                 angular: 45f64.to_radians(),
