@@ -99,6 +99,7 @@ def test_bad_input_file_is_one_line_and_exit_2(tmp_path):
         (["sweep", "--resolutions", "a,b", "--out", "{tmp}/w"], "--resolutions"),
         (["config", "--config", "{tmp}/missing.toml"], "missing.toml"),
         (["run", "{sim}", "--config", "{tmp}/bad_slam.toml"], "bad_slam.toml: [slam]"),
+        (["run", "{sim}", "--config", "{tmp}/bad_bar.toml"], "bad_bar.toml: [slam] invalid parameter `global_verify_min_score`: must be in [0, 1], got 1.5"),
         (["run", "{tmp}/junk.bag"], "not a ROS bag"),
         (["run", "{tmp}/junk.bag", "--angle-convention", "uniform"], "does not apply to a bag (choose message or carmen)"),
         (["run", "{sim}", "--angle-convention", "message"], "does not apply to a CARMEN log (choose carmen or uniform)"),
@@ -106,6 +107,7 @@ def test_bad_input_file_is_one_line_and_exit_2(tmp_path):
 )
 def test_bad_arguments_exit_2(args, needle, tmp_path, simulated):
     (tmp_path / "bad_slam.toml").write_text('[slam]\ncorrelative = "sometimes"\n')
+    (tmp_path / "bad_bar.toml").write_text("[slam]\nglobal_verify_min_score = 1.5\n")
     (tmp_path / "junk.bag").write_text("junk\n")
     args = [a.format(tmp=tmp_path, sim=simulated) for a in args]
     p = cli(*args)

@@ -54,6 +54,18 @@ pub(crate) fn non_negative(name: &'static str, value: f64) -> Result<f64> {
     }
 }
 
+/// Checks that `value` is a fraction: a number in [0, 1] (a score bar).
+pub(crate) fn fraction(name: &'static str, value: f64) -> Result<f64> {
+    if (0.0..=1.0).contains(&value) {
+        Ok(value)
+    } else {
+        Err(Error::InvalidParameter {
+            name,
+            reason: format!("must be in [0, 1], got {value}"),
+        })
+    }
+}
+
 /// Checks that every coordinate of `points` is finite.
 pub(crate) fn finite_points(what: &'static str, points: &[[f64; 2]]) -> Result<()> {
     if points.iter().all(|p| p[0].is_finite() && p[1].is_finite()) {

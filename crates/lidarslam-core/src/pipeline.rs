@@ -272,11 +272,19 @@ impl Slam {
         crate::error::non_negative("loop_window_growth", options.loop_closure.window_growth)?;
         crate::error::non_negative("closure_outlier", options.closure_outlier)?;
         crate::error::non_negative("loop_max_drift_rate", options.loop_closure.max_drift_rate)?;
-        if !(0.0..=1.0).contains(&options.loop_closure.min_seen) {
-            return Err(crate::Error::InvalidParameter {
-                name: "loop_min_seen",
-                reason: format!("must be in [0, 1], got {}", options.loop_closure.min_seen),
-            });
+        // Score bars are fractions (of points, or of a grid's mean value).
+        let lc = &options.loop_closure;
+        for (name, value) in [
+            ("loop_min_seen", lc.min_seen),
+            ("loop_min_score", lc.min_score),
+            ("loop_wide_min_score", lc.wide_min_score),
+            ("loop_min_icp_score", lc.min_icp_score),
+            ("weak_tracking_score", lc.weak_tracking_score),
+            ("global_min_score", lc.global.min_score),
+            ("global_verify_min_score", lc.global.verify_min_score),
+            ("global_verify_min_icp_score", lc.global.verify_min_icp_score),
+        ] {
+            crate::error::fraction(name, value)?;
         }
         crate::error::positive("grid_range", options.frontend.submap.grid_range)?;
         crate::error::non_negative(
