@@ -571,8 +571,28 @@ mod tests {
         let mut segments = Vec::new();
         // Walls at y = 0 and y = 3, each broken by niches 0.5 m deep.
         for (y, out, niches) in [
-            (0.0, -0.5, [(-8.5, 1.2), (-3.0, 0.8), (3.5, 1.5), (11.0, 1.0), (17.5, 0.9)]),
-            (3.0, 0.5, [(-6.0, 1.0), (0.5, 1.3), (7.0, 0.9), (13.5, 1.6), (20.0, 1.1)]),
+            (
+                0.0,
+                -0.5,
+                [
+                    (-8.5, 1.2),
+                    (-3.0, 0.8),
+                    (3.5, 1.5),
+                    (11.0, 1.0),
+                    (17.5, 0.9),
+                ],
+            ),
+            (
+                3.0,
+                0.5,
+                [
+                    (-6.0, 1.0),
+                    (0.5, 1.3),
+                    (7.0, 0.9),
+                    (13.5, 1.6),
+                    (20.0, 1.1),
+                ],
+            ),
         ] {
             let mut x = -12.0;
             for (start, width) in niches {
@@ -588,7 +608,13 @@ mod tests {
         segments.push([28.0, 0.0, 28.0, 3.0]);
         World::new(
             segments,
-            vec![[-5.0, 0.6, 0.2], [1.8, 2.3, 0.25], [3.0, 0.8, 0.15], [9.0, 0.7, 0.3], [15.0, 2.2, 0.2]],
+            vec![
+                [-5.0, 0.6, 0.2],
+                [1.8, 2.3, 0.25],
+                [3.0, 0.8, 0.15],
+                [9.0, 0.7, 0.3],
+                [15.0, 2.2, 0.2],
+            ],
         )
         .unwrap()
     }
@@ -612,7 +638,9 @@ mod tests {
             .collect();
         let mut submap = Submap::new(0, Pose2::IDENTITY, &SubmapOptions::default()).unwrap();
         for p in &poses {
-            submap.insert(&poses[0].between(p), &ahead(&world, p)).unwrap();
+            submap
+                .insert(&poses[0].between(p), &ahead(&world, p))
+                .unwrap();
         }
         submap.finish().unwrap();
         let target = submap.loop_target().unwrap();

@@ -282,7 +282,10 @@ impl Slam {
             ("weak_tracking_score", lc.weak_tracking_score),
             ("global_min_score", lc.global.min_score),
             ("global_verify_min_score", lc.global.verify_min_score),
-            ("global_verify_min_icp_score", lc.global.verify_min_icp_score),
+            (
+                "global_verify_min_icp_score",
+                lc.global.verify_min_icp_score,
+            ),
         ] {
             crate::error::fraction(name, value)?;
         }
