@@ -215,14 +215,15 @@ impl Submap {
         }
         let mut ends = Vec::with_capacity(points.len());
         for (q, p) in points.iter().zip(pose.transform_points(points)) {
-            if near(q) {
+            let is_near = near(q);
+            if is_near {
                 ends.push(p);
             }
             if self.voxels.insert((
                 (p[0] / self.voxel).floor() as i64,
                 (p[1] / self.voxel).floor() as i64,
             )) {
-                if near(q) {
+                if is_near {
                     self.points.push(p)
                 } else {
                     self.far_points.push(p)
