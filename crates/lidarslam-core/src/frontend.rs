@@ -27,6 +27,7 @@
 
 use crate::error::{positive, Result};
 use crate::geometry::{wrap_angle, Pose2};
+use crate::map_store::MapStore;
 use crate::matching::correlative::{CorrelativeMatcher, CorrelativeOptions};
 use crate::matching::icp::{Icp, IcpOptions};
 use crate::matching::search::SearchWindow;
@@ -125,31 +126,35 @@ pub struct Tracked {
     pub node: Option<usize>,
     /// Match score (ICP inlier fraction), 1 for the first scan.
     pub score: f64,
-    /// A submap finished by this scan.
-    pub finished: Option<usize>,
 }
 
-/// Local tracking against submaps.
-pub struct Frontend {
-    options: FrontendOptions,
-    pub submaps: Vec<Submap>,
-    active: Vec<usize>,
-    /// Local poses of the nodes (index = node id).
-    pub nodes_local: Vec<Pose2>,
-    last: Option<(f64, Pose2)>,
-    /// Last motion (x, y, theta in the robot frame), per scan or per second.
-    velocity: [f64; 3],
-    last_node_stamp: f64,
-    /// Odometry of the previous scan, when the caller gives odometry.
-    last_odometry: Option<Pose2>,
+/// Counters of what the frontend did.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct FrontendStats {
     /// Scans that needed the correlative search.
     pub correlative_runs: usize,
     /// Scans searched again in the retry window.
     pub retries: usize,
     /// Scans (with odometry) tracked again from the constant-velocity prediction.
     pub odometry_fallbacks: usize,
+}
+
+/// Local tracking against submaps.
+pub struct Frontend {
+    options: FrontendOptions,
+    /// The submaps and nodes made so far.
+    map: MapStore,
+    /// The active submaps (at most two), oldest first.
+    active: Vec<usize>,
+    last: Option<(f64, Pose2)>,
+    /// Last motion (x, y, theta in the robot frame), per scan or per second.
+    velocity: [f64; 3],
+    last_node_stamp: f64,
+    /// Odometry of the previous scan, when the caller gives odometry.
+    last_odometry: Option<Pose2>,
+    stats: FrontendStats,
     /// Wall time of each scan-to-submap match (step 2), seconds.
-    pub match_seconds: Vec<f32>,
+    match_seconds: Vec<f32>,
 }
 
 fn scale(v: [f64; 3], dt: f64) -> Pose2 {
@@ -167,22 +172,29 @@ impl Frontend {
         positive("min_translation", options.min_translation.max(1e-12))?;
         Ok(Frontend {
             options,
-            submaps: Vec::new(),
+            map: MapStore::default(),
             active: Vec::new(),
-            nodes_local: Vec::new(),
             last: None,
             velocity: [0.0; 3],
             last_node_stamp: f64::NEG_INFINITY,
             last_odometry: None,
-            correlative_runs: 0,
-            retries: 0,
-            odometry_fallbacks: 0,
+            stats: FrontendStats::default(),
             match_seconds: Vec::new(),
         })
     }
 
-    pub fn options(&self) -> &FrontendOptions {
-        &self.options
+    /// The submaps and nodes made so far.
+    pub fn map(&self) -> &MapStore {
+        &self.map
+    }
+
+    pub fn stats(&self) -> FrontendStats {
+        self.stats
+    }
+
+    /// Wall time of each scan-to-submap match (step 2), seconds.
+    pub fn match_seconds(&self) -> &[f32] {
+        &self.match_seconds
     }
 
     /// Step 2: the scan's pose in the local frame, its score, and whether its search
@@ -190,7 +202,7 @@ impl Frontend {
     fn track(&mut self, points: &[[f64; 2]], predicted: &Pose2) -> Result<(Pose2, f64, bool)> {
         let o = self.options;
         let target = self.active[0];
-        let submap = &mut self.submaps[target];
+        let submap = self.map.submap_mut(target);
         let anchor = submap.anchor_local;
         let initial = anchor.between(predicted);
         let icp = Icp { options: o.icp };
@@ -206,8 +218,8 @@ impl Frontend {
         if direct_ok && o.correlative == Correlative::Fallback {
             return Ok((anchor.compose(&direct.pose), direct.score, false));
         }
-        self.correlative_runs += 1;
-        let submap = &self.submaps[target];
+        self.stats.correlative_runs += 1;
+        let submap = &self.map.submaps()[target];
         let grid = submap.grid().ok_or(crate::Error::EmptyScan {
             what: "active submap grid",
         })?;
@@ -261,7 +273,7 @@ impl Frontend {
                 (pose, score, missed) = (wide, wide_score, wide_missed);
             }
         }
-        self.retries += retry as usize;
+        self.stats.retries += retry as usize;
         Ok((anchor.compose(&pose), score, missed))
     }
 
@@ -315,7 +327,7 @@ impl Frontend {
                         d.x.hypot(d.y) > o.window.linear || d.theta.abs() > o.window.angular;
                     if apart && (score < o.retry_below_score || missed) {
                         let (other, other_score, _) = self.track(points, &cv)?;
-                        self.odometry_fallbacks += 1;
+                        self.stats.odometry_fallbacks += 1;
                         if other_score > score + ODOMETRY_FALLBACK_MARGIN
                             || (missed && other_score >= score)
                         {
@@ -343,13 +355,12 @@ impl Frontend {
             local,
             node: None,
             score,
-            finished: None,
         };
         if points.is_empty() {
             return Ok(out);
         }
         // Step 3: motion filter.
-        if let Some(last_node) = self.nodes_local.last() {
+        if let Some(last_node) = self.map.nodes_local().last() {
             let m = last_node.between(&local);
             let moved = m.x.hypot(m.y) >= self.options.min_translation
                 || m.theta.abs() >= self.options.min_rotation
@@ -358,30 +369,29 @@ impl Frontend {
                 return Ok(out);
             }
         }
-        let node = self.nodes_local.len();
-        self.nodes_local.push(local);
+        let node = self.map.push_node(local, points.to_vec(), score);
         self.last_node_stamp = stamp;
         out.node = Some(node);
         let half = self.options.scans_per_submap.div_ceil(2);
         let newest_full = self
             .active
             .last()
-            .map(|&s| self.submaps[s].scans >= half)
+            .map(|&s| self.map.submaps()[s].scans >= half)
             .unwrap_or(true);
         if newest_full {
-            self.submaps
-                .push(Submap::new(node, local, &self.options.submap)?);
-            self.active.push(self.submaps.len() - 1);
+            let s = self
+                .map
+                .push_submap(Submap::new(node, local, &self.options.submap)?);
+            self.active.push(s);
         }
         for &s in &self.active {
-            let sub = &mut self.submaps[s];
+            let sub = self.map.submap_mut(s);
             let pose = sub.anchor_local.between(&local);
             sub.insert(&pose, points)?;
         }
-        if self.submaps[self.active[0]].scans >= self.options.scans_per_submap {
+        if self.map.submaps()[self.active[0]].scans >= self.options.scans_per_submap {
             let s = self.active.remove(0);
-            self.submaps[s].finish()?;
-            out.finished = Some(s);
+            self.map.submap_mut(s).finish()?;
         }
         Ok(out)
     }

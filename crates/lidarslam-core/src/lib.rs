@@ -8,6 +8,7 @@ pub mod frontend;
 pub mod geometry;
 pub mod grid;
 pub mod loop_closure;
+pub mod map_store;
 pub mod matching;
 pub mod pipeline;
 pub mod pose_graph;

@@ -1,0 +1,346 @@
+//! Which finished submaps a node is searched against, and how: the local candidates in
+//! windows that grow with the unclosed path, the submaps where waiting global closures
+//! put the node, and the global candidates taken in turns (see [`LoopCloser::plan`]).
+
+use std::time::Instant;
+
+use rayon::prelude::*;
+
+use super::{
+    global_query, global_search, search, Found, LoopCloser, LoopClosureOptions, Planned, State,
+    Tentative,
+};
+use crate::error::Result;
+use crate::geometry::Pose2;
+use crate::matching::search::SearchWindow;
+
+/// The minimum branch-and-bound and ICP scores of a search around a waiting global
+/// closure's hypothesis (see [`LoopJob::Local`]): its query, the node's scan fused
+/// with the nodes before it, covers more than the old pass saw, so it scores lower than
+/// a single scan would (the hospital's confirming match: 0.598 and 0.875).
+const HYPOTHESIS_MIN_SCORE: f64 = 0.5;
+const HYPOTHESIS_MIN_ICP_SCORE: f64 = 0.6;
+
+/// One search of a node against a finished submap.
+enum LoopJob {
+    /// In a window around the initial pose, on the submap's (cached) target. `fused`:
+    /// around where a waiting global closure puts the node, with the node's scan fused
+    /// with the nodes before it and the lower bar of `HYPOTHESIS_MIN_SCORE` (see
+    /// [`LoopCloser::hypotheses`]); otherwise around the current estimate, with its own scan.
+    Local {
+        bnb: super::BnbCell,
+        window: SearchWindow,
+        fused: bool,
+    },
+    /// Over the submap near its own path: its nodes' positions in its frame
+    /// ([`global_search`]).
+    Global { path: Vec<[f64; 2]> },
+}
+
+/// The centroid of a scan's returns within `range` (robot frame); the origin if none.
+fn view_centroid(points: &[[f64; 2]], range: f64) -> [f64; 2] {
+    let r2 = range * range;
+    crate::geometry::centroid(
+        points
+            .iter()
+            .copied()
+            .filter(|p| p[0] * p[0] + p[1] * p[1] <= r2),
+    )
+    .unwrap_or([0.0, 0.0])
+}
+
+impl LoopCloser {
+    /// Plans the searches of the finished submaps near `node`: candidates and windows
+    /// from the current estimate. Returns them, and the work that runs them (in
+    /// parallel; it owns or shares all it reads, so it can run on a background thread)
+    /// and returns what they found and its seconds.
+    pub fn plan(
+        &mut self,
+        state: State<'_>,
+        node: usize,
+    ) -> Result<(Planned, impl FnOnce() -> (Found, f64) + Send + 'static)> {
+        let lc = self.options;
+        let (estimate, map) = (state.estimate, state.map);
+        let submaps = map.submaps();
+        let here = estimate[node];
+        let weak = map.node_score(node) < lc.weak_tracking_score;
+        // The finished submaps within reach, each with its window: the drift between a
+        // submap and this node grows with the path since the last closure that ties this
+        // stretch to the submap or to anything older.
+        let mut candidates: Vec<(f64, usize, SearchWindow)> = (0..submaps.len())
+            .filter_map(|s| {
+                let submap = &submaps[s];
+                if !self.searchable(state, s, node) {
+                    return None;
+                }
+                let anchor = estimate[submap.anchor];
+                let d = (anchor.x - here.x).hypot(anchor.y - here.y);
+                // Beyond the widest window's reach no path length can bring it in.
+                if d > lc.reach() {
+                    return None;
+                }
+                let window = lc.window_for(self.unclosed_path(map, submap.anchor, node), weak);
+                (d <= lc.max_distance + (window.linear - lc.window.linear))
+                    .then_some((d, s, window))
+            })
+            .collect();
+        candidates.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        // The nearest submaps, but at most one per pass through the place: submaps fewer
+        // than `candidate_spacing` apart in time are near-duplicates of each other, and
+        // the nearest few are usually all from the pass just made, while a revisit after
+        // a long tour (and its drift) lies in a much older one.
+        let mut jobs: Vec<(usize, Option<SearchWindow>)> = Vec::with_capacity(lc.max_candidates);
+        for (_, s, window) in candidates {
+            if jobs.len() >= lc.max_candidates {
+                break;
+            }
+            if jobs
+                .iter()
+                .all(|&(t, _)| t.abs_diff(s) >= lc.candidate_spacing)
+            {
+                jobs.push((s, Some(window)));
+            }
+        }
+        let mut heres = vec![here; jobs.len()];
+        let base = jobs.len();
+        // Where waiting global closures say the node is: the nearest submaps there are
+        // searched in the base window, around that pose. If the closure was right, the
+        // node matches them, and that closure confirms it.
+        let hypotheses = self.hypotheses(state, node);
+        let view = if hypotheses.is_empty() {
+            [0.0, 0.0]
+        } else {
+            view_centroid(map.node_points(node), self.grid_range)
+        };
+        for h in hypotheses {
+            // Submaps that saw what the node sees: their points' centroid near the node's
+            // (a pass the other way round is anchored tens of metres off).
+            let seen = h.transform_point(view);
+            let mut near: Vec<(f64, usize)> = (0..submaps.len())
+                .filter_map(|s| {
+                    let submap = &submaps[s];
+                    if !self.searchable(state, s, node) || jobs.iter().any(|&(t, _)| t == s) {
+                        return None;
+                    }
+                    let c = estimate[submap.anchor].transform_point(submap.view_centroid()?);
+                    let d = (c[0] - seen[0]).hypot(c[1] - seen[1]);
+                    (d <= lc.max_distance).then_some((d, s))
+                })
+                .collect();
+            near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+            for (_, s) in near.into_iter().take(lc.max_candidates) {
+                jobs.push((s, Some(lc.window)));
+                heres.push(h);
+            }
+        }
+        let locals = jobs.len();
+        let hypothesis_jobs = base..locals;
+        let global = self.global_candidates(state, node, &jobs);
+        if let Some(&last) = global.last() {
+            self.global_cursor = submaps[last].anchor;
+        }
+        jobs.extend(global.iter().map(|&s| (s, None)));
+        heres.resize(jobs.len(), here);
+        let mut work = Vec::with_capacity(jobs.len());
+        for (k, (&(s, window), here)) in jobs.iter().zip(&heres).enumerate() {
+            let submap = &submaps[s];
+            let target = submap.loop_target().ok_or(crate::Error::EmptyScan {
+                what: "finished submap points",
+            })?;
+            let initial = estimate[submap.anchor].between(here);
+            let kind = match window {
+                Some(window) => LoopJob::Local {
+                    bnb: self.cache_target(s),
+                    window,
+                    fused: hypothesis_jobs.contains(&k),
+                },
+                None => {
+                    // The submap's nodes relative to its anchor, from the graph's estimate
+                    // (its points are in the tracking's frame: the two differ by what the
+                    // optimization bent within one submap, centimetres against the margin).
+                    let a = estimate[submap.anchor];
+                    let last = (submap.anchor + self.scans_per_submap).min(estimate.len());
+                    LoopJob::Global {
+                        path: estimate[submap.anchor..last]
+                            .iter()
+                            .map(|n| {
+                                let q = a.between(n);
+                                [q.x, q.y]
+                            })
+                            .collect(),
+                    }
+                }
+            };
+            work.push((target, initial, kind));
+        }
+        let points = map.node_points(node).to_vec();
+        let fuse = |resolution: f64| {
+            let first = (node + 1).saturating_sub(lc.global.query_nodes.max(1));
+            let nodes: Vec<(Pose2, &[[f64; 2]])> = (first..=node)
+                .map(|k| (map.nodes_local()[k], map.node_points(k)))
+                .collect();
+            global_query(&nodes, self.grid_range, resolution)
+        };
+        let query = if jobs.len() > locals {
+            fuse(lc.global.resolution)
+        } else {
+            Vec::new()
+        };
+        let fused_points = if hypothesis_jobs.is_empty() {
+            Vec::new()
+        } else {
+            fuse(self.voxel)
+        };
+        // The fused scans reach beyond what the old pass saw: a lower bar in the small
+        // window around one hypothesis.
+        let relaxed = LoopClosureOptions {
+            min_score: HYPOTHESIS_MIN_SCORE,
+            wide_min_score: HYPOTHESIS_MIN_SCORE,
+            min_icp_score: HYPOTHESIS_MIN_ICP_SCORE,
+            // The fused scans reach beyond what the old pass saw by design, and the bar
+            // is low for it; scoring only where it saw on top confirmed wrong global
+            // closures on the hospital (a 96 m one among them).
+            min_seen: 0.0,
+            ..lc
+        };
+        // The searches are independent: run them in parallel; what they found is decided
+        // on in candidate order (the same graph whatever the thread count and timing).
+        let run = move || {
+            let t0 = Instant::now();
+            let found: Found = work
+                .par_iter()
+                .map(|(target, initial, kind)| match kind {
+                    LoopJob::Local { bnb, window, fused } => {
+                        let bnb = bnb
+                            .get_or_init(|| target.build_bnb())
+                            .as_ref()
+                            .map_err(Clone::clone)?;
+                        let (options, scan) = if *fused {
+                            (&relaxed, &fused_points)
+                        } else {
+                            (&lc, &points)
+                        };
+                        search(options, target, bnb, scan, initial, *window)
+                    }
+                    LoopJob::Global { path } => {
+                        global_search(&lc, target, &query, &points, initial.theta, path)
+                    }
+                })
+                .collect();
+            (found, t0.elapsed().as_secs_f64())
+        };
+        Ok((Planned { node, weak, jobs }, run))
+    }
+
+    /// The finished submaps node `node` is searched against globally, if it is due
+    /// (see [`super::GlobalSearchOptions`]): beyond the local searches `jobs` and the
+    /// local reach, within it plus the drift the unclosed path allows, anchors at least
+    /// `spacing` apart; first those near waiting global closures, then the others in
+    /// turns after `global_cursor`, at most `max_candidates`.
+    fn global_candidates(
+        &self,
+        state: State<'_>,
+        node: usize,
+        jobs: &[(usize, Option<SearchWindow>)],
+    ) -> Vec<usize> {
+        let lc = &self.options;
+        let g = &lc.global;
+        let (estimate, submaps) = (state.estimate, state.map.submaps());
+        let last_closed = self.closure_log.iter().map(|&(_, n)| n).max();
+        if g.every == 0
+            || g.max_candidates == 0
+            || node % g.every != 0
+            || node < last_closed.unwrap_or(0) + g.after
+        {
+            return Vec::new();
+        }
+        let here = estimate[node];
+        let reach = lc.reach();
+        // Submaps are in anchor order.
+        let candidates = (0..submaps.len()).filter(|&s| {
+            let submap = &submaps[s];
+            if !self.searchable(state, s, node) || jobs.iter().any(|&(t, _)| t == s) {
+                return false;
+            }
+            let anchor = estimate[submap.anchor];
+            let d = (anchor.x - here.x).hypot(anchor.y - here.y);
+            d > reach
+                && d <= reach + g.drift_rate * self.unclosed_path(state.map, submap.anchor, node)
+        });
+        // One submap per place: in anchor order, each at least `spacing` from those kept.
+        let anchor_of = |s: usize| estimate[submaps[s].anchor];
+        let mut spaced: Vec<usize> = Vec::new();
+        for s in candidates {
+            let a = anchor_of(s);
+            if spaced.iter().all(|&t| {
+                let b = anchor_of(t);
+                (a.x - b.x).hypot(a.y - b.y) >= g.spacing
+            }) {
+                spaced.push(s);
+            }
+        }
+        // First the places of global closures still waiting for confirmation, then the
+        // rest in turns: each search takes the next `max_candidates` (the estimate is
+        // too far off to say which are near).
+        let waiting: Vec<Pose2> = self
+            .waiting_global(node)
+            .map(|t| estimate[t.anchor])
+            .collect();
+        let near_waiting = |s: usize| {
+            let a = anchor_of(s);
+            waiting
+                .iter()
+                .any(|b| (a.x - b.x).hypot(a.y - b.y) < 2.0 * g.spacing)
+        };
+        let mut chosen: Vec<usize> = spaced
+            .iter()
+            .copied()
+            .filter(|&s| near_waiting(s))
+            .collect();
+        chosen.truncate(g.max_candidates);
+        let rest: Vec<usize> = spaced
+            .iter()
+            .copied()
+            .filter(|&s| !near_waiting(s))
+            .collect();
+        if !rest.is_empty() {
+            // `rest` is in anchor order: go on after the last anchor searched.
+            let start = rest
+                .iter()
+                .position(|&s| submaps[s].anchor > self.global_cursor)
+                .unwrap_or(0);
+            let take = (g.max_candidates - chosen.len()).min(rest.len());
+            chosen.extend((0..take).map(|k| rest[(start + k) % rest.len()]));
+        }
+        chosen
+    }
+
+    /// Can node `node` be searched against submap `s`? Finished, and anchored at least
+    /// `min_node_gap` nodes before it.
+    fn searchable(&self, state: State<'_>, s: usize, node: usize) -> bool {
+        let submap = &state.map.submaps()[s];
+        submap.is_finished() && submap.anchor + self.options.min_node_gap <= node
+    }
+
+    /// The global closures from nodes before `node` still waiting for confirmation
+    /// (within `confirm_within` nodes of it).
+    fn waiting_global(&self, node: usize) -> impl Iterator<Item = &Tentative> {
+        let within = self.options.confirm_within;
+        self.tentative
+            .iter()
+            .filter(move |t| t.global && !t.accepted && t.node < node && t.node + within >= node)
+    }
+
+    /// The global poses of node `node` that the global closures waiting for confirmation
+    /// give it (through the tracking since their nodes).
+    fn hypotheses(&self, state: State<'_>, node: usize) -> Vec<Pose2> {
+        let local = state.map.nodes_local();
+        self.waiting_global(node)
+            .map(|t| {
+                state.estimate[t.anchor]
+                    .compose(&t.pose)
+                    .compose(&local[t.node].between(&local[node]))
+            })
+            .collect()
+    }
+}

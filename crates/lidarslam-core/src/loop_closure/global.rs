@@ -1,0 +1,158 @@
+//! The global search: a node matched at every heading against a far finished submap,
+//! near that submap's own path, on a coarse grid, its best candidates verified as local
+//! closures (see [`super::GlobalSearchOptions`]).
+
+use super::search::{search, Closure};
+use super::LoopClosureOptions;
+use crate::error::Result;
+use crate::geometry::Pose2;
+use crate::matching::branch_and_bound::{BranchAndBoundMatcher, BranchAndBoundOptions};
+use crate::matching::search::SearchWindow;
+use crate::matching::ScanMatcher;
+use crate::submap::LoopTarget;
+
+/// Pyramid depth of the global search's coarse grids (blocks of up to 64 cells).
+const GLOBAL_DEPTH: usize = 6;
+/// The global search's heading sectors are at most this wide (radians).
+const SECTOR: f64 = std::f64::consts::FRAC_PI_4;
+/// At most this many of the sectors' best coarse candidates are verified.
+const GLOBAL_VERIFIED: usize = 3;
+/// At most about this many query points are scored (every n-th of the query).
+const GLOBAL_QUERY_POINTS: usize = 100;
+
+/// The global search of one finished submap (see [`GlobalSearchOptions`]): `query`
+/// (robot frame, see [`global_query`]) searched near `path` (the submap's nodes'
+/// positions in its frame, see `GlobalSearchOptions::path_margin`; empty = over the
+/// submap's whole extent) at headings within `global.angular` of `heading` on a coarse grid, each
+/// 45-degree sector for its own best; the best three of those reaching
+/// `global.min_score` are searched again at full resolution in a small window, with
+/// the node's own scan `points`, and checked as [`search`] checks, with the bar of
+/// `global.verify_min_score` and `global.verify_min_icp_score`; the verified one
+/// scoring best is returned.
+pub fn global_search(
+    options: &LoopClosureOptions,
+    submap: &LoopTarget,
+    query: &[[f64; 2]],
+    points: &[[f64; 2]],
+    heading: f64,
+    path: &[[f64; 2]],
+) -> Result<Option<Closure>> {
+    let g = &options.global;
+    let near = submap.points();
+    if near.is_empty() || query.is_empty() {
+        return Ok(None);
+    }
+    let coarse = submap.build_coarse_bnb(g.resolution, GLOBAL_DEPTH)?;
+    let stride = query.len().div_ceil(GLOBAL_QUERY_POINTS.max(1)).max(1);
+    let query: Vec<[f64; 2]> = query.iter().step_by(stride).copied().collect();
+    let query = &query[..];
+    let b = crate::grid::bounding_box(near.iter().copied())?;
+    // A revisit passes where the robot has been: the node is looked for near the
+    // submap's own path, in the box of the path grown by `path_margin` and cut to the
+    // submap's extent (searched as the square on that box, branch and bound's window).
+    let b = if path.is_empty() || g.path_margin <= 0.0 {
+        b
+    } else {
+        let p = crate::grid::bounding_box(path.iter().copied())?;
+        let m = g.path_margin;
+        [
+            (p[0] - m).max(b[0]),
+            (p[1] - m).max(b[1]),
+            (p[2] + m).min(b[2]),
+            (p[3] + m).min(b[3]),
+        ]
+    };
+    if !(b[0] <= b[2] && b[1] <= b[3]) {
+        return Ok(None);
+    }
+    // The heading window in sectors of at most `SECTOR`, each searched for its own best:
+    // one best over all headings can be a look-alike that fails verification while the
+    // truth, a little lower on the coarse grid, lies at another heading.
+    let angular = g.angular.min(std::f64::consts::PI);
+    let sectors = (2.0 * angular / SECTOR).ceil().max(1.0) as usize;
+    let half = angular / sectors as f64;
+    let mut hits = Vec::new();
+    for k in 0..sectors {
+        let centre_heading = heading - angular + (2 * k + 1) as f64 * half;
+        let centre = Pose2::new(0.5 * (b[0] + b[2]), 0.5 * (b[1] + b[3]), centre_heading);
+        let window = SearchWindow {
+            linear: 0.5 * (b[2] - b[0]).max(b[3] - b[1]),
+            angular: half,
+        };
+        let found = BranchAndBoundMatcher {
+            options: BranchAndBoundOptions {
+                window,
+                min_score: g.min_score,
+                prune_below_min_score: true,
+            },
+        }
+        .match_scan(&coarse, query, &centre)?;
+        if found.converged {
+            hits.push(found);
+        }
+    }
+    if hits.is_empty() {
+        return Ok(None);
+    }
+    // Best coarse score first; ties in sector order.
+    hits.sort_by(|a, b| b.score.total_cmp(&a.score));
+    drop(coarse);
+    let fine = submap.build_bnb()?;
+    let step = crate::matching::search::angular_step(g.resolution, submap.grid_range);
+    let local = SearchWindow {
+        linear: 2.0 * g.resolution,
+        angular: (2.0 * step).max(2f64.to_radians()),
+    };
+    let verify = LoopClosureOptions {
+        min_score: g.verify_min_score,
+        wide_min_score: g.verify_min_score,
+        min_icp_score: g.verify_min_icp_score,
+        window: local,
+        // Its bars are lowered for the edge of the old pass's view already (measured
+        // with every point counting; scoring only where the submap saw, on top,
+        // accepted wrong global closures on the hospital).
+        min_seen: 0.0,
+        ..*options
+    };
+    // The verified candidate that scores best at full resolution.
+    let mut best: Option<Closure> = None;
+    for hit in hits.iter().take(GLOBAL_VERIFIED) {
+        if let Some(c) = search(&verify, submap, &fine, points, &hit.pose, local)? {
+            if best.is_none_or(|b| c.score > b.score) {
+                best = Some(c);
+            }
+        }
+    }
+    Ok(best)
+}
+
+/// The global search's query: the points of `nodes` (each `(pose, points)`, poses in
+/// one frame, the last being the query node), in the last node's frame, only returns
+/// within `grid_range` of their own scan, one per cell of `resolution` (the first in
+/// order).
+pub fn global_query(
+    nodes: &[(Pose2, &[[f64; 2]])],
+    grid_range: f64,
+    resolution: f64,
+) -> Vec<[f64; 2]> {
+    let Some(&(last, _)) = nodes.last() else {
+        return Vec::new();
+    };
+    let r2 = grid_range * grid_range;
+    let mut seen = std::collections::HashSet::new();
+    let mut out = Vec::new();
+    for &(pose, points) in nodes.iter().rev() {
+        let rel = last.between(&pose);
+        for q in points.iter().filter(|p| p[0] * p[0] + p[1] * p[1] <= r2) {
+            let p = rel.transform_point(*q);
+            let cell = (
+                (p[0] / resolution).floor() as i64,
+                (p[1] / resolution).floor() as i64,
+            );
+            if seen.insert(cell) {
+                out.push(p);
+            }
+        }
+    }
+    out
+}

@@ -1,0 +1,82 @@
+//! The deterministic background executor: work handed to one background thread, its
+//! result waited for at a point the caller fixes (never "when ready"), so that what the
+//! work delivers enters the system at the same place for any timing and thread count.
+//! With one thread the work runs at once, on the caller's thread.
+
+use std::sync::mpsc::{Receiver, Sender};
+
+use crate::error::Result;
+
+/// Work for the background thread.
+type Job = Box<dyn FnOnce() + Send>;
+
+/// Work handed to the background thread: its result, once waited for.
+pub(crate) enum Pending<T> {
+    /// The result (or the work's panic) arrives here. (In a mutex only so that `Slam`
+    /// is `Sync`, as Python's bindings need.)
+    Running(std::sync::Mutex<Receiver<std::thread::Result<T>>>),
+    /// Done on the caller's thread (one thread, or no background thread to be had).
+    Done(T),
+}
+
+impl<T> Pending<T> {
+    /// The work's result. A panic of the work is resumed here, on the caller's thread.
+    pub(crate) fn wait(self) -> Result<T> {
+        match self {
+            Pending::Done(v) => Ok(v),
+            Pending::Running(rx) => match rx
+                .into_inner()
+                .map_err(|_| ())
+                .and_then(|rx| rx.recv().map_err(|_| ()))
+            {
+                Ok(Ok(v)) => Ok(v),
+                Ok(Err(panic)) => std::panic::resume_unwind(panic),
+                Err(()) => Err(crate::Error::Numerical {
+                    what: "the SLAM's background thread has ended".into(),
+                }),
+            },
+        }
+    }
+}
+
+/// One background thread, started with the first work handed to it; it ends when the
+/// executor is dropped.
+#[derive(Default)]
+pub(crate) struct Background {
+    worker: Option<Sender<Job>>,
+}
+
+impl Background {
+    /// Runs `work` on the background thread, or here with one thread or if no thread can
+    /// be had.
+    pub(crate) fn submit<T: Send + 'static>(
+        &mut self,
+        work: impl FnOnce() -> T + Send + 'static,
+    ) -> Pending<T> {
+        if rayon::current_num_threads() <= 1 {
+            return Pending::Done(work());
+        }
+        if self.worker.is_none() {
+            let (tx, rx) = std::sync::mpsc::channel::<Job>();
+            let spawned = std::thread::Builder::new()
+                .name("lidarslam-background".into())
+                .spawn(move || {
+                    for job in rx {
+                        job();
+                    }
+                });
+            self.worker = spawned.ok().map(|_| tx);
+        }
+        let Some(worker) = &self.worker else {
+            return Pending::Done(work());
+        };
+        let (tx, rx) = std::sync::mpsc::sync_channel(1);
+        // The thread lives as long as `worker` and catches the work's panics, so the send
+        // cannot fail; if it did, the work would be dropped with its sender and `wait`
+        // would report that the thread has ended.
+        let _ = worker.send(Box::new(move || {
+            let _ = tx.send(std::panic::catch_unwind(std::panic::AssertUnwindSafe(work)));
+        }));
+        Pending::Running(std::sync::Mutex::new(rx))
+    }
+}

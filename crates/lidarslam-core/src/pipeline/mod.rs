@@ -1,0 +1,388 @@
+//! The SLAM system: frontend tracking, loop closure, pose-graph optimization.
+//!
+//! `Slam::add_scan` tracks a scan and returns its pose; nodes and constraints go into
+//! a pose graph (chain constraints from tracking, loop closures from
+//! [`crate::loop_closure`]), re-optimized by Levenberg–Marquardt every
+//! `optimize_every` nodes once new closures have arrived, and once more by
+//! [`Slam::finish`]. Every scan keeps its pose relative to the node before it, so the
+//! final trajectory has one optimized pose per input scan.
+//!
+//! With two or more threads, a node's loop-closure searches and the periodic
+//! optimizations run on a background thread while the frontend tracks the next scans
+//! (Cartographer's split, Hess et al. 2016, Sec. V). What they deliver enters the graph
+//! at later search nodes fixed by the node count, never "when ready": the output is the
+//! same for any timing and any thread count (with one thread the work is done at once
+//! and held until that point).
+
+//!
+//! Files: `executor.rs` (the background thread), `optimization.rs` (when the graph is
+//! optimized), `stats.rs` (the counters).
+
+mod executor;
+mod optimization;
+mod stats;
+
+use std::time::Instant;
+
+pub use stats::SlamStats;
+
+use crate::error::Result;
+use crate::frontend::{Frontend, FrontendOptions};
+use crate::geometry::Pose2;
+use crate::loop_closure::{Found, LoopCloser, LoopClosureOptions, Planned, State};
+use crate::pose_graph::{Edge, PoseGraph, Robust};
+use executor::{Background, Pending};
+use optimization::Schedule;
+
+/// Options of the whole system.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SlamOptions {
+    pub frontend: FrontendOptions,
+    pub loop_closure: LoopClosureOptions,
+    /// Standard deviations of a tracking (chain) constraint: metres and radians.
+    pub odometry_sigma: [f64; 2],
+    /// Standard deviations of a loop-closure constraint: metres and radians.
+    pub closure_sigma: [f64; 2],
+    /// Huber kernel scale of loop closures (on the Mahalanobis norm): bounded influence,
+    /// yet a closure far from the current estimate still pulls (a Cauchy kernel would
+    /// ignore the very closures that correct a long loop's drift).
+    pub closure_kernel: f64,
+    /// After the final optimization, loop closures whose Mahalanobis error
+    /// `sqrt(e^T Omega e)` still exceeds this are removed as inconsistent with the rest
+    /// of the graph, and the graph is optimized again (up to three rounds; 0 = off).
+    pub closure_outlier: f64,
+    /// Re-optimize after this many new nodes, if closures arrived meanwhile.
+    pub optimize_every: usize,
+    /// Levenberg–Marquardt iterations of the periodic and the final optimizations.
+    pub iterations: usize,
+    pub final_iterations: usize,
+    /// Enable loop closure (off = tracking only).
+    pub loop_closure_enabled: bool,
+}
+
+impl Default for SlamOptions {
+    fn default() -> Self {
+        SlamOptions {
+            frontend: FrontendOptions::default(),
+            loop_closure: LoopClosureOptions::default(),
+            odometry_sigma: [0.02, 0.2f64.to_radians()],
+            closure_sigma: [0.05, 1f64.to_radians()],
+            closure_kernel: 2.0,
+            closure_outlier: 3.0,
+            optimize_every: 50,
+            iterations: 10,
+            final_iterations: 50,
+            loop_closure_enabled: true,
+        }
+    }
+}
+
+/// A background optimization's poses enter the graph this many search rounds after it started.
+const OPTIMIZATION_LAG: usize = 2;
+
+fn information(sigma: [f64; 2]) -> [[f64; 3]; 3] {
+    let (t, r) = (1.0 / (sigma[0] * sigma[0]), 1.0 / (sigma[1] * sigma[1]));
+    [[t, 0.0, 0.0], [0.0, t, 0.0], [0.0, 0.0, r]]
+}
+
+struct ScanRecord {
+    stamp: f64,
+    /// The node at or before this scan, and the scan's pose relative to it (local frame).
+    node: usize,
+    relative: Pose2,
+}
+
+/// The loop-closure searches of one node. They run on a background thread while the
+/// frontend tracks the next scans, and what they found enters the graph when the next
+/// search node arrives (or at `finish`): a point fixed by the node count, so the result
+/// does not depend on the threads' timing, and is the same with one thread (where the
+/// searches run at once and wait).
+struct LoopSearch {
+    planned: Planned,
+    pending: Pending<(Found, f64)>,
+}
+
+/// Odometry-free 2D lidar SLAM.
+pub struct Slam {
+    options: SlamOptions,
+    /// Tracking, and the map it builds (submaps, nodes' scans).
+    frontend: Frontend,
+    graph: PoseGraph,
+    scans: Vec<ScanRecord>,
+    loop_closer: LoopCloser,
+    /// The searches of the last search node, until the next one (or `finish`).
+    loop_search: Option<LoopSearch>,
+    /// The thread that runs the searches and the periodic optimizations.
+    background: Background,
+    optimization: Schedule,
+    stats: SlamStats,
+}
+
+impl Slam {
+    pub fn new(options: SlamOptions) -> Result<Slam> {
+        crate::error::non_negative("loop_window_growth", options.loop_closure.window_growth)?;
+        crate::error::non_negative("closure_outlier", options.closure_outlier)?;
+        crate::error::non_negative("loop_max_drift_rate", options.loop_closure.max_drift_rate)?;
+        // Score bars are fractions (of points, or of a grid's mean value).
+        let lc = &options.loop_closure;
+        for (name, value) in [
+            ("loop_min_seen", lc.min_seen),
+            ("loop_min_score", lc.min_score),
+            ("loop_wide_min_score", lc.wide_min_score),
+            ("loop_min_icp_score", lc.min_icp_score),
+            ("weak_tracking_score", lc.weak_tracking_score),
+            ("global_min_score", lc.global.min_score),
+            ("global_verify_min_score", lc.global.verify_min_score),
+            (
+                "global_verify_min_icp_score",
+                lc.global.verify_min_icp_score,
+            ),
+        ] {
+            crate::error::fraction(name, value)?;
+        }
+        crate::error::positive("grid_range", options.frontend.submap.grid_range)?;
+        crate::error::non_negative(
+            "global_path_margin",
+            options.loop_closure.global.path_margin,
+        )?;
+        Ok(Slam {
+            options,
+            frontend: Frontend::new(options.frontend)?,
+            graph: PoseGraph::new(),
+            scans: Vec::new(),
+            loop_closer: LoopCloser::new(options.loop_closure, &options.frontend),
+            loop_search: None,
+            background: Background::default(),
+            optimization: Schedule::default(),
+            stats: SlamStats::default(),
+        })
+    }
+
+    /// Global pose of a local pose, through the latest graph node's correction.
+    fn to_global(&self, local: &Pose2) -> Pose2 {
+        let nodes_local = self.frontend.map().nodes_local();
+        match self.graph.nodes().len().min(nodes_local.len()) {
+            0 => *local,
+            n => {
+                let last = n - 1;
+                let correction = self.graph.nodes()[last].compose(&nodes_local[last].inverse());
+                correction.compose(local)
+            }
+        }
+    }
+
+    /// Tracks a scan (`points` in the robot frame; time `stamp` in seconds); returns
+    /// its current global pose estimate.
+    pub fn add_scan(&mut self, stamp: f64, points: &[[f64; 2]]) -> Result<Pose2> {
+        self.add_scan_with_odometry(stamp, points, None)
+    }
+
+    /// As [`Slam::add_scan`], with the robot's odometry pose at the scan (in any fixed
+    /// odometry frame): its motion since the previous scan becomes the prediction.
+    pub fn add_scan_with_odometry(
+        &mut self,
+        stamp: f64,
+        points: &[[f64; 2]],
+        odometry: Option<Pose2>,
+    ) -> Result<Pose2> {
+        if !stamp.is_finite() {
+            return Err(crate::Error::NonFinite {
+                what: "scan timestamp",
+            });
+        }
+        // Checked here, once: a NaN is neither near nor far (see `SubmapOptions::grid_range`).
+        if points.iter().flatten().any(|v| !v.is_finite()) {
+            return Err(crate::Error::NonFinite { what: "scan point" });
+        }
+        let tracked = self.frontend.add(stamp, points, odometry.as_ref())?;
+        self.stats.scans += 1;
+        if let Some(node) = tracked.node {
+            let global = self.to_global(&tracked.local);
+            self.graph.add_node(global)?;
+            if node > 0 {
+                let z = self.frontend.map().nodes_local()[node - 1].between(&tracked.local);
+                self.graph.add_edge(Edge::new(
+                    node - 1,
+                    node,
+                    z,
+                    information(self.options.odometry_sigma),
+                ))?;
+            }
+            self.optimization.node_added();
+            if self.options.loop_closure_enabled
+                && node % self.options.loop_closure.every.max(1) == 0
+            {
+                self.close_loops(node)?;
+            }
+        }
+        let nodes_local = self.frontend.map().nodes_local();
+        let node = nodes_local.len().saturating_sub(1);
+        let relative = match nodes_local.get(node) {
+            Some(n) => n.between(&tracked.local),
+            None => Pose2::IDENTITY,
+        };
+        self.scans.push(ScanRecord {
+            stamp,
+            node,
+            relative,
+        });
+        Ok(self.to_global(&tracked.local))
+    }
+
+    /// Loop closure at search node `node`: the previous search node's results enter the
+    /// graph, then `node`'s searches start (in the background when there is more than
+    /// one thread).
+    ///
+    /// Re-optimization too happens at search nodes: once closures have arrived and
+    /// `optimize_every` nodes have passed, a copy of the graph is optimized in the
+    /// background, and its poses replace the graph's two search nodes later (nodes added
+    /// meanwhile move with the copy's last node). Both the searches and the optimization
+    /// deliver at points fixed by the node count: the result never depends on timing.
+    fn close_loops(&mut self, node: usize) -> Result<()> {
+        self.optimization
+            .apply_due(Some(node), &mut self.graph, &mut self.stats)?;
+        if let Some(previous) = self.loop_search.take() {
+            self.collect_loops(previous)?;
+        }
+        let search = self.start_loops(node)?;
+        self.loop_search = Some(search);
+        self.optimization.start_if_due(
+            self.options.optimize_every,
+            self.options.iterations,
+            node + OPTIMIZATION_LAG * self.options.loop_closure.every.max(1),
+            &self.graph,
+            &mut self.background,
+            &mut self.stats,
+        );
+        Ok(())
+    }
+
+    /// Plans `node`'s searches and starts them in the background.
+    fn start_loops(&mut self, node: usize) -> Result<LoopSearch> {
+        let t0 = Instant::now();
+        let state = State {
+            estimate: self.graph.nodes(),
+            map: self.frontend.map(),
+        };
+        let (planned, run) = self.loop_closer.plan(state, node)?;
+        let pending = self.background.submit(run);
+        self.stats.loop_seconds += t0.elapsed().as_secs_f64();
+        Ok(LoopSearch { planned, pending })
+    }
+
+    /// Waits for a search started by [`Slam::start_loops`] and adds the closures loop
+    /// closure accepts of what it found.
+    fn collect_loops(&mut self, search: LoopSearch) -> Result<()> {
+        let t0 = Instant::now();
+        let (found, seconds) = search.pending.wait()?;
+        self.stats.loop_search_seconds += seconds;
+        let state = State {
+            estimate: self.graph.nodes(),
+            map: self.frontend.map(),
+        };
+        let accepted = self.loop_closer.decide(state, search.planned, found)?;
+        for c in accepted {
+            let edge = Edge::new(
+                c.anchor,
+                c.node,
+                c.pose,
+                information(self.options.closure_sigma),
+            )
+            .with_kernel(Robust::Huber(self.options.closure_kernel));
+            self.graph.add_edge(edge)?;
+            self.stats.loop_closures += 1;
+            self.optimization.closure_added();
+        }
+        self.stats.loop_seconds += t0.elapsed().as_secs_f64();
+        Ok(())
+    }
+
+    /// Final optimization; call once after the last scan.
+    pub fn finish(&mut self) -> Result<()> {
+        self.optimization
+            .apply_due(None, &mut self.graph, &mut self.stats)?;
+        // The last node closes its loop even off the `every` rhythm: a log often ends
+        // where it began, after a stretch that nothing else corrects.
+        if let Some(previous) = self.loop_search.take() {
+            self.collect_loops(previous)?;
+        }
+        let n = self.graph.nodes().len();
+        if self.options.loop_closure_enabled
+            && n > 0
+            && (n - 1) % self.options.loop_closure.every.max(1) != 0
+        {
+            let last = self.start_loops(n - 1)?;
+            self.collect_loops(last)?;
+        }
+        if self.stats.loop_closures > 0 {
+            let iterations = self.options.final_iterations;
+            self.optimization
+                .optimize_now(&mut self.graph, iterations, &mut self.stats)?;
+            let limit = self.options.closure_outlier;
+            for _ in 0..if limit > 0.0 { 3 } else { 0 } {
+                // Closures span at least `min_node_gap` nodes; tracking edges join neighbours.
+                let removed = self
+                    .graph
+                    .remove_edges_where(|e, d2| e.to > e.from + 1 && d2 > limit * limit);
+                if removed == 0 {
+                    break;
+                }
+                self.stats.closures_removed += removed;
+                self.optimization
+                    .optimize_now(&mut self.graph, iterations, &mut self.stats)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// One pose per scan added: `(stamp, global pose)`.
+    pub fn trajectory(&self) -> Vec<(f64, Pose2)> {
+        let nodes = self.graph.nodes();
+        self.scans
+            .iter()
+            .map(|s| match nodes.get(s.node) {
+                Some(n) => (s.stamp, n.compose(&s.relative)),
+                None => (s.stamp, s.relative),
+            })
+            .collect()
+    }
+
+    pub fn graph(&self) -> &PoseGraph {
+        &self.graph
+    }
+
+    pub fn stats(&self) -> SlamStats {
+        let mut ms: Vec<f32> = self
+            .frontend
+            .match_seconds()
+            .iter()
+            .map(|s| s * 1000.0)
+            .collect();
+        ms.sort_by(f32::total_cmp);
+        // Nearest rank: the smallest value with at least q of the values at or below it.
+        let quantile = |q: f64| match ms.len() {
+            0 => 0.0,
+            n => ms[((q * n as f64).ceil() as usize).clamp(1, n) - 1] as f64,
+        };
+        let frontend = self.frontend.stats();
+        let lc = self.loop_closer.stats();
+        SlamStats {
+            match_ms_median: quantile(0.5),
+            match_ms_p90: quantile(0.9),
+            nodes: self.graph.nodes().len(),
+            submaps: self.frontend.map().submaps().len(),
+            correlative_runs: frontend.correlative_runs,
+            retries: frontend.retries,
+            odometry_fallbacks: frontend.odometry_fallbacks,
+            loop_searches: lc.loop_searches,
+            global_searches: lc.global_searches,
+            global_closures: lc.global_closures,
+            global_ambiguous: lc.global_ambiguous,
+            closures_beyond_drift: lc.closures_beyond_drift,
+            ..self.stats
+        }
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests;

@@ -1,0 +1,134 @@
+use super::*;
+
+/// A 12 m x 9 m room with three partition walls and the given round pillars.
+pub(crate) fn furnished_room(pillars: Vec<[f64; 3]>) -> crate::sim::World {
+    let walls = vec![
+        [0.0, 0.0, 12.0, 0.0],
+        [12.0, 0.0, 12.0, 9.0],
+        [12.0, 9.0, 0.0, 9.0],
+        [0.0, 9.0, 0.0, 0.0],
+        [4.0, 0.0, 4.0, 2.5],
+        [8.0, 9.0, 8.5, 6.0],
+        [0.0, 5.0, 1.5, 5.5],
+    ];
+    crate::sim::World::new(walls, pillars).unwrap()
+}
+
+/// Two laps of a circle in a furnished room, scans every 3 cm: loops close.
+fn two_laps(options: SlamOptions) -> (Vec<(f64, Pose2)>, SlamStats) {
+    use crate::sim::scan_points;
+    let world = furnished_room(vec![[6.0, 4.5, 0.6], [10.0, 2.0, 0.3], [2.5, 7.5, 0.4]]);
+    let mut slam = Slam::new(options).unwrap();
+    let steps = 2 * 1000;
+    for k in 0..steps {
+        let a = k as f64 * std::f64::consts::TAU / 1000.0;
+        let pose = Pose2::new(
+            6.0 + 3.5 * a.cos(),
+            4.5 + 2.5 * a.sin(),
+            a + std::f64::consts::FRAC_PI_2,
+        );
+        slam.add_scan(k as f64 * 0.1, &scan_points(&world, &pose, 360, 20.0))
+            .unwrap();
+    }
+    slam.finish().unwrap();
+    (slam.trajectory(), slam.stats())
+}
+
+fn pool(n: usize) -> rayon::ThreadPool {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(n)
+        .build()
+        .unwrap()
+}
+
+#[test]
+fn the_same_result_with_one_thread_and_with_background_searches() {
+    let (one, stats_one) = pool(1).install(|| two_laps(SlamOptions::default()));
+    let (two, stats_two) = pool(2).install(|| two_laps(SlamOptions::default()));
+    assert!(
+        stats_one.loop_closures > 5 && stats_one.optimizations > 2,
+        "{stats_one:?}"
+    );
+    assert_eq!(format!("{one:?}"), format!("{two:?}"));
+    assert_eq!(
+        (stats_one.loop_closures, stats_one.loop_searches),
+        (stats_two.loop_closures, stats_two.loop_searches)
+    );
+}
+
+/// With the global search on (every 20th node, whatever the closures), the run is
+/// still the same with one thread and with background searches, the searches run,
+/// and the laps' loops close.
+#[test]
+fn the_global_search_is_deterministic_too() {
+    let mut options = SlamOptions::default();
+    // A local reach shorter than the room, so that the global search has submaps
+    // beyond it.
+    options.loop_closure.max_distance = 2.0;
+    options.loop_closure.wide_window = options.loop_closure.window;
+    options.loop_closure.global = crate::loop_closure::GlobalSearchOptions {
+        every: 20,
+        after: 0,
+        max_candidates: 8,
+        ..options.loop_closure.global
+    };
+    let (one, stats_one) = pool(1).install(|| two_laps(options));
+    let (two, stats_two) = pool(2).install(|| two_laps(options));
+    assert!(
+        stats_one.global_searches >= 5 && stats_one.global_closures >= 1,
+        "{stats_one:?}"
+    );
+    assert!(stats_one.loop_closures > 5, "{stats_one:?}");
+    assert_eq!(format!("{one:?}"), format!("{two:?}"));
+    assert_eq!(
+        (stats_one.global_searches, stats_one.global_closures),
+        (stats_two.global_searches, stats_two.global_closures)
+    );
+}
+
+#[test]
+fn odometry_that_jumps_falls_back_to_the_constant_velocity_prediction() {
+    // A straight drive through a furnished room at 5 cm per scan, with the log's
+    // odometry right except at four scans, where it is 0.5 m ahead (an odometry
+    // message attached at a wrong stamp): beyond the frontend's windows.
+    use crate::sim::scan_points;
+    let world = furnished_room(vec![[6.0, 6.5, 0.6], [9.0, 2.0, 0.3], [2.5, 7.5, 0.4]]);
+    let options = SlamOptions {
+        loop_closure_enabled: false,
+        ..SlamOptions::default()
+    };
+    let mut slam = Slam::new(options).unwrap();
+    let jumps = [40, 41, 90, 120];
+    let mut worst: f64 = 0.0;
+    for k in 0..150 {
+        let truth = Pose2::new(2.0 + 0.05 * k as f64, 4.5, 0.0);
+        let ahead = if jumps.contains(&k) { 0.5 } else { 0.0 };
+        let odometry = Pose2::new(truth.x + ahead, truth.y, truth.theta);
+        let pose = slam
+            .add_scan_with_odometry(
+                k as f64 * 0.1,
+                &scan_points(&world, &truth, 360, 20.0),
+                Some(odometry),
+            )
+            .unwrap();
+        let start = Pose2::new(2.0, 4.5, 0.0);
+        let d = start.between(&truth).between(&pose);
+        worst = worst.max(d.x.hypot(d.y));
+    }
+    let stats = slam.stats();
+    assert!(worst < 0.02, "worst tracking error {worst} m, {stats:?}");
+    assert!(stats.odometry_fallbacks >= jumps.len(), "{stats:?}");
+}
+
+#[test]
+fn non_finite_points_are_errors_near_or_far() {
+    let mut slam = Slam::new(SlamOptions::default()).unwrap();
+    for bad in [[f64::NAN, 0.0], [0.0, f64::INFINITY], [1e300 * 1e300, 1.0]] {
+        let scan = [[1.0, 0.0], [0.0, 1.0], bad];
+        assert_eq!(
+            slam.add_scan(0.0, &scan),
+            Err(crate::Error::NonFinite { what: "scan point" })
+        );
+    }
+    assert_eq!(slam.stats().scans, 0);
+}
