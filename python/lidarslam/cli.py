@@ -12,6 +12,7 @@ from pathlib import Path
 from collections.abc import Callable
 from typing import Annotated, Any, Optional
 
+import click
 import typer
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
@@ -31,6 +32,10 @@ out_console = Console()
 err_console = Console(stderr=True)
 READ_AHEAD_SCANS = 64  # `run`: scans read and prepared ahead of the SLAM by a background thread
 
+def _first_line(e: BaseException) -> str:
+    return str(e).splitlines()[0] if str(e) else type(e).__name__
+
+
 def command(name: str | None = None) -> Callable[[Callable[..., None]], Callable[..., None]]:
     """Registers a subcommand whose bad input ends in one line on stderr and exit status 2."""
 
@@ -40,12 +45,27 @@ def command(name: str | None = None) -> Callable[[Callable[..., None]], Callable
             try:
                 f(*args, **kwargs)
             except (InputError, ValueError, OSError) as e:
-                msg = str(e).splitlines()[0] if str(e) else type(e).__name__
-                print(f"lidarslam: error: {msg}", file=sys.stderr)
+                # Bad input (ours, the core's `InputError`, a file that cannot be read).
+                print(f"lidarslam: error: {_first_line(e)}", file=sys.stderr)
                 raise typer.Exit(2) from None
             except KeyboardInterrupt:
                 print("lidarslam: interrupted", file=sys.stderr)
                 raise typer.Exit(130) from None
+            except ArithmeticError as e:
+                # The core's `NumericalError`: not the input's fault as far as we know.
+                print(f"lidarslam: error: {_first_line(e)}", file=sys.stderr)
+                raise typer.Exit(1) from None
+            except (click.exceptions.Exit, click.exceptions.Abort, click.ClickException):
+                raise
+            except BaseException as e:  # noqa: BLE001 - a bug (the core's InternalError, a Rust panic, ours)
+                if isinstance(e, (SystemExit, GeneratorExit)):
+                    raise
+                print(
+                    f"lidarslam: internal error ({type(e).__name__}): {_first_line(e)}\n"
+                    "lidarslam: this is a bug; please report it with the command that caused it",
+                    file=sys.stderr,
+                )
+                raise typer.Exit(1) from None
 
         return app.command(name)(wrapper)
 
@@ -235,14 +255,15 @@ def _load_input(
 
 
 def _check_slam_options(cfg: Config, source: Path | None) -> None:
-    """Bad [slam] values fail before any work, naming the config file."""
+    """Bad [slam] values fail before any work, naming the config file (load_config
+    checks them already; this covers a Config built in code)."""
     from lidarslam import _core
-    from lidarslam.pipeline import slam_options
+    from lidarslam.config import slam_settings
 
     try:
-        _core.Slam(**slam_options(cfg))
-    except ValueError as e:
-        raise InputError(f"[slam] {str(e).replace('ValueError: ', '')}", source) from None
+        slam_settings(cfg)
+    except _core.InputError as e:
+        raise InputError(str(e), source) from None
 
 
 def _run_matcher(inp: _Input, matcher: str, cfg: Config, label: str, odometry: bool = False):

@@ -1,14 +1,23 @@
-"""Configuration: small typed dataclasses, defaults in code, TOML files to override them.
+"""Configuration: TOML files override the defaults.
+
+The ``[slam]`` table (the full SLAM pipeline, nested as ``[slam.frontend]``,
+``[slam.loop_closure]``, ...) is defined once, in the Rust core, with every option's
+doc, default and check: :attr:`Config.slam` holds the file's overrides as nested dicts,
+the core fills in the defaults and checks them (:func:`slam_settings`). What is
+Python's own (the simulator, the map files, the commands) is small typed dataclasses
+here, each with its check.
 
 ``lidarslam config`` prints the effective configuration; ``config/default.toml`` is
 that dump for the defaults (a test keeps the two equal). A config file may set any
-subset of keys; an unknown section or key, or a value of the wrong type, is an
-:class:`~lidarslam.errors.InputError` naming the file.
+subset of keys; an unknown section or key, a value of the wrong type or out of its
+range is an :class:`~lidarslam.errors.InputError` naming the file and the key.
 """
 
 from __future__ import annotations
 
+import copy
 import dataclasses
+import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -68,78 +77,12 @@ class MapConfig:
     p_clamp: float = 0.98  # cell probabilities are clamped to [1 - p_clamp, p_clamp]
     margin: float = 1.0  # free border around the mapped area, metres
 
-
-@dataclass
-class SlamConfig:
-    """The full SLAM pipeline (frontend tracking, submaps, loop closure, pose graph)."""
-
-    max_range: float = 80.0  # returns beyond this many metres are not used
-    grid_range: float = 30.0  # only returns within this range (metres) enter the grids (submaps, loop closure, the map); farther ones only ICP
-    voxel: float = 0.05  # scans and submaps keep one point per voxel of this size, metres
-    submap_resolution: float = 0.05  # submap grid cell, metres
-    submap_sigma: float = 0.05  # blur of submap hits, metres
-    scans_per_submap: int = 40  # nodes per submap
-    prediction: str = "per_scan"  # constant-velocity prediction per scan (robust to bursty stamps) or per_second
-    correlative: str = "always"  # frontend correlative search: always (before every ICP), or fallback (only when ICP is unsure)
-    window_linear: float = 0.15  # frontend search window, metres
-    window_angular_deg: float = 10.0  # frontend search window, degrees
-    search_range: float = 1000.0  # the frontend search uses returns within this range, metres (ICP uses all)
-    icp_max_distance: float = 0.3  # ICP correspondences farther apart are ignored, metres
-    icp_kernel_scale: float = 0.05  # ICP Cauchy kernel scale, metres
-    icp_min_score: float = 0.7  # below this inlier fraction the frontend searches
-    retry_below_score: float = 0.9  # a match scoring below this is searched again in the retry window (0 = never)
-    retry_window_linear: float = 0.3  # frontend retry window, metres
-    retry_window_angular_deg: float = 25.0  # frontend retry window, degrees
-    icp_prior_translation: float = 10.0  # ICP pull toward the prediction, per m^2 (pins degenerate directions)
-    icp_prior_rotation: float = 1.0  # ICP pull toward the prediction, per rad^2
-    icp_prior_fade: float = 3.0  # the translation pull fades as fade / (fade + the scan's information per m^2) in each direction (0 = no fading)
-    min_translation: float = 0.1  # motion filter: a node every this many metres...
-    min_rotation_deg: float = 2.0  # ...or degrees...
-    max_interval: float = 5.0  # ...or seconds
-    loop_closure: bool = True  # search for loop closures
-    loop_every: int = 10  # search from every n-th node
-    loop_max_distance: float = 12.0  # only submaps whose origin is this close, metres
-    loop_window_linear: float = 2.0  # loop-closure search window, metres
-    loop_window_angular_deg: float = 30.0  # loop-closure search window, degrees
-    loop_wide_linear: float = 5.0  # window when tracking is weak, metres
-    loop_wide_angular_deg: float = 45.0  # window when tracking is weak, degrees
-    loop_candidate_spacing: int = 1  # the searched submaps are at least this many submaps apart (1 = just the nearest)
-    loop_wide_min_score: float = 0.65  # minimum closure score in a window grown beyond the base one
-    loop_confirm_within: int = 100  # a grown-window closure needs a second, agreeing one within this many nodes (0 = no)
-    loop_confirm_all: bool = True  # every closure that moves the estimate needs that confirmation
-    loop_confirm_linear: float = 0.3  # agreement tolerance, metres
-    loop_confirm_angular_deg: float = 3.0  # agreement tolerance, degrees
-    loop_max_drift_rate: float = 0.05  # a closure moving its node over 0.3 m + this x the path since the last closure needs one to another pass (0 = off)
-    loop_window_growth: float = 0.01  # window growth per metre travelled without a closure (up to the wide window)
-    weak_tracking_score: float = 0.5  # frontend score below which the wide window is used
-    loop_min_score: float = 0.65  # minimum branch-and-bound score of a closure
-    loop_min_icp_score: float = 0.75  # minimum ICP inlier fraction of a closure
-    loop_min_node_gap: int = 60  # nodes this close to a submap's origin are not searched against it
-    loop_max_candidates: int = 3  # at most this many (nearest) submaps searched per node
-    loop_max_std: float = 0.02  # closures less certain than this (ICP translational std, metres) are rejected
-    loop_max_anisotropy: float = 2.0  # ...and those whose uncertainty is this many times longer one way (corridors)
-    loop_min_seen: float = 0.3  # closure scores count only the points where the submap's scans saw, at least this fraction of them (0 = all points count)
-    global_every: int = 20  # global search (far beyond the windows, every heading) from every n-th node (0 = off)...
-    global_after: int = 100  # ...once this many nodes have passed without a closure
-    global_resolution: float = 0.2  # global search's coarse grid cell, metres
-    global_angular_deg: float = 180.0  # global search's heading window, degrees (180 = every heading)
-    global_min_score: float = 0.6  # minimum coarse score of a global candidate (then verified as a local closure)
-    global_drift_rate: float = 0.25  # submaps searched within the local reach plus this x the path since the last closure
-    global_spacing: float = 8.0  # globally searched submaps' anchors at least this far apart, metres
-    global_max_candidates: int = 48  # at most this many submaps per global search
-    global_query_nodes: int = 20  # the global query fuses the node's scan with this many nodes before it
-    global_path_margin: float = 5.0  # the node is looked for within this many metres of the submap's own path (0 = its whole extent)
-    global_verify_min_score: float = 0.55  # minimum score of a global candidate verified with the node's own scan...
-    global_verify_min_icp_score: float = 0.7  # ...and its minimum ICP inlier fraction (the closure then waits for a second one)
-    odometry_sigma_xy: float = 0.02  # tracking constraint standard deviation, metres
-    odometry_sigma_theta_deg: float = 0.2  # tracking constraint standard deviation, degrees
-    closure_sigma_xy: float = 0.05  # loop-closure constraint standard deviation, metres
-    closure_sigma_theta_deg: float = 1.0  # loop-closure constraint standard deviation, degrees
-    closure_outlier: float = 3.0  # after the final optimization, drop closures whose Mahalanobis error exceeds this (0 = off)
-    closure_kernel: float = 2.0  # Huber kernel scale of loop closures (Mahalanobis)
-    optimize_every: int = 50  # re-optimize after this many nodes when closures arrived
-    iterations: int = 10  # Levenberg-Marquardt iterations of a periodic optimization
-    final_iterations: int = 50  # Levenberg-Marquardt iterations of the final optimization
+    def check(self) -> None:
+        _require(self.resolution > 0 and math.isfinite(self.resolution), "resolution", self.resolution, "must be > 0")
+        _require(0 < self.p_hit < 1, "p_hit", self.p_hit, "must be within (0, 1)")
+        _require(0 < self.p_miss < 1, "p_miss", self.p_miss, "must be within (0, 1)")
+        _require(0.5 < self.p_clamp < 1, "p_clamp", self.p_clamp, "must be within (0.5, 1)")
+        _require(self.margin >= 0 and math.isfinite(self.margin), "margin", self.margin, "must be >= 0")
 
 
 @dataclass
@@ -180,11 +123,40 @@ class Config:
     sim: SimConfig = field(default_factory=SimConfig)
     pattern: PatternConfig = field(default_factory=PatternConfig)
     study_icp: StudyIcpConfig = field(default_factory=StudyIcpConfig)
-    slam: SlamConfig = field(default_factory=SlamConfig)
+    # The [slam] table's overrides (nested dicts, the TOML's keys); see `slam_settings`.
+    slam: dict[str, Any] = field(default_factory=dict)
     map: MapConfig = field(default_factory=MapConfig)
     run: RunConfig = field(default_factory=RunConfig)
     demo: DemoConfig = field(default_factory=DemoConfig)
     sweep: SweepConfig = field(default_factory=SweepConfig)
+
+
+class _CheckError(ValueError):
+    """A Python-owned option out of its range: (key, message)."""
+
+
+def _require(ok: bool, key: str, value: Any, reason: str) -> None:
+    if not ok:
+        raise _CheckError(key, f"{key} = {value!r}: {reason}")
+
+
+def _merge(base: dict[str, Any], changes: dict[str, Any]) -> dict[str, Any]:
+    """``base`` with the nested tables of ``changes`` merged in (a copy)."""
+    out = copy.deepcopy(base)
+    for key, value in changes.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _merge(out[key], value)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+def slam_settings(config: Config) -> dict[str, Any]:
+    """The effective [slam] options (every key, the defaults filled in, as nested dicts)
+    from the core, which checks them: raises ``_core.InputError`` naming the key."""
+    from lidarslam import _core
+
+    return _core.slam_options(config.slam)
 
 
 def _check_type(value: Any, default: Any) -> Any:
@@ -217,6 +189,15 @@ def apply_overrides(config: Config, data: dict[str, Any], source: str = "config"
             raise InputError(f"unknown section [{section}]", source)
         if not isinstance(values, dict):
             raise InputError(f"[{section}] must be a table", source)
+        if section == "slam":
+            config.slam = _merge(config.slam, values)
+            from lidarslam import _core
+
+            try:
+                slam_settings(config)
+            except _core.InputError as e:
+                raise InputError(str(e), source) from None
+            continue
         current = getattr(config, section)
         known = {f.name for f in dataclasses.fields(current)}
         changes = {}
@@ -227,7 +208,14 @@ def apply_overrides(config: Config, data: dict[str, Any], source: str = "config"
                 changes[key] = _check_type(value, getattr(current, key))
             except TypeError as e:
                 raise InputError(f"[{section}] {key}: {e}", source) from None
-        setattr(config, section, dataclasses.replace(current, **changes))
+        updated = dataclasses.replace(current, **changes)
+        check = getattr(updated, "check", None)
+        if check is not None:
+            try:
+                check()
+            except _CheckError as e:
+                raise InputError(f"[{section}] {e.args[1]}", source) from None
+        setattr(config, section, updated)
     return config
 
 
@@ -278,9 +266,15 @@ def _comments(cls: type) -> dict[str, str]:
 
 
 def dump_config(config: Config) -> str:
-    """The configuration as TOML, one comment per key."""
+    """The configuration as TOML, every key with its documentation: the [slam] tables
+    from the core's definitions, then the Python sections, one comment per key."""
+    from lidarslam import _core
+
     parts = ["# lidarslam configuration: every parameter, with its default.", ""]
+    parts.append(_core.slam_config_toml(config.slam))
     for f in dataclasses.fields(config):
+        if f.name == "slam":
+            continue
         section = getattr(config, f.name)
         doc = (type(section).__doc__ or "").strip().splitlines()[0]
         parts.append(f"[{f.name}]  # {doc}")

@@ -7,7 +7,6 @@ matched against the previous one and the estimated motion is added to the last p
 
 from __future__ import annotations
 
-import dataclasses
 import queue
 import threading
 import time
@@ -18,7 +17,7 @@ from typing import TypeVar
 import numpy as np
 
 from lidarslam import _core
-from lidarslam.config import Config, MapConfig
+from lidarslam.config import Config, MapConfig, slam_settings
 from lidarslam.types import Scan, Trajectory
 
 STUDY_MATCHERS = ("pattern", "study-icp")
@@ -61,11 +60,12 @@ def rotate(points: np.ndarray, theta: float) -> np.ndarray:
     return points @ np.array([[c, s], [-s, c]])
 
 
-def slam_options(config: Config) -> dict:
-    """The [slam] section as keyword arguments of the core's Slam (without max_range)."""
-    opts = dataclasses.asdict(config.slam)
-    opts.pop("max_range")
-    return opts
+def slam_ranges(config: Config) -> tuple[float, float]:
+    """The [slam] options' ``max_range_m`` (returns beyond it are dropped before tracking)
+    and the submaps' ``grid_range_m`` (returns beyond it enter only ICP, not the grids
+    or the map), from the core's effective options."""
+    s = slam_settings(config)
+    return float(s["max_range_m"]), float(s["frontend"]["submap"]["grid_range_m"])
 
 
 def base_points(scan: Scan, laser_offset: tuple[float, float, float], max_range: float) -> np.ndarray:
@@ -82,7 +82,7 @@ def base_points(scan: Scan, laser_offset: tuple[float, float, float], max_range:
 def map_range(config: Config, matcher: str) -> float:
     """The range within which a run's returns enter its map: the SLAM's grids hold the
     returns within ``grid_range``, the study's matchers' maps all of them."""
-    return min(config.slam.max_range, config.slam.grid_range) if matcher == "slam" else float("inf")
+    return min(slam_ranges(config)) if matcher == "slam" else float("inf")
 
 
 T = TypeVar("T")
@@ -166,13 +166,14 @@ def run_slam(
     is still called as each scan is tracked. The results are the same either way.
     ``map_range``: also keep each scan's returns within it for the map
     (``RunResult.map_points``), for :func:`build_map_pixels_from_points`."""
-    slam = _core.Slam(**slam_options(config))
+    slam = _core.Slam(config.slam)
+    max_range = slam_ranges(config)[0]
     seconds: list[float] = []
     map_points: list[np.ndarray] | None = [] if map_range is not None else None
     empty = 0
 
     def prepared(scan: Scan) -> tuple[Scan, np.ndarray, np.ndarray | None]:
-        pts = base_points(scan, laser_offset, config.slam.max_range)
+        pts = base_points(scan, laser_offset, max_range)
         mpts = base_points(scan, laser_offset, map_range) if map_range is not None else None
         return scan, pts, mpts
 

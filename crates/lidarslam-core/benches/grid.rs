@@ -39,7 +39,7 @@ fn grids(c: &mut Criterion) {
     let poses = path(40);
     let scans: Vec<Vec<[f64; 2]>> = poses.iter().map(|p| scan(&world, p, 360, 20.0)).collect();
     let options = SubmapOptions::default();
-    let res = 1.0 / options.resolution;
+    let res = 1.0 / options.cell_m;
     let (pose, points) = (poses[0], &scans[0]);
 
     let mut g = c.benchmark_group("grid_insert_360_beams");
@@ -49,7 +49,7 @@ fn grids(c: &mut Criterion) {
         .zip(&scans)
         .flat_map(|(p, s)| p.transform_points(s))
         .collect();
-    let mut covering = ProbabilityGrid::from_points(&world_points, res, options.grid).unwrap();
+    let mut covering = ProbabilityGrid::from_points(&world_points, res, options.grid()).unwrap();
     g.bench_function("probability", |b| {
         b.iter(|| covering.insert_points(&pose, black_box(points)).unwrap())
     });
@@ -57,7 +57,7 @@ fn grids(c: &mut Criterion) {
     let n = (4.0 * res).ceil() as usize;
     let small = ProbabilityGrid::new(
         GridGeometry::new([-2.0, -2.0], res, n, n).unwrap(),
-        options.grid,
+        options.grid(),
     )
     .unwrap();
     g.bench_function("probability_growing", |b| {

@@ -76,8 +76,8 @@ fn main() {
     let scans = read_scans(path);
     let mut options = IcpOptions::default();
     if loose {
-        options.translation_tolerance = 1e-3;
-        options.rotation_tolerance = 0.1f64.to_radians();
+        options.translation_tolerance_m = 1e-3;
+        options.rotation_tolerance_rad = 0.1f64.to_radians();
     }
     let icp = Icp { options };
     let (mut build, mut matching, mut iters, mut ordered) =

@@ -8,6 +8,17 @@ pub enum Error {
     /// A parameter is out of its domain (e.g. a non-positive resolution).
     #[error("invalid parameter `{name}`: {reason}")]
     InvalidParameter { name: &'static str, reason: String },
+    /// An option's value fails its check; `section` is the key path of its table.
+    #[error("[{section}] {key} = {value}: {reason}")]
+    InvalidOption {
+        section: String,
+        key: &'static str,
+        value: String,
+        reason: String,
+    },
+    /// A configuration cannot be read (an unknown key, a value of the wrong type).
+    #[error("{message}")]
+    Config { message: String },
     /// Input data holds a NaN or infinite value where a finite one is needed.
     #[error("non-finite value in {what}")]
     NonFinite { what: &'static str },
@@ -26,6 +37,9 @@ pub enum Error {
     /// A linear solve failed where it should not (e.g. a matrix that is not positive definite).
     #[error("numerical failure: {what}")]
     Numerical { what: String },
+    /// A bug: something that must not happen did (e.g. a background thread panicked).
+    #[error("internal error: {what}")]
+    Internal { what: String },
 }
 
 pub type Result<T> = std::result::Result<T, Error>;
@@ -50,18 +64,6 @@ pub(crate) fn non_negative(name: &'static str, value: f64) -> Result<f64> {
         Err(Error::InvalidParameter {
             name,
             reason: format!("must be a finite number >= 0, got {value}"),
-        })
-    }
-}
-
-/// Checks that `value` is a fraction: a number in [0, 1] (a score bar).
-pub(crate) fn fraction(name: &'static str, value: f64) -> Result<f64> {
-    if (0.0..=1.0).contains(&value) {
-        Ok(value)
-    } else {
-        Err(Error::InvalidParameter {
-            name,
-            reason: format!("must be in [0, 1], got {value}"),
         })
     }
 }

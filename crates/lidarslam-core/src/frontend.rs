@@ -10,7 +10,7 @@
 //! 2. Match it against the older of the (up to two) active submaps: an exhaustive
 //!    correlative search (Olson 2009) in a small window around the prediction, then
 //!    point-to-line ICP (Censi 2008) against the submap's fused points, held toward
-//!    the prediction by a prior (`icp.prior_weight`: it pins what the scan cannot see,
+//!    the prediction by a prior (`icp.prior_translation`, `prior_rotation`: it pins what the scan cannot see,
 //!    such as a corridor's axis; `icp.prior_fade` fades it where the scan does see). With `correlative = Fallback` the search runs only
 //!    when ICP from the prediction scores below `icp_min_score`. A match scoring below
 //!    `retry_below_score` is searched again in the wider `retry_window` (a sudden turn
@@ -25,23 +25,19 @@
 //!    active submaps. A new submap starts when the newest holds half its scans; the
 //!    oldest is finished (frozen, ready for loop closure) when it holds them all.
 
-use crate::error::{positive, Result};
+use crate::error::Result;
 use crate::geometry::{wrap_angle, Pose2};
 use crate::map_store::MapStore;
 use crate::matching::correlative::{CorrelativeMatcher, CorrelativeOptions};
 use crate::matching::icp::{Icp, IcpOptions};
 use crate::matching::search::SearchWindow;
 use crate::matching::ScanMatcher;
+use crate::options::Angle;
 use crate::submap::{Submap, SubmapOptions};
 
-/// How much better (in score) the match from the constant-velocity prediction must be
-/// to replace the one from the odometry's. Measured on the three logs with odometry,
-/// three runs each (BENCHMARKS.md): a margin of 0 swapped good odometry away on the
-/// hospital (3.2-6.7 m against 1.2-2.4 m without the fallback); 0.05 improved every run there.
-const ODOMETRY_FALLBACK_MARGIN: f64 = 0.05;
-
 /// When the frontend runs its correlative search.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum Correlative {
     /// Before every refinement.
     Always,
@@ -50,7 +46,8 @@ pub enum Correlative {
 }
 
 /// How the constant-velocity prediction uses time.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum Prediction {
     /// The last motion, once per scan (timestamps ignored).
     PerScan,
@@ -58,61 +55,74 @@ pub enum Prediction {
     PerSecond,
 }
 
-/// Options of the frontend.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct FrontendOptions {
-    pub submap: SubmapOptions,
-    /// Scans per submap.
-    pub scans_per_submap: usize,
-    pub correlative: Correlative,
-    pub prediction: Prediction,
-    /// Window of the correlative search around the prediction.
-    pub window: SearchWindow,
-    pub icp: IcpOptions,
-    /// The correlative search uses only returns within this range, metres.
-    pub search_range: f64,
-    /// Below this ICP score (fraction of matched points) the correlative search runs.
-    pub icp_min_score: f64,
-    /// A match scoring below this is searched again in `retry_window` (a turn or a jump
-    /// the prediction missed); the better-scoring of the two is kept.
-    pub retry_below_score: f64,
-    pub retry_window: SearchWindow,
-    /// Motion filter: a node after this much translation (m)...
-    pub min_translation: f64,
-    /// ...or rotation (rad)...
-    pub min_rotation: f64,
-    /// ...or time (s).
-    pub max_interval: f64,
+crate::option_enum!(Correlative, Prediction);
+
+crate::options! {
+    /// Odometry-free tracking: prediction, scan-to-submap matching, the motion filter.
+    pub struct FrontendOptions {
+        /// Constant-velocity prediction: per_scan (the last motion once per scan: robust
+        /// to bursty timestamps) or per_second (scaled by the time gap).
+        pub prediction: Prediction = Prediction::PerScan;
+        /// When the correlative search runs: always (before every ICP refinement) or
+        /// fallback (only when ICP from the prediction scores below `icp_min_score`).
+        pub correlative: Correlative = Correlative::Always;
+        /// Correlative search window around the prediction, metres (each way)...
+        pub window_m: f64 = 0.15 => non_negative;
+        /// ...and degrees (each way).
+        pub window_deg: Angle = Angle::degrees(10.0) => angle_up_to(180.0);
+        /// The correlative search uses only returns within this range, metres (ICP uses all).
+        pub search_range_m: f64 = 1000.0 => positive;
+        /// Below this ICP score (fraction of points matched) the correlative search runs
+        /// (with `correlative = "fallback"`).
+        pub icp_min_score: f64 = 0.7 => fraction;
+        /// A match scoring below this is searched again in the retry window (a turn or a
+        /// jump the prediction missed); the better of the two is kept (0 = never).
+        pub retry_below_score: f64 = 0.9 => fraction;
+        /// Retry window, metres (each way)...
+        pub retry_window_m: f64 = 0.3 => non_negative;
+        /// ...and degrees (each way).
+        pub retry_window_deg: Angle = Angle::degrees(25.0) => angle_up_to(180.0);
+        /// With odometry: how much better (in score) the match from the constant-velocity
+        /// prediction must be to replace the one from the odometry's. Measured on the
+        /// three logs with odometry (BENCHMARKS.md): 0 swapped good odometry away on the
+        /// hospital; 0.05 improved every run there.
+        pub odometry_fallback_margin: f64 = 0.05 => fraction;
+        /// Motion filter: a scan becomes a node after this much translation, metres...
+        pub min_translation_m: f64 = 0.1 => finite;
+        /// ...or this much rotation, degrees...
+        pub min_rotation_deg: Angle = Angle::degrees(2.0) => angle_up_to(360.0);
+        /// ...or this much time, seconds.
+        pub max_interval_s: f64 = 5.0 => non_negative;
+        /// Nodes per submap.
+        pub scans_per_submap: usize = 40 => count_within(2, 100_000);
+        /// Submaps: grids, fused points, range.
+        pub submap: SubmapOptions = SubmapOptions::default();
+        /// ICP refinement of each scan against its submap, held toward the prediction.
+        pub icp: IcpOptions = IcpOptions {
+            max_correspondence_m: 0.3,
+            kernel_scale_m: 0.05,
+            prior_translation: 10.0,
+            prior_rotation: 1.0,
+            prior_fade: 3.0,
+            ..IcpOptions::default()
+        };
+    }
 }
 
-impl Default for FrontendOptions {
-    fn default() -> Self {
-        FrontendOptions {
-            submap: SubmapOptions::default(),
-            scans_per_submap: 40,
-            correlative: Correlative::Always,
-            prediction: Prediction::PerScan,
-            window: SearchWindow {
-                linear: 0.15,
-                angular: 10f64.to_radians(),
-            },
-            search_range: 1000.0,
-            icp: IcpOptions {
-                max_correspondence_distance: 0.3,
-                kernel_scale: 0.05,
-                prior_weight: [10.0, 1.0],
-                prior_fade: 3.0,
-                ..IcpOptions::default()
-            },
-            icp_min_score: 0.7,
-            retry_below_score: 0.9,
-            retry_window: SearchWindow {
-                linear: 0.3,
-                angular: 25f64.to_radians(),
-            },
-            min_translation: 0.1,
-            min_rotation: 2f64.to_radians(),
-            max_interval: 5.0,
+impl FrontendOptions {
+    /// The correlative search window.
+    pub fn window(&self) -> SearchWindow {
+        SearchWindow {
+            linear: self.window_m,
+            angular: self.window_deg.rad(),
+        }
+    }
+
+    /// The retry window.
+    pub fn retry_window(&self) -> SearchWindow {
+        SearchWindow {
+            linear: self.retry_window_m,
+            angular: self.retry_window_deg.rad(),
         }
     }
 }
@@ -163,13 +173,7 @@ fn scale(v: [f64; 3], dt: f64) -> Pose2 {
 
 impl Frontend {
     pub fn new(options: FrontendOptions) -> Result<Frontend> {
-        if options.scans_per_submap < 2 {
-            return Err(crate::Error::InvalidParameter {
-                name: "scans_per_submap",
-                reason: "must be >= 2".into(),
-            });
-        }
-        positive("min_translation", options.min_translation.max(1e-12))?;
+        crate::options::Options::validate(&options, "slam.frontend")?;
         Ok(Frontend {
             options,
             map: MapStore::default(),
@@ -214,7 +218,7 @@ impl Frontend {
         let direct = icp.match_scan(submap.icp_target()?, points, &initial)?;
         let direct_ok = direct.converged
             && direct.score >= o.icp_min_score
-            && near(&direct.pose, &initial, o.window.linear, o.window.angular);
+            && near(&direct.pose, &initial, o.window_m, o.window_deg.rad());
         if direct_ok && o.correlative == Correlative::Fallback {
             return Ok((anchor.compose(&direct.pose), direct.score, false));
         }
@@ -226,7 +230,7 @@ impl Frontend {
         // The search uses the returns within `search_range` (and the grid's range: no
         // farther one is in the grid): far points would shrink its angular step (Hess et
         // al. 2016, eq. 7) and multiply its cost; ICP uses them all.
-        let range = o.search_range.min(submap.grid_range());
+        let range = o.search_range_m.min(submap.grid_range());
         let near_points: Vec<[f64; 2]> = points
             .iter()
             .copied()
@@ -251,7 +255,7 @@ impl Frontend {
             };
             let coarse = search.match_scan(grid, search_points, &initial)?;
             let refined = icp.match_with_prior(icp_target, points, &coarse.pose, &initial)?;
-            let cell = 2.0 * o.submap.resolution;
+            let cell = 2.0 * o.submap.cell_m;
             if near(&refined.pose, &coarse.pose, cell, 2f64.to_radians()) {
                 Ok((refined.pose, refined.score, false))
             } else {
@@ -259,7 +263,7 @@ impl Frontend {
                 Ok((coarse.pose, refined.score, true))
             }
         };
-        let (best, refined_score, missed) = search_and_refine(o.window)?;
+        let (best, refined_score, missed) = search_and_refine(o.window())?;
         let mut score = refined_score.max(if direct_ok { direct.score } else { 0.0 });
         let (mut pose, mut missed) = if direct_ok && direct.score > refined_score {
             (direct.pose, false)
@@ -268,7 +272,7 @@ impl Frontend {
         };
         let retry = score < o.retry_below_score;
         if retry {
-            let (wide, wide_score, wide_missed) = search_and_refine(o.retry_window)?;
+            let (wide, wide_score, wide_missed) = search_and_refine(o.retry_window())?;
             if wide_score > score {
                 (pose, score, missed) = (wide, wide_score, wide_missed);
             }
@@ -321,14 +325,13 @@ impl Frontend {
                 let t0 = std::time::Instant::now();
                 let (mut pose, mut score, missed) = self.track(points, &predicted)?;
                 if let Some(cv) = fallback {
-                    let o = &self.options;
+                    let o = self.options;
                     let d = predicted.between(&cv);
-                    let apart =
-                        d.x.hypot(d.y) > o.window.linear || d.theta.abs() > o.window.angular;
+                    let apart = d.x.hypot(d.y) > o.window_m || d.theta.abs() > o.window_deg.rad();
                     if apart && (score < o.retry_below_score || missed) {
                         let (other, other_score, _) = self.track(points, &cv)?;
                         self.stats.odometry_fallbacks += 1;
-                        if other_score > score + ODOMETRY_FALLBACK_MARGIN
+                        if other_score > score + o.odometry_fallback_margin
                             || (missed && other_score >= score)
                         {
                             (pose, score) = (other, other_score);
@@ -362,9 +365,9 @@ impl Frontend {
         // Step 3: motion filter.
         if let Some(last_node) = self.map.nodes_local().last() {
             let m = last_node.between(&local);
-            let moved = m.x.hypot(m.y) >= self.options.min_translation
-                || m.theta.abs() >= self.options.min_rotation
-                || stamp - self.last_node_stamp >= self.options.max_interval;
+            let moved = m.x.hypot(m.y) >= self.options.min_translation_m
+                || m.theta.abs() >= self.options.min_rotation_deg.rad()
+                || stamp - self.last_node_stamp >= self.options.max_interval_s;
             if !moved {
                 return Ok(out);
             }

@@ -10,6 +10,7 @@ pub mod grid;
 pub mod loop_closure;
 pub mod map_store;
 pub mod matching;
+pub mod options;
 pub mod pipeline;
 pub mod pose_graph;
 pub mod scan;

@@ -21,40 +21,41 @@ use crate::grid::GridGeometry;
 use crate::matching::branch_and_bound::BranchAndBoundTarget;
 use crate::matching::icp::IcpTarget;
 
-/// Options of a submap.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct SubmapOptions {
-    /// Grid cell size, metres.
-    pub resolution: f64,
-    /// Probability grid kernel and values.
-    pub grid: ProbabilityOptions,
-    /// Fused points keep one point per voxel of this size, metres.
-    pub voxel: f64,
-    /// Neighbours fitted per line for point-to-line ICP.
-    pub neighbours: usize,
-    /// Depth of the branch-and-bound pyramid.
-    pub pyramid_depth: usize,
-    /// Returns farther than this from the robot (metres) enter only the fused points
-    /// for ICP, not the grid (nor the grids rebuilt for loop closure). A grid covers
-    /// every return it holds, so long outdoor returns would make each one hundreds of
-    /// megabytes, while ICP gains most from exactly those far, sparse walls.
-    pub grid_range: f64,
+crate::options! {
+    /// Submaps: a probability grid to match against and the fused points for ICP.
+    pub struct SubmapOptions {
+        /// Grid cell size, metres.
+        pub cell_m: f64 = 0.05 => positive;
+        /// Blur of the grid's hits (the kernel's standard deviation), metres.
+        pub sigma_m: f64 = 0.05 => non_negative;
+        /// Grid value of unknown cells (and of everything outside the grid).
+        pub unknown: f64 = 0.1 => fraction;
+        /// Grid value of a hit.
+        pub hit: f64 = 1.0 => fraction;
+        /// Free border the grid keeps around its hits, metres.
+        pub margin_m: f64 = 1.0 => non_negative;
+        /// Fused points keep one point per voxel of this size, metres.
+        pub voxel_m: f64 = 0.05 => positive;
+        /// Neighbours fitted per line for point-to-line ICP.
+        pub neighbours: usize = 5 => count_within(2, 64);
+        /// Depth of the branch-and-bound pyramid of a finished submap's grid.
+        pub pyramid_depth: usize = 7 => count_within(1, 16);
+        /// Returns farther than this from the robot (metres) enter only the fused points
+        /// for ICP, not the grid (nor the grids rebuilt for loop closure, nor the map). A
+        /// grid covers every return it holds, so long outdoor returns would make each one
+        /// hundreds of megabytes, while ICP gains most from exactly those far, sparse walls.
+        pub grid_range_m: f64 = 30.0 => positive;
+    }
 }
 
-impl Default for SubmapOptions {
-    fn default() -> Self {
-        SubmapOptions {
-            resolution: 0.05,
-            grid: ProbabilityOptions {
-                sigma: 0.05,
-                unknown: 0.1,
-                hit: 1.0,
-                margin: 1.0,
-            },
-            voxel: 0.05,
-            neighbours: 5,
-            pyramid_depth: 7,
-            grid_range: 30.0,
+impl SubmapOptions {
+    /// The probability grid's kernel and values.
+    pub fn grid(&self) -> ProbabilityOptions {
+        ProbabilityOptions {
+            sigma: self.sigma_m,
+            unknown: self.unknown as f32,
+            hit: self.hit as f32,
+            margin: self.margin_m,
         }
     }
 }
@@ -172,8 +173,8 @@ impl SeenMask {
 
 impl Submap {
     pub fn new(anchor: usize, anchor_local: Pose2, options: &SubmapOptions) -> Result<Submap> {
-        let res = crate::error::positive("submap resolution", options.resolution)?;
-        crate::error::positive("submap voxel", options.voxel)?;
+        crate::options::Options::validate(options, "slam.frontend.submap")?;
+        let res = options.cell_m;
         let half = 2.0;
         let n = (2.0 * half / res).ceil() as usize;
         let geometry = GridGeometry::new([-half, -half], 1.0 / res, n, n)?;
@@ -181,14 +182,14 @@ impl Submap {
             anchor,
             anchor_local,
             scans: 0,
-            grid: Some(ProbabilityGrid::new(geometry, options.grid)?),
-            grid_options: options.grid,
+            grid: Some(ProbabilityGrid::new(geometry, options.grid())?),
+            grid_options: options.grid(),
             resolution: res,
             points: Vec::new(),
             far_points: Vec::new(),
             voxels: HashSet::new(),
-            grid_range: options.grid_range,
-            voxel: options.voxel,
+            grid_range: options.grid_range_m,
+            voxel: options.voxel_m,
             neighbours: options.neighbours,
             icp: None,
             previous: None,
@@ -429,7 +430,7 @@ mod tests {
     #[test]
     fn far_returns_enter_icp_only() {
         let options = SubmapOptions {
-            grid_range: 10.0,
+            grid_range_m: 10.0,
             ..SubmapOptions::default()
         };
         let mut submap = Submap::new(0, Pose2::IDENTITY, &options).unwrap();

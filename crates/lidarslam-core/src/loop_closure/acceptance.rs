@@ -165,12 +165,11 @@ impl LoopCloser {
         let nodes = state.estimate;
         let d = nodes[anchor].between(&nodes[node]).between(pose);
         let map: &MapStore = state.map;
-        d.x.hypot(d.y)
-            <= lc.confirm_tolerance[0] + lc.max_drift_rate * self.unclosed_path(map, anchor, node)
+        d.x.hypot(d.y) <= lc.confirm_m + lc.max_drift_rate * self.unclosed_path(map, anchor, node)
     }
 
     fn within_confirm_tolerance(&self, d: &Pose2) -> bool {
-        let [linear, angular] = self.options.confirm_tolerance;
+        let (linear, angular) = (self.options.confirm_m, self.options.confirm_deg.rad());
         d.x.hypot(d.y) <= linear && d.theta.abs() <= angular
     }
 }

@@ -14,18 +14,11 @@ use crate::error::Result;
 use crate::geometry::Pose2;
 use crate::matching::search::SearchWindow;
 
-/// The minimum branch-and-bound and ICP scores of a search around a waiting global
-/// closure's hypothesis (see [`LoopJob::Local`]): its query, the node's scan fused
-/// with the nodes before it, covers more than the old pass saw, so it scores lower than
-/// a single scan would (the hospital's confirming match: 0.598 and 0.875).
-const HYPOTHESIS_MIN_SCORE: f64 = 0.5;
-const HYPOTHESIS_MIN_ICP_SCORE: f64 = 0.6;
-
 /// One search of a node against a finished submap.
 enum LoopJob {
     /// In a window around the initial pose, on the submap's (cached) target. `fused`:
     /// around where a waiting global closure puts the node, with the node's scan fused
-    /// with the nodes before it and the lower bar of `HYPOTHESIS_MIN_SCORE` (see
+    /// with the nodes before it and the lower bar of `hypothesis_min_score` (see
     /// [`LoopCloser::hypotheses`]); otherwise around the current estimate, with its own scan.
     Local {
         bnb: super::BnbCell,
@@ -80,8 +73,7 @@ impl LoopCloser {
                     return None;
                 }
                 let window = lc.window_for(self.unclosed_path(map, submap.anchor, node), weak);
-                (d <= lc.max_distance + (window.linear - lc.window.linear))
-                    .then_some((d, s, window))
+                (d <= lc.max_distance_m + (window.linear - lc.window_m)).then_some((d, s, window))
             })
             .collect();
         candidates.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
@@ -124,12 +116,12 @@ impl LoopCloser {
                     }
                     let c = estimate[submap.anchor].transform_point(submap.view_centroid()?);
                     let d = (c[0] - seen[0]).hypot(c[1] - seen[1]);
-                    (d <= lc.max_distance).then_some((d, s))
+                    (d <= lc.max_distance_m).then_some((d, s))
                 })
                 .collect();
             near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
             for (_, s) in near.into_iter().take(lc.max_candidates) {
-                jobs.push((s, Some(lc.window)));
+                jobs.push((s, Some(lc.window())));
                 heres.push(h);
             }
         }
@@ -182,7 +174,7 @@ impl LoopCloser {
             global_query(&nodes, self.grid_range, resolution)
         };
         let query = if jobs.len() > locals {
-            fuse(lc.global.resolution)
+            fuse(lc.global.cell_m)
         } else {
             Vec::new()
         };
@@ -194,9 +186,9 @@ impl LoopCloser {
         // The fused scans reach beyond what the old pass saw: a lower bar in the small
         // window around one hypothesis.
         let relaxed = LoopClosureOptions {
-            min_score: HYPOTHESIS_MIN_SCORE,
-            wide_min_score: HYPOTHESIS_MIN_SCORE,
-            min_icp_score: HYPOTHESIS_MIN_ICP_SCORE,
+            min_score: lc.hypothesis_min_score,
+            wide_min_score: lc.hypothesis_min_score,
+            min_icp_score: lc.hypothesis_min_icp_score,
             // The fused scans reach beyond what the old pass saw by design, and the bar
             // is low for it; scoring only where it saw on top confirmed wrong global
             // closures on the hospital (a 96 m one among them).
@@ -274,7 +266,7 @@ impl LoopCloser {
             let a = anchor_of(s);
             if spaced.iter().all(|&t| {
                 let b = anchor_of(t);
-                (a.x - b.x).hypot(a.y - b.y) >= g.spacing
+                (a.x - b.x).hypot(a.y - b.y) >= g.spacing_m
             }) {
                 spaced.push(s);
             }
@@ -290,7 +282,7 @@ impl LoopCloser {
             let a = anchor_of(s);
             waiting
                 .iter()
-                .any(|b| (a.x - b.x).hypot(a.y - b.y) < 2.0 * g.spacing)
+                .any(|b| (a.x - b.x).hypot(a.y - b.y) < 2.0 * g.spacing_m)
         };
         let mut chosen: Vec<usize> = spaced
             .iter()

@@ -9,21 +9,13 @@ use crate::geometry::Pose2;
 use crate::matching::branch_and_bound::{BranchAndBoundMatcher, BranchAndBoundOptions};
 use crate::matching::search::SearchWindow;
 use crate::matching::ScanMatcher;
+use crate::options::Angle;
 use crate::submap::LoopTarget;
-
-/// Pyramid depth of the global search's coarse grids (blocks of up to 64 cells).
-const GLOBAL_DEPTH: usize = 6;
-/// The global search's heading sectors are at most this wide (radians).
-const SECTOR: f64 = std::f64::consts::FRAC_PI_4;
-/// At most this many of the sectors' best coarse candidates are verified.
-const GLOBAL_VERIFIED: usize = 3;
-/// At most about this many query points are scored (every n-th of the query).
-const GLOBAL_QUERY_POINTS: usize = 100;
 
 /// The global search of one finished submap (see [`GlobalSearchOptions`]): `query`
 /// (robot frame, see [`global_query`]) searched near `path` (the submap's nodes'
-/// positions in its frame, see `GlobalSearchOptions::path_margin`; empty = over the
-/// submap's whole extent) at headings within `global.angular` of `heading` on a coarse grid, each
+/// positions in its frame, see `GlobalSearchOptions::path_margin_m`; empty = over the
+/// submap's whole extent) at headings within `global.heading_window_deg` of `heading` on a coarse grid, each
 /// 45-degree sector for its own best; the best three of those reaching
 /// `global.min_score` are searched again at full resolution in a small window, with
 /// the node's own scan `points`, and checked as [`search`] checks, with the bar of
@@ -42,19 +34,19 @@ pub fn global_search(
     if near.is_empty() || query.is_empty() {
         return Ok(None);
     }
-    let coarse = submap.build_coarse_bnb(g.resolution, GLOBAL_DEPTH)?;
-    let stride = query.len().div_ceil(GLOBAL_QUERY_POINTS.max(1)).max(1);
+    let coarse = submap.build_coarse_bnb(g.cell_m, g.pyramid_depth)?;
+    let stride = query.len().div_ceil(g.query_points.max(1)).max(1);
     let query: Vec<[f64; 2]> = query.iter().step_by(stride).copied().collect();
     let query = &query[..];
     let b = crate::grid::bounding_box(near.iter().copied())?;
     // A revisit passes where the robot has been: the node is looked for near the
-    // submap's own path, in the box of the path grown by `path_margin` and cut to the
+    // submap's own path, in the box of the path grown by `path_margin_m` and cut to the
     // submap's extent (searched as the square on that box, branch and bound's window).
-    let b = if path.is_empty() || g.path_margin <= 0.0 {
+    let b = if path.is_empty() || g.path_margin_m <= 0.0 {
         b
     } else {
         let p = crate::grid::bounding_box(path.iter().copied())?;
-        let m = g.path_margin;
+        let m = g.path_margin_m;
         [
             (p[0] - m).max(b[0]),
             (p[1] - m).max(b[1]),
@@ -65,11 +57,11 @@ pub fn global_search(
     if !(b[0] <= b[2] && b[1] <= b[3]) {
         return Ok(None);
     }
-    // The heading window in sectors of at most `SECTOR`, each searched for its own best:
+    // The heading window in sectors of at most `sector_deg`, each searched for its own best:
     // one best over all headings can be a look-alike that fails verification while the
     // truth, a little lower on the coarse grid, lies at another heading.
-    let angular = g.angular.min(std::f64::consts::PI);
-    let sectors = (2.0 * angular / SECTOR).ceil().max(1.0) as usize;
+    let angular = g.heading_window_deg.rad().min(std::f64::consts::PI);
+    let sectors = (2.0 * angular / g.sector_deg.rad()).ceil().max(1.0) as usize;
     let half = angular / sectors as f64;
     let mut hits = Vec::new();
     for k in 0..sectors {
@@ -98,16 +90,17 @@ pub fn global_search(
     hits.sort_by(|a, b| b.score.total_cmp(&a.score));
     drop(coarse);
     let fine = submap.build_bnb()?;
-    let step = crate::matching::search::angular_step(g.resolution, submap.grid_range);
+    let step = crate::matching::search::angular_step(g.cell_m, submap.grid_range);
     let local = SearchWindow {
-        linear: 2.0 * g.resolution,
+        linear: 2.0 * g.cell_m,
         angular: (2.0 * step).max(2f64.to_radians()),
     };
     let verify = LoopClosureOptions {
         min_score: g.verify_min_score,
         wide_min_score: g.verify_min_score,
         min_icp_score: g.verify_min_icp_score,
-        window: local,
+        window_m: local.linear,
+        window_deg: Angle::radians(local.angular),
         // Its bars are lowered for the edge of the old pass's view already (measured
         // with every point counting; scoring only where the submap saw, on top,
         // accepted wrong global closures on the hospital).
@@ -116,7 +109,7 @@ pub fn global_search(
     };
     // The verified candidate that scores best at full resolution.
     let mut best: Option<Closure> = None;
-    for hit in hits.iter().take(GLOBAL_VERIFIED) {
+    for hit in hits.iter().take(g.verified) {
         if let Some(c) = search(&verify, submap, &fine, points, &hit.pose, local)? {
             if best.is_none_or(|b| c.score > b.score) {
                 best = Some(c);

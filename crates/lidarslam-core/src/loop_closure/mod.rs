@@ -134,8 +134,8 @@ impl LoopCloser {
     pub fn new(options: LoopClosureOptions, frontend: &FrontendOptions) -> LoopCloser {
         LoopCloser {
             options,
-            grid_range: frontend.submap.grid_range,
-            voxel: frontend.submap.voxel,
+            grid_range: frontend.submap.grid_range_m,
+            voxel: frontend.submap.voxel_m,
             scans_per_submap: frontend.scans_per_submap,
             bnb_cache: Vec::new(),
             closure_log: Vec::new(),

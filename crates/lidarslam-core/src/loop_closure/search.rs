@@ -117,7 +117,7 @@ pub fn search(
     let (largest, smallest) = (0.5 * (a + d) + spread, 0.5 * (a + d) - spread);
     let ratio2 = options.max_anisotropy * options.max_anisotropy;
     if !(largest.is_finite()
-        && largest <= options.max_std * options.max_std
+        && largest <= options.max_std_m * options.max_std_m
         && largest <= ratio2 * smallest)
     {
         return Ok(None);

@@ -1,5 +1,5 @@
 use super::*;
-use crate::matching::search::SearchWindow;
+use crate::options::Angle;
 use crate::sim::{scan_points, World};
 use crate::submap::{LoopTarget, Submap, SubmapOptions};
 
@@ -144,7 +144,7 @@ fn a_pass_the_other_way_round_is_scored_where_the_old_pass_saw() {
         min_seen: 0.0,
         ..seen
     };
-    let window = plain.window;
+    let window = plain.window();
     let fraction = |pose: &Pose2, points: &[[f64; 2]]| {
         points
             .iter()
@@ -193,7 +193,7 @@ fn the_global_search_finds_a_node_whatever_the_estimate() {
     assert_near(&found.pose, &truth, 0.03, 0.5);
     let narrow = LoopClosureOptions {
         global: GlobalSearchOptions {
-            angular: 45f64.to_radians(),
+            heading_window_deg: Angle::degrees(45.0),
             ..options.global
         },
         ..options
@@ -240,12 +240,12 @@ fn the_global_search_keeps_to_the_submaps_path() {
         &path(0.0, 1.0),
     );
     assert!(is_truth(near.as_ref().unwrap()), "{near:?}");
-    let far = path(options.global.path_margin + 6.0, 0.0);
+    let far = path(options.global.path_margin_m + 6.0, 0.0);
     let off = global_search(&options, &target, &query, &points, estimate, &far).unwrap();
     assert!(!is_truth(&off), "{off:?}");
     let whole = LoopClosureOptions {
         global: GlobalSearchOptions {
-            path_margin: 0.0,
+            path_margin_m: 0.0,
             ..options.global
         },
         ..options
@@ -272,28 +272,24 @@ fn the_global_query_fuses_nodes_in_the_last_frame_one_point_per_cell() {
 #[test]
 fn window_grows_with_travel_up_to_the_wide_window() {
     let o = LoopClosureOptions {
-        window: SearchWindow {
-            linear: 2.0,
-            angular: 0.5,
-        },
-        wide_window: SearchWindow {
-            linear: 5.0,
-            angular: 0.8,
-        },
+        window_m: 2.0,
+        window_deg: Angle::radians(0.5),
+        wide_window_m: 5.0,
+        wide_window_deg: Angle::radians(0.8),
         window_growth: 0.05,
         ..LoopClosureOptions::default()
     };
-    assert_eq!(o.window_for(0.0, false), o.window);
+    assert_eq!(o.window_for(0.0, false), o.window());
     let w = o.window_for(30.0, false); // 2 + 1.5 m: halfway
     assert!(
         (w.linear - 3.5).abs() < 1e-12 && (w.angular - 0.65).abs() < 1e-12,
         "{w:?}"
     );
-    assert_eq!(o.window_for(1000.0, false), o.wide_window);
-    assert_eq!(o.window_for(0.0, true), o.wide_window);
+    assert_eq!(o.window_for(1000.0, false), o.wide_window());
+    assert_eq!(o.window_for(0.0, true), o.wide_window());
     let fixed = LoopClosureOptions {
         window_growth: 0.0,
         ..o
     };
-    assert_eq!(fixed.window_for(1000.0, false), o.window);
+    assert_eq!(fixed.window_for(1000.0, false), o.window());
 }

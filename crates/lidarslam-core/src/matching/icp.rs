@@ -14,7 +14,7 @@
 //!    submap's) in a k-d tree. Both give the same answers, ties included.
 //! 2. Each iteration, at the current pose `T = (t, θ)`, for each scan point `p_i`:
 //!    `q_i = R(θ) p_i + t`, its nearest target point `m_j`; pairs farther apart than
-//!    `max_correspondence_distance` are dropped.
+//!    `max_correspondence_m` are dropped.
 //! 3. Residuals and their Jacobians in `(x, y, θ)`, with `p'_i = R(θ) p_i`:
 //!    point-to-point `e_i = q_i - m_j`, `J_i = [I | (-p'_y, p'_x)^T]`       (Equation (1))
 //!    point-to-line   `e_i = n_j^T (q_i - m_j)`, `J_i = n_j^T [I | (-p'_y, p'_x)^T]` (Equation (2))
@@ -24,13 +24,13 @@
 //!    kernel scale `k`: Huber `w = min(1, k / |e|)`, Cauchy `w = 1 / (1 + (|e| / k)^2)`.
 //! 5. Gauss-Newton: `H = Σ w J^T J`, `g = Σ w J^T e`, solve `H δ = -g` (3x3 Cholesky,
 //!    with a tiny ridge if `H` is singular, e.g. along a corridor), `T <- T + δ`.
-//! 6. Stop when `|δ_t| < translation_tolerance` and `|δ_θ| < rotation_tolerance`
+//! 6. Stop when `|δ_t| < translation_tolerance_m` and `|δ_θ| < rotation_tolerance_rad`
 //!    (`converged = true`), or after `max_iterations`.
 //! 7. At the final pose: `score` = fraction of scan points with a correspondence within
-//!    `max_correspondence_distance`; covariance = `σ² H^-1` with
+//!    `max_correspondence_m`; covariance = `σ² H^-1` with
 //!    `σ² = Σ w e² / (m - 3)` over the `m` residual rows (`None` if `m <= 3`).
 
-use crate::error::{finite_points, non_negative, positive, Error, Result};
+use crate::error::{finite_points, Error, Result};
 use crate::geometry::{wrap_angle, Pose2};
 use crate::matching::{MatchResult, ScanMatcher};
 
@@ -42,14 +42,16 @@ use nearest::{before, none_within, Fan, Found, KdTree2, Nearest};
 pub const DEFAULT_NEIGHBOURS: usize = 5;
 
 /// The error metric.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum IcpMetric {
     PointToPoint,
     PointToLine,
 }
 
 /// The robust kernel applied to residual norms.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum RobustKernel {
     /// Plain least squares.
     None,
@@ -57,48 +59,40 @@ pub enum RobustKernel {
     Cauchy,
 }
 
-/// Options of ICP.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct IcpOptions {
-    pub metric: IcpMetric,
-    pub kernel: RobustKernel,
-    /// Scale of the robust kernel, metres.
-    pub kernel_scale: f64,
-    /// Pairs farther apart than this (metres) are not used.
-    pub max_correspondence_distance: f64,
-    pub max_iterations: usize,
-    /// Convergence: translation step below this (metres)...
-    pub translation_tolerance: f64,
-    /// ...and rotation step below this (radians).
-    pub rotation_tolerance: f64,
-    /// Weights of a prior pulling the pose toward `initial`: `w_t |t - t0|^2 + w_r (θ - θ0)^2`
-    /// is added to the cost (units: per m^2 and per rad^2, against point residuals in m^2).
-    /// It pins directions the scan cannot observe (a corridor's axis) at the prediction
-    /// instead of letting them drift, as Cartographer's translation/rotation weights do.
-    pub prior_weight: [f64; 2],
-    /// Fading of the translational prior where the scan observes the position: in the
-    /// directions of the eigenvectors of the normal equations' translation block, with
-    /// eigenvalues `λ` (the scan's information, per m²), the weight is
-    /// `w_t · fade / (fade + λ)`: nearly `w_t` along a corridor's axis (`λ` near 0), a
-    /// small fraction of it where many points pin the position, so that a wrong
-    /// prediction (a robot that starts or stops turning) no longer biases what the scan
-    /// does observe. 0 = no fading (the isotropic `w_t`).
-    pub prior_fade: f64,
-}
+crate::option_enum!(IcpMetric, RobustKernel);
 
-impl Default for IcpOptions {
-    fn default() -> Self {
-        IcpOptions {
-            metric: IcpMetric::PointToLine,
-            kernel: RobustKernel::Cauchy,
-            kernel_scale: 0.05,
-            max_correspondence_distance: 0.5,
-            max_iterations: 50,
-            translation_tolerance: 1e-5,
-            rotation_tolerance: 1e-5,
-            prior_weight: [0.0, 0.0],
-            prior_fade: 0.0,
-        }
+crate::options! {
+    /// Options of ICP.
+    pub struct IcpOptions {
+        /// Error metric: point_to_line (Censi 2008) or point_to_point.
+        pub metric: IcpMetric = IcpMetric::PointToLine;
+        /// Robust kernel on the residuals: cauchy, huber or none.
+        pub kernel: RobustKernel = RobustKernel::Cauchy;
+        /// Scale of the robust kernel, metres.
+        pub kernel_scale_m: f64 = 0.05 => positive;
+        /// Pairs farther apart than this (metres) are not used.
+        pub max_correspondence_m: f64 = 0.5 => positive;
+        /// Largest number of Gauss-Newton iterations.
+        pub max_iterations: usize = 50 => count_within(0, 100_000);
+        /// Convergence: translation step below this (metres)...
+        pub translation_tolerance_m: f64 = 1e-5 => positive;
+        /// ...and rotation step below this (radians).
+        pub rotation_tolerance_rad: f64 = 1e-5 => positive;
+        /// Weight of a prior pulling the translation toward the prediction, per m^2
+        /// (against point residuals in m^2): `w_t |t - t0|^2` is added to the cost. It pins
+        /// directions the scan cannot observe (a corridor's axis) at the prediction instead
+        /// of letting them drift, as Cartographer's translation weight does.
+        pub prior_translation: f64 = 0.0 => non_negative;
+        /// Weight of the prior on the rotation, per rad^2: `w_r (θ - θ0)^2`.
+        pub prior_rotation: f64 = 0.0 => non_negative;
+        /// Fading of the translational prior where the scan observes the position: in the
+        /// directions of the eigenvectors of the normal equations' translation block, with
+        /// eigenvalues `λ` (the scan's information, per m²), the weight is
+        /// `w_t · fade / (fade + λ)`: nearly `w_t` along a corridor's axis (`λ` near 0), a
+        /// small fraction of it where many points pin the position, so that a wrong
+        /// prediction (a robot that starts or stops turning) no longer biases what the scan
+        /// does observe. 0 = no fading (the isotropic `w_t`).
+        pub prior_fade: f64 = 0.0 => non_negative;
     }
 }
 
@@ -556,7 +550,7 @@ fn factor(h: &[[f64; 3]; 3]) -> Option<[[f64; 3]; 3]> {
 impl Icp {
     /// The robust weight of a residual of norm `e` (step 4).
     fn weight(&self, e: f64) -> f64 {
-        let k = self.options.kernel_scale;
+        let k = self.options.kernel_scale_m;
         match self.options.kernel {
             RobustKernel::None => 1.0,
             RobustKernel::Huber => {
@@ -580,7 +574,7 @@ impl Icp {
         pose: &Pose2,
         found: &mut [Correspondence],
     ) -> Normal {
-        let max_d = self.options.max_correspondence_distance;
+        let max_d = self.options.max_correspondence_m;
         let max_d2 = max_d.powi(2);
         let radius = 2.0 * max_d;
         let (s, c) = pose.theta.sin_cos();
@@ -635,22 +629,14 @@ impl Icp {
     }
 
     fn validate(&self) -> Result<()> {
-        let o = &self.options;
-        positive("kernel_scale", o.kernel_scale)?;
-        positive("max_correspondence_distance", o.max_correspondence_distance)?;
-        positive("translation_tolerance", o.translation_tolerance)?;
-        positive("rotation_tolerance", o.rotation_tolerance)?;
-        non_negative("prior_weight", o.prior_weight[0])?;
-        non_negative("prior_weight", o.prior_weight[1])?;
-        non_negative("prior_fade", o.prior_fade)?;
-        Ok(())
+        crate::options::Options::validate(&self.options, "icp")
     }
 }
 
 impl ScanMatcher for Icp {
     type Target = IcpTarget;
 
-    /// Score: fraction of scan points with a target point within `max_correspondence_distance`
+    /// Score: fraction of scan points with a target point within `max_correspondence_m`
     /// at the final pose.
     fn match_scan(
         &self,
@@ -663,7 +649,7 @@ impl ScanMatcher for Icp {
 }
 
 impl Icp {
-    /// ICP from `initial` with the prior (`prior_weight`) centred on `prior` instead: a
+    /// ICP from `initial` with the prior (`prior_translation`, `prior_rotation`) centred on `prior` instead: a
     /// refinement that starts from a search result but is held toward a prediction.
     pub fn match_with_prior(
         &self,
@@ -709,7 +695,7 @@ impl Icp {
             if ne.rows < 3 {
                 break;
             }
-            let [wt, wr] = o.prior_weight;
+            let (wt, wr) = (o.prior_translation, o.prior_rotation);
             let prior = [
                 pose.x - centre.x,
                 pose.y - centre.y,
@@ -733,14 +719,15 @@ impl Icp {
             }
             // A step may not carry points farther than half the correspondence distance
             // (a trust region: the linearisation only holds that far).
-            let reach = 0.5 * o.max_correspondence_distance;
+            let reach = 0.5 * o.max_correspondence_m;
             let moved = d[0].hypot(d[1]) + d[2].abs() * radius;
             if moved > reach {
                 d.iter_mut().for_each(|v| *v *= reach / moved);
             }
             pose = Pose2::new(pose.x + d[0], pose.y + d[1], wrap_angle(pose.theta + d[2]));
             iterations += 1;
-            if d[0].hypot(d[1]) < o.translation_tolerance && d[2].abs() < o.rotation_tolerance {
+            if d[0].hypot(d[1]) < o.translation_tolerance_m && d[2].abs() < o.rotation_tolerance_rad
+            {
                 converged = true;
                 break;
             }
@@ -850,7 +837,8 @@ mod tests {
         let initial = Pose2::new(0.2, 0.2, 0.0);
         let icp = Icp {
             options: IcpOptions {
-                prior_weight: [10.0, 1.0],
+                prior_translation: 10.0,
+                prior_rotation: 1.0,
                 prior_fade: 3.0,
                 ..Default::default()
             },
@@ -1344,25 +1332,25 @@ mod tests {
             .is_err());
         for o in [
             IcpOptions {
-                kernel_scale: 0.0,
+                kernel_scale_m: 0.0,
                 ..Default::default()
             },
             IcpOptions {
-                max_correspondence_distance: -1.0,
+                max_correspondence_m: -1.0,
                 ..Default::default()
             },
             IcpOptions {
-                translation_tolerance: f64::NAN,
+                translation_tolerance_m: f64::NAN,
                 ..Default::default()
             },
             IcpOptions {
-                rotation_tolerance: 0.0,
+                rotation_tolerance_rad: 0.0,
                 ..Default::default()
             },
         ] {
             assert!(matches!(
                 Icp { options: o }.match_scan(&target, &p, &Pose2::IDENTITY),
-                Err(Error::InvalidParameter { .. })
+                Err(Error::InvalidOption { .. })
             ));
         }
         let r = Icp {

@@ -20,7 +20,8 @@ pub(crate) enum Pending<T> {
 }
 
 impl<T> Pending<T> {
-    /// The work's result. A panic of the work is resumed here, on the caller's thread.
+    /// The work's result. A panic of the work (a bug) is an [`crate::Error::Internal`]
+    /// here, on the caller's thread.
     pub(crate) fn wait(self) -> Result<T> {
         match self {
             Pending::Done(v) => Ok(v),
@@ -30,12 +31,28 @@ impl<T> Pending<T> {
                 .and_then(|rx| rx.recv().map_err(|_| ()))
             {
                 Ok(Ok(v)) => Ok(v),
-                Ok(Err(panic)) => std::panic::resume_unwind(panic),
+                Ok(Err(panic)) => Err(crate::Error::Internal {
+                    what: format!(
+                        "the SLAM's background work panicked: {}",
+                        panic_message(&*panic)
+                    ),
+                }),
                 Err(()) => Err(crate::Error::Numerical {
                     what: "the SLAM's background thread has ended".into(),
                 }),
             },
         }
+    }
+}
+
+/// The message a panic was raised with, if it is text.
+fn panic_message(panic: &(dyn std::any::Any + Send)) -> String {
+    if let Some(s) = panic.downcast_ref::<&str>() {
+        (*s).to_string()
+    } else if let Some(s) = panic.downcast_ref::<String>() {
+        s.clone()
+    } else {
+        "(no message)".into()
     }
 }
 

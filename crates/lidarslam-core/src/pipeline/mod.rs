@@ -20,66 +20,23 @@
 
 mod executor;
 mod optimization;
+mod options;
 mod stats;
 
 use std::time::Instant;
 
+pub use options::{PoseGraphOptions, SlamOptions};
 pub use stats::SlamStats;
 
 use crate::error::Result;
-use crate::frontend::{Frontend, FrontendOptions};
+use crate::frontend::Frontend;
 use crate::geometry::Pose2;
-use crate::loop_closure::{Found, LoopCloser, LoopClosureOptions, Planned, State};
+use crate::loop_closure::{Found, LoopCloser, Planned, State};
 use crate::pose_graph::{Edge, PoseGraph, Robust};
 use executor::{Background, Pending};
 use optimization::Schedule;
 
-/// Options of the whole system.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct SlamOptions {
-    pub frontend: FrontendOptions,
-    pub loop_closure: LoopClosureOptions,
-    /// Standard deviations of a tracking (chain) constraint: metres and radians.
-    pub odometry_sigma: [f64; 2],
-    /// Standard deviations of a loop-closure constraint: metres and radians.
-    pub closure_sigma: [f64; 2],
-    /// Huber kernel scale of loop closures (on the Mahalanobis norm): bounded influence,
-    /// yet a closure far from the current estimate still pulls (a Cauchy kernel would
-    /// ignore the very closures that correct a long loop's drift).
-    pub closure_kernel: f64,
-    /// After the final optimization, loop closures whose Mahalanobis error
-    /// `sqrt(e^T Omega e)` still exceeds this are removed as inconsistent with the rest
-    /// of the graph, and the graph is optimized again (up to three rounds; 0 = off).
-    pub closure_outlier: f64,
-    /// Re-optimize after this many new nodes, if closures arrived meanwhile.
-    pub optimize_every: usize,
-    /// Levenberg–Marquardt iterations of the periodic and the final optimizations.
-    pub iterations: usize,
-    pub final_iterations: usize,
-    /// Enable loop closure (off = tracking only).
-    pub loop_closure_enabled: bool,
-}
-
-impl Default for SlamOptions {
-    fn default() -> Self {
-        SlamOptions {
-            frontend: FrontendOptions::default(),
-            loop_closure: LoopClosureOptions::default(),
-            odometry_sigma: [0.02, 0.2f64.to_radians()],
-            closure_sigma: [0.05, 1f64.to_radians()],
-            closure_kernel: 2.0,
-            closure_outlier: 3.0,
-            optimize_every: 50,
-            iterations: 10,
-            final_iterations: 50,
-            loop_closure_enabled: true,
-        }
-    }
-}
-
-/// A background optimization's poses enter the graph this many search rounds after it started.
-const OPTIMIZATION_LAG: usize = 2;
-
+/// The information matrix of a constraint with standard deviations `sigma` (metres, radians).
 fn information(sigma: [f64; 2]) -> [[f64; 3]; 3] {
     let (t, r) = (1.0 / (sigma[0] * sigma[0]), 1.0 / (sigma[1] * sigma[1]));
     [[t, 0.0, 0.0], [0.0, t, 0.0], [0.0, 0.0, r]]
@@ -119,32 +76,9 @@ pub struct Slam {
 }
 
 impl Slam {
+    /// The system; `options` are checked first (an error names the option's key path).
     pub fn new(options: SlamOptions) -> Result<Slam> {
-        crate::error::non_negative("loop_window_growth", options.loop_closure.window_growth)?;
-        crate::error::non_negative("closure_outlier", options.closure_outlier)?;
-        crate::error::non_negative("loop_max_drift_rate", options.loop_closure.max_drift_rate)?;
-        // Score bars are fractions (of points, or of a grid's mean value).
-        let lc = &options.loop_closure;
-        for (name, value) in [
-            ("loop_min_seen", lc.min_seen),
-            ("loop_min_score", lc.min_score),
-            ("loop_wide_min_score", lc.wide_min_score),
-            ("loop_min_icp_score", lc.min_icp_score),
-            ("weak_tracking_score", lc.weak_tracking_score),
-            ("global_min_score", lc.global.min_score),
-            ("global_verify_min_score", lc.global.verify_min_score),
-            (
-                "global_verify_min_icp_score",
-                lc.global.verify_min_icp_score,
-            ),
-        ] {
-            crate::error::fraction(name, value)?;
-        }
-        crate::error::positive("grid_range", options.frontend.submap.grid_range)?;
-        crate::error::non_negative(
-            "global_path_margin",
-            options.loop_closure.global.path_margin,
-        )?;
+        crate::options::Options::validate(&options, "slam")?;
         Ok(Slam {
             options,
             frontend: Frontend::new(options.frontend)?,
@@ -156,6 +90,16 @@ impl Slam {
             optimization: Schedule::default(),
             stats: SlamStats::default(),
         })
+    }
+
+    fn tracking_sigma(&self) -> [f64; 2] {
+        let g = &self.options.pose_graph;
+        [g.tracking_sigma_m, g.tracking_sigma_deg.rad()]
+    }
+
+    fn closure_sigma(&self) -> [f64; 2] {
+        let g = &self.options.pose_graph;
+        [g.closure_sigma_m, g.closure_sigma_deg.rad()]
     }
 
     /// Global pose of a local pose, through the latest graph node's correction.
@@ -205,11 +149,11 @@ impl Slam {
                     node - 1,
                     node,
                     z,
-                    information(self.options.odometry_sigma),
+                    information(self.tracking_sigma()),
                 ))?;
             }
             self.optimization.node_added();
-            if self.options.loop_closure_enabled
+            if self.options.loop_closure.enabled
                 && node % self.options.loop_closure.every.max(1) == 0
             {
                 self.close_loops(node)?;
@@ -247,9 +191,9 @@ impl Slam {
         let search = self.start_loops(node)?;
         self.loop_search = Some(search);
         self.optimization.start_if_due(
-            self.options.optimize_every,
-            self.options.iterations,
-            node + OPTIMIZATION_LAG * self.options.loop_closure.every.max(1),
+            self.options.pose_graph.optimize_every,
+            self.options.pose_graph.iterations,
+            node + self.options.pose_graph.apply_lag * self.options.loop_closure.every.max(1),
             &self.graph,
             &mut self.background,
             &mut self.stats,
@@ -282,13 +226,8 @@ impl Slam {
         };
         let accepted = self.loop_closer.decide(state, search.planned, found)?;
         for c in accepted {
-            let edge = Edge::new(
-                c.anchor,
-                c.node,
-                c.pose,
-                information(self.options.closure_sigma),
-            )
-            .with_kernel(Robust::Huber(self.options.closure_kernel));
+            let edge = Edge::new(c.anchor, c.node, c.pose, information(self.closure_sigma()))
+                .with_kernel(Robust::Huber(self.options.pose_graph.closure_kernel));
             self.graph.add_edge(edge)?;
             self.stats.loop_closures += 1;
             self.optimization.closure_added();
@@ -307,7 +246,7 @@ impl Slam {
             self.collect_loops(previous)?;
         }
         let n = self.graph.nodes().len();
-        if self.options.loop_closure_enabled
+        if self.options.loop_closure.enabled
             && n > 0
             && (n - 1) % self.options.loop_closure.every.max(1) != 0
         {
@@ -315,11 +254,12 @@ impl Slam {
             self.collect_loops(last)?;
         }
         if self.stats.loop_closures > 0 {
-            let iterations = self.options.final_iterations;
+            let iterations = self.options.pose_graph.final_iterations;
             self.optimization
                 .optimize_now(&mut self.graph, iterations, &mut self.stats)?;
-            let limit = self.options.closure_outlier;
-            for _ in 0..if limit > 0.0 { 3 } else { 0 } {
+            let limit = self.options.pose_graph.closure_outlier;
+            let rounds = self.options.pose_graph.outlier_rounds;
+            for _ in 0..if limit > 0.0 { rounds } else { 0 } {
                 // Closures span at least `min_node_gap` nodes; tracking edges join neighbours.
                 let removed = self
                     .graph

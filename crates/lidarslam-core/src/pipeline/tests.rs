@@ -64,8 +64,9 @@ fn the_global_search_is_deterministic_too() {
     let mut options = SlamOptions::default();
     // A local reach shorter than the room, so that the global search has submaps
     // beyond it.
-    options.loop_closure.max_distance = 2.0;
-    options.loop_closure.wide_window = options.loop_closure.window;
+    options.loop_closure.max_distance_m = 2.0;
+    options.loop_closure.wide_window_m = options.loop_closure.window_m;
+    options.loop_closure.wide_window_deg = options.loop_closure.window_deg;
     options.loop_closure.global = crate::loop_closure::GlobalSearchOptions {
         every: 20,
         after: 0,
@@ -93,10 +94,8 @@ fn odometry_that_jumps_falls_back_to_the_constant_velocity_prediction() {
     // message attached at a wrong stamp): beyond the frontend's windows.
     use crate::sim::scan_points;
     let world = furnished_room(vec![[6.0, 6.5, 0.6], [9.0, 2.0, 0.3], [2.5, 7.5, 0.4]]);
-    let options = SlamOptions {
-        loop_closure_enabled: false,
-        ..SlamOptions::default()
-    };
+    let mut options = SlamOptions::default();
+    options.loop_closure.enabled = false;
     let mut slam = Slam::new(options).unwrap();
     let jumps = [40, 41, 90, 120];
     let mut worst: f64 = 0.0;

@@ -1,0 +1,74 @@
+//! The checks an options field can name after `=>` (see [`crate::options!`]).
+
+use super::Angle;
+
+type Check<T> = std::result::Result<(), T>;
+
+/// A finite number.
+pub fn finite(v: &f64) -> Check<String> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err("must be a finite number".into())
+    }
+}
+
+/// A finite number > 0.
+pub fn positive(v: &f64) -> Check<String> {
+    if v.is_finite() && *v > 0.0 {
+        Ok(())
+    } else {
+        Err("must be a finite number > 0".into())
+    }
+}
+
+/// A finite number >= 0.
+pub fn non_negative(v: &f64) -> Check<String> {
+    if v.is_finite() && *v >= 0.0 {
+        Ok(())
+    } else {
+        Err("must be a finite number >= 0".into())
+    }
+}
+
+/// A fraction: a number within [0, 1] (a score bar).
+pub fn fraction(v: &f64) -> Check<String> {
+    if (0.0..=1.0).contains(v) {
+        Ok(())
+    } else {
+        Err("must be within [0, 1]".into())
+    }
+}
+
+/// An angle within [0, `max_deg`] degrees.
+pub fn angle_up_to(max_deg: f64) -> impl Fn(&Angle) -> Check<String> {
+    move |a| {
+        if (0.0..=max_deg).contains(&a.deg()) {
+            Ok(())
+        } else {
+            Err(format!("must be within [0, {max_deg}] degrees"))
+        }
+    }
+}
+
+/// A count within [`lo`, `hi`].
+pub fn count_within(lo: usize, hi: usize) -> impl Fn(&usize) -> Check<String> {
+    move |n| {
+        if (lo..=hi).contains(n) {
+            Ok(())
+        } else {
+            Err(format!("must be within [{lo}, {hi}]"))
+        }
+    }
+}
+
+/// A number within [`lo`, `hi`].
+pub fn within(lo: f64, hi: f64) -> impl Fn(&f64) -> Check<String> {
+    move |v| {
+        if (lo..=hi).contains(v) {
+            Ok(())
+        } else {
+            Err(format!("must be within [{lo}, {hi}]"))
+        }
+    }
+}

@@ -1,0 +1,118 @@
+use super::*;
+use crate::pipeline::SlamOptions;
+
+fn slam(text: &str) -> Result<SlamOptions> {
+    from_toml_str(text, "slam")
+}
+
+fn message(text: &str) -> String {
+    slam(text).expect_err(text).to_string()
+}
+
+#[test]
+fn the_written_defaults_read_back_as_the_defaults() {
+    let text = to_toml(&SlamOptions::default(), "slam", " doc");
+    let table: toml::Table = toml::from_str(&text).unwrap();
+    let section = table["slam"].as_table().unwrap();
+    assert_eq!(
+        from_toml_table::<SlamOptions>(section, "slam").unwrap(),
+        SlamOptions::default()
+    );
+    // Changed values too.
+    let text = "[frontend]\nwindow_deg = 12.5\n[loop_closure.global]\nevery = 7\n";
+    let o = slam(text).unwrap();
+    let back = to_toml(&o, "slam", "");
+    let table: toml::Table = toml::from_str(&back).unwrap();
+    assert_eq!(
+        from_toml_table::<SlamOptions>(table["slam"].as_table().unwrap(), "slam").unwrap(),
+        o
+    );
+}
+
+#[test]
+fn missing_keys_take_their_defaults_and_angles_are_degrees() {
+    let o = slam("[frontend]\nwindow_deg = 12\n").unwrap();
+    assert_eq!(o.frontend.window_deg.rad(), 12f64.to_radians());
+    assert_eq!(o.frontend.window_deg.deg(), 12.0);
+    assert_eq!(o.loop_closure, SlamOptions::default().loop_closure);
+    assert_eq!(Angle::radians(0.25).rad(), 0.25);
+}
+
+#[test]
+fn an_unknown_key_names_its_table() {
+    assert!(
+        message("[loop_closure]\nmin_scor = 0.5\n")
+            .starts_with("[slam.loop_closure] min_scor: unknown key"),
+        "{}",
+        message("[loop_closure]\nmin_scor = 0.5\n")
+    );
+    assert!(message("nope = 1\n").starts_with("[slam] nope: unknown key"));
+    assert!(message("[frontend.icp]\nkernel_scale = 1\n")
+        .starts_with("[slam.frontend.icp] kernel_scale: unknown key"));
+}
+
+#[test]
+fn a_wrong_type_names_its_key() {
+    let m = message("[frontend]\nwindow_m = \"wide\"\n");
+    assert!(
+        m.starts_with("[slam.frontend] window_m: invalid type"),
+        "{m}"
+    );
+    let m = message("[frontend]\ncorrelative = \"sometimes\"\n");
+    assert!(
+        m.starts_with("[slam.frontend] correlative: unknown variant `sometimes`"),
+        "{m}"
+    );
+    let m = message("[loop_closure]\nevery = -3\n");
+    assert!(
+        m.starts_with("[slam.loop_closure] every: invalid value"),
+        "{m}"
+    );
+}
+
+#[test]
+fn a_value_out_of_range_is_rejected_with_its_key_path() {
+    assert_eq!(
+        message("[loop_closure]\nmin_score = 1.5\n"),
+        "[slam.loop_closure] min_score = 1.5: must be within [0, 1]"
+    );
+    assert_eq!(
+        message("[frontend.submap]\ncell_m = 0.0\n"),
+        "[slam.frontend.submap] cell_m = 0.0: must be a finite number > 0"
+    );
+    assert_eq!(
+        message("[frontend.icp]\nprior_fade = -1.0\n"),
+        "[slam.frontend.icp] prior_fade = -1.0: must be a finite number >= 0"
+    );
+    assert_eq!(
+        message("[frontend]\nscans_per_submap = 1\n"),
+        "[slam.frontend] scans_per_submap = 1: must be within [2, 100000]"
+    );
+    // Checked by the system itself, too, for options built in code.
+    let mut o = SlamOptions::default();
+    o.loop_closure.global.verify_min_score = 2.0;
+    assert_eq!(
+        crate::pipeline::Slam::new(o).err().map(|e| e.to_string()),
+        Some("[slam.loop_closure.global] verify_min_score = 2.0: must be within [0, 1]".into())
+    );
+}
+
+#[test]
+fn every_key_is_documented() {
+    fn walk(entries: &[Entry], path: &str) {
+        for e in entries {
+            assert!(!e.doc.trim().is_empty(), "{path}.{} has no doc", e.key);
+            if let Node::Table(children) = &e.node {
+                walk(children, &join(path, e.key));
+            }
+        }
+    }
+    walk(&SlamOptions::default().entries(), "slam");
+    let text = to_toml(&SlamOptions::default(), "slam", " doc");
+    let lines: Vec<&str> = text.lines().collect();
+    for (k, line) in lines.iter().enumerate() {
+        if line.contains(" = ") && !line.starts_with('#') {
+            assert!(k > 0 && lines[k - 1].starts_with('#'), "{line}");
+        }
+    }
+}

@@ -1,0 +1,42 @@
+//! 2D pose graphs in g2o format: `lidarslam optimize`.
+
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use lidarslam_core::pose_graph::g2o;
+use lidarslam_core::Error;
+
+use crate::errors::core_error;
+
+/// Optimizes a g2o 2D pose graph (text); the first vertex (or the file's FIX) is held fixed.
+/// Returns (optimized g2o text, report dict). A parse error names the line.
+#[pyfunction]
+#[pyo3(signature = (text, max_iterations=100))]
+pub(crate) fn optimize_g2o<'py>(
+    py: Python<'py>,
+    text: &str,
+    max_iterations: usize,
+) -> PyResult<(String, Bound<'py, PyDict>)> {
+    use lidarslam_core::pose_graph::levenberg_marquardt::{LevenbergMarquardt, LmOptions};
+    let (out, report, vertices, edges) = py
+        .detach(|| -> Result<_, Error> {
+            let mut g = g2o::parse(text)?;
+            let mut lm = LevenbergMarquardt::new(LmOptions {
+                max_iterations,
+                ..LmOptions::default()
+            })?;
+            let report = lm.optimize(&mut g.graph)?;
+            let (v, e) = (g.graph.nodes().len(), g.graph.edges().len());
+            Ok((g2o::write(&g.graph, Some(&g.ids))?, report, v, e))
+        })
+        .map_err(core_error)?;
+    let d = PyDict::new(py);
+    d.set_item("vertices", vertices)?;
+    d.set_item("edges", edges)?;
+    d.set_item("initial_chi2", report.initial_chi2)?;
+    d.set_item("final_chi2", report.final_chi2)?;
+    d.set_item("iterations", report.iterations)?;
+    d.set_item("converged", report.converged)?;
+    d.set_item("seconds", report.seconds)?;
+    Ok((out, d))
+}

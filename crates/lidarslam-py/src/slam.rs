@@ -1,0 +1,138 @@
+//! The SLAM system, and its options as the core defines them.
+
+use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray2};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use lidarslam_core::options::{from_toml_table, to_toml};
+use lidarslam_core::pipeline::{Slam as CoreSlam, SlamOptions};
+use lidarslam_core::pose_graph::g2o;
+
+use crate::convert::{pose_of, py_value, rows, toml_table};
+use crate::errors::core_error;
+
+/// The `[slam]` options from a table of overrides (nested dicts, TOML's keys; None =
+/// the defaults), checked: an unknown key, a wrong type or a bad value raises
+/// `InputError` naming the key path.
+fn options_of(table: Option<&Bound<'_, PyDict>>) -> PyResult<SlamOptions> {
+    let table = match table {
+        Some(d) => toml_table(d, "slam")?,
+        None => toml::Table::new(),
+    };
+    from_toml_table(&table, "slam").map_err(core_error)
+}
+
+/// The effective `[slam]` options (every key, defaults filled in) as nested dicts.
+#[pyfunction]
+#[pyo3(signature = (table=None))]
+pub(crate) fn slam_options<'py>(
+    py: Python<'py>,
+    table: Option<&Bound<'py, PyDict>>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let options = options_of(table)?;
+    let value = toml::Value::try_from(options)
+        .map_err(|e| crate::errors::InternalError::new_err(format!("options as TOML: {e}")))?;
+    py_value(py, &value)
+}
+
+/// The effective `[slam]` options as TOML text, every key with its documentation.
+#[pyfunction]
+#[pyo3(signature = (table=None))]
+pub(crate) fn slam_config_toml(table: Option<&Bound<'_, PyDict>>) -> PyResult<String> {
+    let options = options_of(table)?;
+    Ok(to_toml(
+        &options,
+        "slam",
+        " The full SLAM pipeline (`--matcher slam`): frontend tracking, submaps, loop closure, pose graph.",
+    ))
+}
+
+/// Odometry-free SLAM: frontend tracking against submaps, loop closure, pose graph.
+#[pyclass(module = "lidarslam._core")]
+pub(crate) struct Slam {
+    inner: CoreSlam,
+}
+
+#[pymethods]
+impl Slam {
+    /// `options`: the `[slam]` table's overrides (nested dicts, as in the TOML file).
+    #[new]
+    #[pyo3(signature = (options=None))]
+    fn new(options: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
+        Ok(Slam {
+            inner: CoreSlam::new(options_of(options)?).map_err(core_error)?,
+        })
+    }
+
+    /// Tracks a scan (points (N, 2) in the robot frame); returns its pose estimate.
+    /// `odometry` (x, y, theta), if given, predicts the motion since the previous scan.
+    #[pyo3(signature = (stamp, points, odometry=None))]
+    fn add_scan(
+        &mut self,
+        py: Python<'_>,
+        stamp: f64,
+        points: PyReadonlyArray2<'_, f64>,
+        odometry: Option<(f64, f64, f64)>,
+    ) -> PyResult<(f64, f64, f64)> {
+        let pts = rows::<2>("points", &points)?;
+        let odometry = odometry.map(|o| pose_of("odometry", o)).transpose()?;
+        let inner = &mut self.inner;
+        let p = py
+            .detach(|| inner.add_scan_with_odometry(stamp, &pts, odometry))
+            .map_err(core_error)?;
+        Ok((p.x, p.y, p.theta))
+    }
+
+    /// The final optimization; call after the last scan.
+    fn finish(&mut self, py: Python<'_>) -> PyResult<()> {
+        let inner = &mut self.inner;
+        py.detach(|| inner.finish()).map_err(core_error)
+    }
+
+    /// (stamps (N,), poses (N, 3)): one optimized pose per scan added.
+    fn trajectory<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray2<f64>>)> {
+        let t = self.inner.trajectory();
+        let stamps: Vec<f64> = t.iter().map(|(s, _)| *s).collect();
+        let poses: Vec<f64> = t.iter().flat_map(|(_, p)| [p.x, p.y, p.theta]).collect();
+        let n = stamps.len();
+        Ok((
+            PyArray1::from_vec(py, stamps),
+            PyArray1::from_vec(py, poses).reshape([n, 3])?,
+        ))
+    }
+
+    /// Counters: scans, nodes, submaps, loop searches and closures, optimizations, timings.
+    fn stats<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let s = self.inner.stats();
+        let d = PyDict::new(py);
+        d.set_item("scans", s.scans)?;
+        d.set_item("nodes", s.nodes)?;
+        d.set_item("submaps", s.submaps)?;
+        d.set_item("loop_searches", s.loop_searches)?;
+        d.set_item("loop_closures", s.loop_closures)?;
+        d.set_item("closures_removed", s.closures_removed)?;
+        d.set_item("closures_beyond_drift", s.closures_beyond_drift)?;
+        d.set_item("global_searches", s.global_searches)?;
+        d.set_item("global_closures", s.global_closures)?;
+        d.set_item("global_ambiguous", s.global_ambiguous)?;
+        d.set_item("optimizations", s.optimizations)?;
+        d.set_item("correlative_runs", s.correlative_runs)?;
+        d.set_item("retries", s.retries)?;
+        d.set_item("odometry_fallbacks", s.odometry_fallbacks)?;
+        d.set_item("optimize_seconds", s.optimize_seconds)?;
+        d.set_item("optimize_run_seconds", s.optimize_run_seconds)?;
+        d.set_item("loop_seconds", s.loop_seconds)?;
+        d.set_item("loop_search_seconds", s.loop_search_seconds)?;
+        d.set_item("match_ms_median", s.match_ms_median)?;
+        d.set_item("match_ms_p90", s.match_ms_p90)?;
+        Ok(d)
+    }
+
+    /// The pose graph in g2o format.
+    fn graph_g2o(&self) -> PyResult<String> {
+        g2o::write(self.inner.graph(), None).map_err(core_error)
+    }
+}
