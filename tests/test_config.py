@@ -26,17 +26,14 @@ def test_overrides_and_errors(tmp_path):
     p = tmp_path / "c.toml"
     p.write_text("[pattern]\nresolution = 200\n")
     assert load_config(p).pattern.resolution == 200.0
-    p.write_text("[pattern]\nresolutoin = 200\n")
-    with pytest.raises(InputError, match="unknown key `resolutoin`"):
-        load_config(p)
-    p.write_text("[nope]\n")
-    with pytest.raises(InputError, match="unknown section"):
-        load_config(p)
-    p.write_text("[pattern]\nresolution = 'high'\n")
-    with pytest.raises(InputError, match="expected float"):
-        load_config(p)
-    p.write_text("[pattern\n")
-    with pytest.raises(InputError, match="not valid TOML"):
-        load_config(p)
+    for text, message in (
+        ("[pattern]\nresolutoin = 200\n", "unknown key `resolutoin`"),
+        ("[nope]\n", "unknown section"),
+        ("[pattern]\nresolution = 'high'\n", "expected float"),
+        ("[pattern\n", "not valid TOML"),
+    ):
+        p.write_text(text)
+        with pytest.raises(InputError, match=message):
+            load_config(p)
     with pytest.raises(InputError, match="no such file"):
         load_config(tmp_path / "missing.toml")

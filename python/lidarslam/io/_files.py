@@ -126,3 +126,19 @@ def iter_lines(path: PathLike) -> Iterator[tuple[int, str]]:
             raise InputError(f"not a text file (cannot decode as UTF-8 after line {lineno})", p) from e
         except (OSError, EOFError, zlib.error) as e:
             raise InputError(f"cannot read: {e}", p) from e
+
+
+def iter_records(path: PathLike, names: tuple[str, ...]) -> Iterator[tuple[int, list[str]]]:
+    """Yield ``(line_number, fields)`` of each line that is not blank or a ``#`` comment.
+
+    The fields are the line split on whitespace, one per name in ``names``; a line
+    with another count raises InputError naming the file and line.
+    """
+    for lineno, line in iter_lines(path):
+        s = line.strip()
+        if not s or s.startswith("#"):
+            continue
+        fields = s.split()
+        if len(fields) != len(names):
+            raise InputError(f"expected {len(names)} fields ({' '.join(names)}), got {len(fields)}", path, lineno)
+        yield lineno, fields

@@ -13,7 +13,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from lidarslam.errors import InputError
-from lidarslam.io._files import PathLike, iter_lines
+from lidarslam.io._files import PathLike, iter_records
+
+_FIELDS = ("t1", "t2", "x", "y", "z", "roll", "pitch", "yaw")
 
 
 @dataclass
@@ -38,17 +40,9 @@ class Relations:
 def read_relations(path: PathLike) -> Relations:
     """Read a relations file; InputError (file and line) for malformed lines or no relations."""
     rows: list[tuple[float, float, float, float, float]] = []
-    for lineno, line in iter_lines(path):
-        s = line.strip()
-        if not s or s.startswith("#"):
-            continue
-        fields = s.split()
-        if len(fields) != 8:
-            raise InputError(
-                f"expected 8 fields (t1 t2 x y z roll pitch yaw), got {len(fields)}", path, lineno
-            )
+    for lineno, fields in iter_records(path, _FIELDS):
         values = []
-        for name, tok in zip(("t1", "t2", "x", "y", "z", "roll", "pitch", "yaw"), fields):
+        for name, tok in zip(_FIELDS, fields):
             try:
                 v = float(tok)
             except ValueError:

@@ -12,10 +12,11 @@ import math
 import numpy as np
 
 from lidarslam.errors import InputError
-from lidarslam.io._files import PathLike, atomic_write, iter_lines
+from lidarslam.io._files import PathLike, atomic_write, iter_records
 from lidarslam.types import Trajectory
 
 HEADER = "# timestamp x y z qx qy qz qw"
+_FIELDS = ("timestamp", "x", "y", "z", "qx", "qy", "qz", "qw")
 
 
 def _fmt(v: float) -> str:
@@ -55,17 +56,7 @@ def read_tum(path: PathLike) -> Trajectory:
     """
     stamps: list[float] = []
     poses: list[tuple[float, float, float]] = []
-    for lineno, line in iter_lines(path):
-        s = line.strip()
-        if not s or s.startswith("#"):
-            continue
-        fields = s.split()
-        if len(fields) != 8:
-            raise InputError(
-                f"expected 8 fields (timestamp x y z qx qy qz qw), got {len(fields)}",
-                path,
-                lineno,
-            )
+    for lineno, fields in iter_records(path, _FIELDS):
         try:
             v = [float(x) for x in fields]
         except ValueError:
