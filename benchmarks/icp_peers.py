@@ -95,7 +95,7 @@ from lidarslam.se2 import relative, wrap_angle  # noqa: E402
 
 BAG = "intel/intel.orig.bag"
 RELATIONS = "intel/intel.relations"
-MAX_RANGE = 30.0  # the pipeline's default [slam] max_range
+MAX_RANGE = 30.0  # the pipeline's default [slam.frontend.submap] grid_range_m
 NEIGHBOURS_SG = 10  # small_gicp normals / covariances (it needs at least 5)
 NEIGHBOURS_O3D = 20
 EXTRUDE = 0.05  # metres between the copies of an extruded cloud
@@ -132,11 +132,11 @@ def _se2(t: np.ndarray) -> tuple[float, float, float]:
 def our_methods(d: float, iterations: int) -> list[Method]:
     def icp(**kw):
         return lambda target, scan: _core.icp_match(
-            target, scan, max_correspondence_distance=d, max_iterations=iterations, **kw
+            target, scan, max_correspondence_m=d, max_iterations=iterations, **kw
         ).pose
 
     build = lambda p: _core.IcpTarget(p)  # noqa: E731
-    loose = dict(translation_tolerance=1e-3, rotation_tolerance=math.radians(0.1))
+    loose = dict(translation_tolerance_m=1e-3, rotation_tolerance_rad=math.radians(0.1))
     return [
         Method("ours point-to-line", "lidarslam", build, icp()),
         Method("ours point-to-line, small_gicp's tolerances", "lidarslam", build, icp(**loose)),
@@ -170,7 +170,7 @@ def small_gicp_methods(d: float, iterations: int) -> list[Method]:
                 source,
                 tree,
                 registration_type=kind,
-                max_correspondence_distance=d,
+                max_correspondence_m=d,
                 num_threads=1,
                 max_iterations=iterations,
             )

@@ -98,16 +98,20 @@ def test_bad_input_file_is_one_line_and_exit_2(tmp_path):
         (["simulate", "--world", "moon", "--out", "{tmp}/s"], "unknown world"),
         (["sweep", "--resolutions", "a,b", "--out", "{tmp}/w"], "--resolutions"),
         (["config", "--config", "{tmp}/missing.toml"], "missing.toml"),
-        (["run", "{sim}", "--config", "{tmp}/bad_slam.toml"], "bad_slam.toml: [slam]"),
-        (["run", "{sim}", "--config", "{tmp}/bad_bar.toml"], "bad_bar.toml: [slam] invalid parameter `global_verify_min_score`: must be in [0, 1], got 1.5"),
+        (["run", "{sim}", "--config", "{tmp}/bad_slam.toml"], "bad_slam.toml: [slam.frontend] correlative: unknown variant `sometimes`"),
+        (["run", "{sim}", "--config", "{tmp}/bad_bar.toml"], "bad_bar.toml: [slam.loop_closure.global] verify_min_score = 1.5: must be within [0, 1]"),
+        (["run", "{sim}", "--config", "{tmp}/bad_key.toml"], "bad_key.toml: [slam.loop_closure] dummy: unknown key"),
+        (["run", "{sim}", "--config", "{tmp}/bad_map.toml"], "bad_map.toml: [map] resolution = 0.0: must be > 0"),
         (["run", "{tmp}/junk.bag"], "not a ROS bag"),
         (["run", "{tmp}/junk.bag", "--angle-convention", "uniform"], "does not apply to a bag (choose message or carmen)"),
         (["run", "{sim}", "--angle-convention", "message"], "does not apply to a CARMEN log (choose carmen or uniform)"),
     ],
 )
 def test_bad_arguments_exit_2(args, needle, tmp_path, simulated):
-    (tmp_path / "bad_slam.toml").write_text('[slam]\ncorrelative = "sometimes"\n')
-    (tmp_path / "bad_bar.toml").write_text("[slam]\nglobal_verify_min_score = 1.5\n")
+    (tmp_path / "bad_slam.toml").write_text('[slam.frontend]\ncorrelative = "sometimes"\n')
+    (tmp_path / "bad_bar.toml").write_text("[slam.loop_closure.global]\nverify_min_score = 1.5\n")
+    (tmp_path / "bad_key.toml").write_text("[slam.loop_closure]\ndummy = 1\n")
+    (tmp_path / "bad_map.toml").write_text("[map]\nresolution = 0.0\n")
     (tmp_path / "junk.bag").write_text("junk\n")
     args = [a.format(tmp=tmp_path, sim=simulated) for a in args]
     p = cli(*args)

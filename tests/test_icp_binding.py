@@ -83,7 +83,7 @@ def test_point_to_point_and_kernels_run():
     truth = _relative((ORIGIN[0] + 0.05, ORIGIN[1], ORIGIN[2]))
     for metric in ("point_to_line", "point_to_point"):
         for kernel in ("cauchy", "huber", "none"):
-            r = _core.icp_match(target, scan, metric=metric, kernel=kernel, kernel_scale=0.1)
+            r = _core.icp_match(target, scan, metric=metric, kernel=kernel, kernel_scale_m=0.1)
             assert math.hypot(r.pose[0] - truth[0], r.pose[1] - truth[1]) < 0.02, (metric, kernel, r)
 
 
@@ -96,11 +96,12 @@ def test_bad_input_raises_value_error():
         (lambda: _core.icp_match(np.zeros((0, 2)), good), "empty scan"),
         (lambda: _core.icp_match(good, good, (math.nan, 0.0, 0.0)), "initial must be finite"),
         (lambda: _core.icp_match(good, good + [math.inf, 0.0]), "non-finite"),
-        (lambda: _core.icp_match(good, good, metric="plane"), "metric must be"),
-        (lambda: _core.icp_match(good, good, kernel="tukey"), "kernel must be"),
-        (lambda: _core.icp_match(good, good, kernel_scale=0.0), "kernel_scale"),
-        (lambda: _core.icp_match(good, good, max_correspondence_distance=-1.0), "max_correspondence_distance"),
-        (lambda: _core.icp_match(good, good, prior_weight=(-1.0, 0.0)), "prior_weight"),
+        (lambda: _core.icp_match(good, good, metric="plane"), "metric: unknown variant `plane`"),
+        (lambda: _core.icp_match(good, good, kernel="tukey"), "kernel: unknown variant `tukey`"),
+        (lambda: _core.icp_match(good, good, kernel_scale_m=0.0), "kernel_scale_m = 0.0"),
+        (lambda: _core.icp_match(good, good, max_correspondence_m=-1.0), "max_correspondence_m = -1.0"),
+        (lambda: _core.icp_match(good, good, prior_translation=-1.0), "prior_translation = -1.0"),
+        (lambda: _core.icp_match(good, good, nope=1.0), "nope: unknown key"),
         (lambda: _core.icp_match(good, good, neighbours=1), "neighbours"),
         (lambda: _core.IcpTarget(np.zeros((4, 1))), "target_points must have shape"),
     ]

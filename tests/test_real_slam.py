@@ -107,11 +107,11 @@ def test_intel_at_carmen_beam_spacing_turns_as_its_relations(shared_data):
 def test_freiburg_079_look_alike_offices_do_not_bend_the_map(shared_data):
     """Twice the loop searches (every 5th node) on the whole Freiburg 079 log. Its rows of
     identical offices then give four closures 2.4-3.7 m off that agree with each other, so
-    confirmation passes them; beyond the drift limit (``loop_max_drift_rate``) they need a
+    confirmation passes them; beyond the drift limit (``[slam.loop_closure] max_drift_rate``) they need a
     closure to another pass, which look-alike offices of one corridor do not give."""
     bag = read_bag(shared_data / "fr079" / "fr079.orig.bag", odometry=False)
     cfg = Config()
-    cfg = dataclasses.replace(cfg, slam=dataclasses.replace(cfg.slam, loop_every=5))
+    cfg = dataclasses.replace(cfg, slam={"loop_closure": {"every": 5}})
     r = run_slam(bag, cfg, laser_offset=bag.info.laser_offset)
     e = metrics.relations_error(
         metrics.at_offset(r.trajectory, bag.info.laser_offset), read_relations(shared_data / "fr079" / "fr079.relations")

@@ -109,7 +109,7 @@ def test_match_times_are_reported(office):
 
 def test_tracking_only_is_worse_than_with_loop_closure_or_equal(office):
     cfg, sim = office
-    off = dataclasses.replace(cfg, slam=dataclasses.replace(cfg.slam, loop_closure=False))
+    off = dataclasses.replace(cfg, slam={"loop_closure": {"enabled": False}})
     r = run_slam(sim.scans, off)
     assert r.stats["loop_closures"] == 0
     assert metrics.evaluate(r.trajectory, sim.ground_truth)["ate_rmse"] < 0.2
@@ -130,11 +130,16 @@ def test_laser_offset_is_applied(office):
     np.testing.assert_allclose(moved[:, :2], base[:, :2], atol=0.02)
 
 
-def test_bad_options_and_points_are_value_errors():
-    with pytest.raises(ValueError, match="unknown SLAM option"):
-        _core.Slam(nope=1)
-    with pytest.raises(ValueError, match="correlative"):
-        _core.Slam(correlative="sometimes")
+def test_bad_options_and_points_are_input_errors():
+    with pytest.raises(_core.InputError, match=r"^\[slam\] nope: unknown key"):
+        _core.Slam({"nope": 1})
+    with pytest.raises(_core.InputError, match=r"^\[slam.frontend\] correlative: unknown variant `sometimes`"):
+        _core.Slam({"frontend": {"correlative": "sometimes"}})
+    with pytest.raises(_core.InputError, match=r"^\[slam.loop_closure\] min_score = 1.5: must be within \[0, 1\]$"):
+        _core.Slam({"loop_closure": {"min_score": 1.5}})
+    with pytest.raises(_core.InputError, match=r"^\[slam.frontend.icp\] prior_fade = -1.0: must be"):
+        _core.Slam({"frontend": {"icp": {"prior_fade": -1}}})
+    assert issubclass(_core.InputError, ValueError)
     s = _core.Slam()
     with pytest.raises(ValueError, match="non-finite"):
         s.add_scan(0.0, np.array([[np.nan, 0.0]]))
@@ -153,7 +158,7 @@ def test_odometry_prediction_carries_jumps_that_constant_velocity_misses(office)
     gt = sim.ground_truth.poses[:800:4]
     noisy = gt + rng.normal(0.0, [0.005, 0.005, np.radians(0.2)], gt.shape)
     with_odometry = [dataclasses.replace(s, odometry=tuple(p)) for s, p in zip(scans, noisy)]
-    off = dataclasses.replace(cfg, slam=dataclasses.replace(cfg.slam, loop_closure=False))
+    off = dataclasses.replace(cfg, slam={"loop_closure": {"enabled": False}})
     plain = run_slam(with_odometry, off)
     odo = run_slam(with_odometry, off, odometry=True)
     truth = dataclasses.replace(sim.ground_truth, timestamps=sim.ground_truth.timestamps[:800:4], poses=gt)

@@ -75,25 +75,44 @@ def icp_match(
     scan_points: npt.NDArray[np.float64],
     initial: tuple[float, float, float] = (0.0, 0.0, 0.0),
     *,
-    metric: Literal["point_to_line", "point_to_point"] = "point_to_line",
-    kernel: Literal["cauchy", "huber", "none"] = "cauchy",
-    kernel_scale: float = 0.05,
-    max_correspondence_distance: float = 0.5,
-    max_iterations: int = 50,
-    translation_tolerance: float = 1e-5,
-    rotation_tolerance: float = 1e-5,
-    prior_weight: tuple[float, float] = (0.0, 0.0),
-    prior_fade: float = 0.0,
     neighbours: int = 5,
+    **options: float | int | str,
 ) -> MatchResult:
     """ICP of ``scan_points`` (M, 2) against ``target`` ((N, 2) points or an IcpTarget)
-    from ``initial``: the pose of the scan in the target frame. ``neighbours`` fits the
-    target's lines when ``target`` is points. Bad shapes or options raise ValueError."""
+    from ``initial``: the pose of the scan in the target frame. ``options`` are the core's
+    ICP options by their TOML keys (``metric``, ``kernel``, ``kernel_scale_m``,
+    ``max_correspondence_m``, ``max_iterations``, ``translation_tolerance_m``,
+    ``rotation_tolerance_rad``, ``prior_translation``, ``prior_rotation``,
+    ``prior_fade``; see ``lidarslam config``), the others at their defaults.
+    ``neighbours`` fits the target's lines when ``target`` is points. Bad shapes raise
+    ValueError, bad options InputError."""
+
+Table = dict[str, "float | int | bool | str | list[float] | Table"]
+
+class InputError(ValueError):
+    """Bad input data or a bad option value (the message names the option's key path)."""
+
+class IoError(OSError):
+    """Reading or writing a file failed."""
+
+class NumericalError(ArithmeticError):
+    """A numerical failure where there should be none."""
+
+class InternalError(RuntimeError):
+    """A bug in lidarslam (e.g. a background thread that panicked)."""
+
+def slam_options(table: Table | None = None) -> Table:
+    """The effective [slam] options (every key, defaults filled in) from ``table``'s
+    overrides (nested dicts, the TOML keys), checked: raises InputError naming the key."""
+
+def slam_config_toml(table: Table | None = None) -> str:
+    """The effective [slam] options as TOML, every key with its documentation."""
 
 class Slam:
-    """Odometry-free SLAM; keyword options are the keys of the [slam] config section (but max_range)."""
+    """Odometry-free SLAM; ``options`` is the [slam] table's overrides (nested dicts, as
+    in the TOML file: ``{"loop_closure": {"enabled": False}}``)."""
 
-    def __init__(self, **options: float | int | bool | str) -> None: ...
+    def __init__(self, options: Table | None = None) -> None: ...
     def add_scan(
         self, stamp: float, points: npt.NDArray[np.float64], odometry: tuple[float, float, float] | None = None
     ) -> tuple[float, float, float]: ...

@@ -12,7 +12,6 @@ from pathlib import Path
 from collections.abc import Callable
 from typing import Annotated, Any, Optional
 
-import click
 import typer
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
@@ -55,10 +54,10 @@ def command(name: str | None = None) -> Callable[[Callable[..., None]], Callable
                 # The core's `NumericalError`: not the input's fault as far as we know.
                 print(f"lidarslam: error: {_first_line(e)}", file=sys.stderr)
                 raise typer.Exit(1) from None
-            except (click.exceptions.Exit, click.exceptions.Abort, click.ClickException):
+            except (typer.Exit, typer.Abort):
                 raise
             except BaseException as e:  # noqa: BLE001 - a bug (the core's InternalError, a Rust panic, ours)
-                if isinstance(e, (SystemExit, GeneratorExit)):
+                if isinstance(e, (SystemExit, GeneratorExit)) or type(e).__module__.split(".")[0] in ("click", "typer"):
                     raise
                 print(
                     f"lidarslam: internal error ({type(e).__name__}): {_first_line(e)}\n"
