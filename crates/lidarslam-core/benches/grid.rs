@@ -3,12 +3,10 @@
 //! a submap built scan by scan; the max pyramid of branch and bound; and what loop
 //! closure rebuilds on demand for a finished submap (grid and pyramid from its points).
 //!
-//! Scene (`scenes::search_room`): a 10 m x 8 m room; 360-beam scans (the Freiburg
+//! Scene (`lidarslam_core::testing::room`): a 10 m x 8 m room; 360-beam scans (the Freiburg
 //! logs' beam count), 20 m range; 5 cm cells, sigma 5 cm (the SLAM defaults).
 
 use std::hint::black_box;
-
-mod scenes;
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
 use lidarslam_core::grid::occupancy::OccupancyGrid;
@@ -17,8 +15,8 @@ use lidarslam_core::grid::pyramid::MaxPyramid;
 use lidarslam_core::grid::GridGeometry;
 use lidarslam_core::matching::branch_and_bound::DEFAULT_DEPTH;
 use lidarslam_core::submap::{Submap, SubmapOptions};
+use lidarslam_core::testing::{self, scan};
 use lidarslam_core::Pose2;
-use scenes::scan;
 
 /// Poses along an ellipse (3.8 m x 1 m half-axes) clear of the obstacles, `n` of them.
 fn path(n: usize) -> Vec<Pose2> {
@@ -35,7 +33,7 @@ fn path(n: usize) -> Vec<Pose2> {
 }
 
 fn grids(c: &mut Criterion) {
-    let world = scenes::search_room();
+    let world = testing::room();
     let poses = path(40);
     let scans: Vec<Vec<[f64; 2]>> = poses.iter().map(|p| scan(&world, p, 360, 20.0)).collect();
     let options = SubmapOptions::default();

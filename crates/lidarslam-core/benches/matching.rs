@@ -2,7 +2,7 @@
 //! of the study's loops (same answer, checked here before timing), at several
 //! resolutions; and the study's ICP.
 //!
-//! Scene (`scenes::pattern_scans`): a 10 m x 8 m room with two boxes and a pillar, seen
+//! Scene (`lidarslam_core::testing::pattern_scans`): a 10 m x 8 m room with two boxes and a pillar, seen
 //! by a 3600-beam lidar from two poses 4 cm apart; search distance ±0.1 m. The naive
 //! reference visits every cell of the matrices for every displacement, so it is timed
 //! with few samples and only up to 200 cells/m; the fast one is timed up to 500.
@@ -11,21 +11,20 @@
 
 use std::hint::black_box;
 
-mod scenes;
-
 use criterion::{criterion_group, criterion_main, Criterion};
 use lidarslam_core::matching::pattern::{naive_match, pattern_match, PatternOptions};
 use lidarslam_core::matching::study_icp::{study_icp, StudyIcpOptions};
+use lidarslam_core::testing;
 use lidarslam_core::Pose2;
 
 fn pattern(c: &mut Criterion) {
-    let (prev, cur) = scenes::pattern_scans();
+    let (prev, cur) = testing::pattern_scans();
     let mut g = c.benchmark_group("pattern");
     g.sample_size(10);
     for res in [50.0, 100.0, 200.0, 300.0, 500.0] {
         let opts = PatternOptions {
             resolution: res,
-            search_distance: scenes::PATTERN_SEARCH_DISTANCE,
+            search_distance: testing::PATTERN_SEARCH_DISTANCE,
         };
         g.bench_function(format!("fast/{res}"), |b| {
             b.iter(|| pattern_match(&opts, black_box(&prev), black_box(&cur), &Pose2::IDENTITY))

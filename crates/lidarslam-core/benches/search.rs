@@ -5,13 +5,9 @@
 //! window of ±1 m, ±30 degrees (the loop-closure scale), and by the exhaustive search
 //! in the frontend's window of ±0.15 m, ±10 degrees. Pyramid build: the 7-level
 //! branch-and-bound target over that grid. ICP: two 720-beam scans 0.15 m and
-//! 3 degrees apart. Scenes in `scenes/mod.rs`.
+//! 3 degrees apart. Scenes in `lidarslam_core::testing`.
 
 use std::hint::black_box;
-
-mod scenes;
-
-use scenes::scan;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use lidarslam_core::grid::probability::{ProbabilityGrid, ProbabilityOptions};
@@ -22,20 +18,12 @@ use lidarslam_core::matching::correlative::{CorrelativeMatcher, CorrelativeOptio
 use lidarslam_core::matching::icp::{Icp, IcpMetric, IcpOptions, IcpTarget, DEFAULT_NEIGHBOURS};
 use lidarslam_core::matching::search::{self, SearchWindow};
 use lidarslam_core::matching::ScanMatcher;
+use lidarslam_core::testing::{self, scan};
 use lidarslam_core::Pose2;
 
 fn searches(c: &mut Criterion) {
-    let world = scenes::search_room();
-    let mut map = Vec::new();
-    for p in [
-        Pose2::new(0.0, 0.0, 0.0),
-        Pose2::new(2.5, 2.0, 1.0),
-        Pose2::new(-2.5, 2.0, 2.0),
-        Pose2::new(-2.5, -2.5, 3.0),
-        Pose2::new(2.5, -2.5, 4.0),
-    ] {
-        map.extend(p.transform_points(&scan(&world, &p, 1440, 20.0)));
-    }
+    let world = testing::room();
+    let map = testing::five_view_map(&world);
     let grid = ProbabilityGrid::from_points(&map, 20.0, ProbabilityOptions::default()).unwrap();
     let truth = Pose2::new(0.4, -0.3, 0.2);
     let s = scan(&world, &truth, 360, 20.0);
@@ -44,19 +32,7 @@ fn searches(c: &mut Criterion) {
         linear: 1.0,
         angular: 30f64.to_radians(),
     };
-    let exhaustive = CorrelativeMatcher {
-        options: CorrelativeOptions {
-            window,
-            min_score: 0.5,
-        },
-    };
-    let bnb = BranchAndBoundMatcher {
-        options: BranchAndBoundOptions {
-            window,
-            min_score: 0.5,
-            prune_below_min_score: false,
-        },
-    };
+    let (exhaustive, bnb) = testing::matchers(window, 0.5);
     // As loop closure runs it: nodes whose bound is below the minimum score are pruned
     // (the optimum is the same whenever it reaches that score, as here).
     let pruned = BranchAndBoundMatcher {
@@ -148,7 +124,7 @@ fn searches(c: &mut Criterion) {
 }
 
 fn icp(c: &mut Criterion) {
-    let world = scenes::search_room();
+    let world = testing::room();
     let target_points = scan(&world, &Pose2::IDENTITY, 720, 20.0);
     let s = scan(&world, &Pose2::new(0.1, -0.1, 3f64.to_radians()), 720, 20.0);
     let target = IcpTarget::new(&target_points, DEFAULT_NEIGHBOURS).unwrap();

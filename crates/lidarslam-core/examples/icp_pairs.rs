@@ -25,6 +25,7 @@ use std::time::Instant;
 
 use lidarslam_core::matching::icp::{Icp, IcpOptions, IcpTarget, DEFAULT_NEIGHBOURS};
 use lidarslam_core::matching::ScanMatcher;
+use lidarslam_core::testing;
 use lidarslam_core::Pose2;
 
 fn read_scans(path: &str) -> Vec<Vec<[f64; 2]>> {
@@ -91,13 +92,9 @@ fn main() {
             }
             if shuffle {
                 // Fisher-Yates with SplitMix64, seeded by the pair.
-                let mut state = k as u64;
+                let mut rng = testing::Rng(k as u64);
                 for i in (1..a.len()).rev() {
-                    state = state.wrapping_add(0x9E3779B97F4A7C15);
-                    let mut z = state;
-                    z = (z ^ (z >> 30)).wrapping_mul(0xBF58476D1CE4E5B9);
-                    z = (z ^ (z >> 27)).wrapping_mul(0x94D049BB133111EB);
-                    a.swap(i, ((z ^ (z >> 31)) % (i as u64 + 1)) as usize);
+                    a.swap(i, (rng.next_u64() % (i as u64 + 1)) as usize);
                 }
             }
             // The fastest of `inner` runs of each (robust to other jobs on the machine).

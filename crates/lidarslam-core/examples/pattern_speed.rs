@@ -2,7 +2,7 @@
 //!
 //! `cargo run --release -p lidarslam-core --example pattern_speed [-- OPTIONS]`
 //!
-//! The scene of `benches/matching.rs` (`benches/scenes/mod.rs`: a 10 m x 8 m room,
+//! The scene of `benches/matching.rs` (`lidarslam_core::testing::pattern_scans`: a 10 m x 8 m room,
 //! 3600-beam scans 4 cm apart, search distance ±0.1 m). For each resolution it runs
 //! the naive transcription of the study's loops once and the fast implementation
 //! several times (the median is reported), checks that both return the identical
@@ -13,12 +13,10 @@
 //! Options: `--resolutions 50,100,200` (default 50,100,200,300,500), `--fast-runs N`
 //! (default 15), `--json` (one JSON object on stdout instead of the table).
 
-#[path = "../benches/scenes/mod.rs"]
-mod scenes;
-
 use std::time::Instant;
 
 use lidarslam_core::matching::pattern::{naive_match, pattern_match, PatternOptions};
+use lidarslam_core::testing;
 use lidarslam_core::Pose2;
 
 struct Row {
@@ -80,12 +78,12 @@ fn main() {
             std::process::exit(2);
         }
     };
-    let (prev, cur) = scenes::pattern_scans();
+    let (prev, cur) = testing::pattern_scans();
     let mut rows = Vec::new();
     for &resolution in &resolutions {
         let opts = PatternOptions {
             resolution,
-            search_distance: scenes::PATTERN_SEARCH_DISTANCE,
+            search_distance: testing::PATTERN_SEARCH_DISTANCE,
         };
         let mut times = Vec::with_capacity(runs);
         let mut fast = None;

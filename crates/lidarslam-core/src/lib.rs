@@ -14,6 +14,10 @@ pub mod pose_graph;
 pub mod scan;
 pub mod sim;
 pub mod submap;
+/// Fixtures of the unit tests, benches and examples (seeded RNG, simulated scenes,
+/// shared set-up): not API, hidden from the documentation and free to change.
+#[doc(hidden)]
+pub mod testing;
 
 pub use error::{Error, Result};
 pub use geometry::Pose2;

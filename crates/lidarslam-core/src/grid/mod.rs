@@ -1,5 +1,6 @@
 //! Grids over the plane: the occupancy map built from estimated poses.
 
+pub mod cells;
 pub mod occupancy;
 pub mod probability;
 pub mod pyramid;

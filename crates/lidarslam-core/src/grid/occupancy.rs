@@ -349,7 +349,7 @@ mod tests {
 
     /// Scans from random poses in a 6 m x 4 m box, some returns far outside it.
     fn random_scans(n: usize, seed: u64) -> (Vec<Pose2>, Vec<Vec<[f64; 2]>>) {
-        let mut rng = crate::matching::search::scenes::Rng(seed);
+        let mut rng = crate::testing::Rng(seed);
         let poses: Vec<Pose2> = (0..n)
             .map(|_| Pose2::new(6.0 * rng.next(), 4.0 * rng.next(), 7.0 * rng.next()))
             .collect();

@@ -28,7 +28,8 @@
 //! memory. Other grids keep f32 levels.
 
 use crate::error::{Error, Result};
-use crate::grid::probability::{CellView, Cells, CodedView, ProbabilityGrid};
+use crate::grid::cells::{CellView, Cells, CodedView};
+use crate::grid::probability::ProbabilityGrid;
 
 /// Most levels a pyramid may have (2^11 = 2048-cell blocks at the top).
 pub const MAX_LEVELS: usize = 12;
@@ -296,8 +297,7 @@ mod tests {
     use super::*;
     use crate::grid::probability::ProbabilityOptions;
     use crate::grid::GridGeometry;
-
-    use crate::matching::search::scenes::Rng;
+    use crate::testing::{grid_options, Rng};
 
     fn brute(grid: &ProbabilityGrid, h: usize, x: i64, y: i64) -> f32 {
         let mut m = f32::NEG_INFINITY;
@@ -319,12 +319,7 @@ mod tests {
             );
             let unknown = if case % 2 == 0 { 0.1 } else { 0.5 };
             let values: Vec<f32> = (0..w * h).map(|_| (rng.next() as f32).min(1.0)).collect();
-            let opts = ProbabilityOptions {
-                sigma: 0.0,
-                unknown,
-                hit: 1.0,
-                margin: 0.0,
-            };
+            let opts = grid_options(0.0, unknown);
             let grid = ProbabilityGrid::from_values(
                 GridGeometry::new([0.0, 0.0], 1.0, w, h).unwrap(),
                 values,
@@ -392,12 +387,7 @@ mod tests {
         );
         // 256 distinct values (unknown among them) are coded; 257 are not.
         let g = GridGeometry::new([0.0, 0.0], 1.0, 16, 17).unwrap();
-        let opts = ProbabilityOptions {
-            sigma: 0.0,
-            unknown: 0.0,
-            hit: 1.0,
-            margin: 0.0,
-        };
+        let opts = grid_options(0.0, 0.0);
         for (n, coded) in [(256, true), (257, false)] {
             let values: Vec<f32> = (0..16 * 17)
                 .map(|i| ((i * 7919) % n) as f32 / 512.0)
@@ -422,12 +412,7 @@ mod tests {
     #[test]
     fn hand_built_levels() {
         // 4 x 1 grid [0.2, 0.9, 0.3, 0.4], unknown 0.1.
-        let opts = ProbabilityOptions {
-            sigma: 0.0,
-            unknown: 0.1,
-            hit: 1.0,
-            margin: 0.0,
-        };
+        let opts = grid_options(0.0, 0.1);
         let g = GridGeometry::new([0.0, 0.0], 1.0, 4, 1).unwrap();
         let grid = ProbabilityGrid::from_values(g, vec![0.2, 0.9, 0.3, 0.4], opts).unwrap();
         let pyr = MaxPyramid::new(&grid, 3).unwrap();

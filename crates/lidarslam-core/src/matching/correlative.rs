@@ -19,7 +19,8 @@ use rayon::prelude::*;
 
 use crate::error::Result;
 use crate::geometry::Pose2;
-use crate::grid::probability::{CellView, ProbabilityGrid};
+use crate::grid::cells::CellView;
+use crate::grid::probability::ProbabilityGrid;
 use crate::matching::search::{self, Candidate, RotatedScan, SearchWindow};
 use crate::matching::{MatchResult, ScanMatcher};
 
@@ -204,28 +205,12 @@ impl ScanMatcher for CorrelativeMatcher {
 mod tests {
     use super::*;
     use crate::error::Error;
-    use crate::geometry::wrap_angle;
     use crate::grid::probability::ProbabilityOptions;
     use crate::grid::GridGeometry;
-    use crate::matching::search::scenes::{room, scan, Rng};
     use crate::matching::search::score;
-
-    fn tiny() -> ProbabilityGrid {
-        // 4 x 3 grid of 1 m cells, one hit at cell (1, 1).
-        let g = GridGeometry::new([0.0, 0.0], 1.0, 4, 3).unwrap();
-        let mut grid = ProbabilityGrid::new(
-            g,
-            ProbabilityOptions {
-                sigma: 0.0,
-                unknown: 0.1,
-                hit: 1.0,
-                margin: 0.0,
-            },
-        )
-        .unwrap();
-        grid.insert_points(&Pose2::IDENTITY, &[[1.5, 1.5]]).unwrap();
-        grid
-    }
+    use crate::testing::{
+        assert_recovers_random_poses, five_view_map, one_hit_grid, random_grid, room, Rng,
+    };
 
     fn matcher(linear: f64, angular: f64, min_score: f64) -> CorrelativeMatcher {
         CorrelativeMatcher {
@@ -238,7 +223,7 @@ mod tests {
 
     #[test]
     fn hand_built_grid_known_scores() {
-        let grid = tiny();
+        let grid = one_hit_grid();
         // One point in cell (0, 0): the hit is one step up and right.
         let r = matcher(1.0, 0.0, 0.5)
             .match_scan(&grid, &[[0.5, 0.5]], &Pose2::IDENTITY)
@@ -269,16 +254,7 @@ mod tests {
         // columns that leave the grid on either side.
         let mut rng = Rng(5);
         let g = GridGeometry::new([0.0, 0.0], 1.0, 7, 5).unwrap();
-        let values: Vec<f32> = (0..35).map(|_| rng.next() as f32).collect();
-        let grid = ProbabilityGrid::from_values(
-            g,
-            values,
-            ProbabilityOptions {
-                unknown: 0.3,
-                ..Default::default()
-            },
-        )
-        .unwrap();
+        let grid = random_grid(&mut rng, g, 0.3);
         let view = grid.view();
         let scan = RotatedScan {
             angle: 0,
@@ -310,16 +286,7 @@ mod tests {
         // on every side.
         let mut rng = Rng(11);
         let g = GridGeometry::new([-2.0, -1.5], 10.0, 40, 30).unwrap();
-        let values: Vec<f32> = (0..1200).map(|_| rng.next() as f32).collect();
-        let grid = ProbabilityGrid::from_values(
-            g,
-            values,
-            ProbabilityOptions {
-                unknown: 0.2,
-                ..Default::default()
-            },
-        )
-        .unwrap();
+        let grid = random_grid(&mut rng, g, 0.2);
         for case in 0..12 {
             let n = 5 + case * 7;
             let scan: Vec<[f64; 2]> = (0..n)
@@ -367,61 +334,23 @@ mod tests {
         // case here is 0.83 steps, 1.46 in the wider branch-and-bound test).
         let world = room();
         let res = 20.0;
-        let mut map_points = Vec::new();
-        for p in [
-            Pose2::new(0.0, 0.0, 0.0),
-            Pose2::new(2.5, 2.0, 1.0),
-            Pose2::new(-2.5, 2.0, 2.0),
-            Pose2::new(-2.5, -2.5, 3.0),
-            Pose2::new(2.5, -2.5, 4.0),
-        ] {
-            map_points.extend(p.transform_points(&scan(&world, &p, 1440, 20.0)));
-        }
+        let map_points = five_view_map(&world);
         let grid =
             ProbabilityGrid::from_points(&map_points, res, ProbabilityOptions::default()).unwrap();
         let m = matcher(0.3, 8f64.to_radians(), 0.5);
-        let mut rng = Rng(42);
-        for case in 0..50 {
-            let truth = Pose2::new(
-                rng.uniform(-1.0, 1.0),
-                rng.uniform(-1.0, 1.0),
-                rng.uniform(-3.1, 3.1),
-            );
-            let initial = Pose2::new(
-                truth.x + rng.uniform(-0.25, 0.25),
-                truth.y + rng.uniform(-0.25, 0.25),
-                truth.theta + rng.uniform(-7f64.to_radians(), 7f64.to_radians()),
-            );
-            let s = scan(&world, &truth, 360, 20.0);
-            let r = m.match_scan(&grid, &s, &initial).unwrap();
-            let d_max = s.iter().map(|p| p[0].hypot(p[1])).fold(0.0, f64::max);
-            let step = search::angular_step(1.0 / res, d_max);
-            assert!(
-                (r.pose.x - truth.x).abs() <= 1.0 / res,
-                "case {case}: {:?} vs {truth:?}",
-                r.pose
-            );
-            assert!(
-                (r.pose.y - truth.y).abs() <= 1.0 / res,
-                "case {case}: {:?} vs {truth:?}",
-                r.pose
-            );
-            assert!(
-                wrap_angle(r.pose.theta - truth.theta).abs() <= 2.0 * step,
-                "case {case}: {:?} vs {truth:?}",
-                r.pose
-            );
-            assert!(
-                r.converged && r.score > 0.8,
-                "case {case}: score {}",
-                r.score
-            );
-        }
+        assert_recovers_random_poses(
+            &world,
+            res,
+            42,
+            (0.25, 7f64.to_radians()),
+            0.8,
+            |s, initial| m.match_scan(&grid, s, initial).unwrap(),
+        );
     }
 
     #[test]
     fn bad_inputs_are_errors() {
-        let grid = tiny();
+        let grid = one_hit_grid();
         let m = CorrelativeMatcher::default();
         assert!(matches!(
             m.match_scan(&grid, &[], &Pose2::IDENTITY),

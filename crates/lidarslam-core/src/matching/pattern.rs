@@ -383,7 +383,7 @@ pub fn naive_match(
 mod tests {
     use super::*;
 
-    use crate::matching::search::scenes::Rng;
+    use crate::testing::Rng;
 
     fn room_scan(px: f64, py: f64, n: usize) -> Vec<[f64; 2]> {
         // Points on the walls of a 6 m x 4 m room centred at the origin, seen from (px, py).

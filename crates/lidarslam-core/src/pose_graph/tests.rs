@@ -4,24 +4,12 @@
 
 use super::*;
 use crate::geometry::wrap_angle;
+use crate::testing::Rng;
 use std::f64::consts::PI;
 
-/// xorshift64*: a tiny seeded generator, so tests need no RNG crate.
-struct Rng(u64);
-
-impl Rng {
-    fn uniform(&mut self) -> f64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
-    }
-    fn range(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * self.uniform()
-    }
-    fn pose(&mut self, t: f64) -> Pose2 {
-        Pose2::new(self.range(-t, t), self.range(-t, t), self.range(-PI, PI))
-    }
+/// A random pose within `±t` metres on each axis, any heading.
+fn random_pose(rng: &mut Rng, t: f64) -> Pose2 {
+    Pose2::new(rng.uniform(-t, t), rng.uniform(-t, t), rng.uniform(-PI, PI))
 }
 
 const INFO: Mat3 = [[100.0, 5.0, -2.0], [5.0, 80.0, 3.0], [-2.0, 3.0, 400.0]];
@@ -31,7 +19,11 @@ fn jacobians_match_numerical_differentiation() {
     let mut rng = Rng(7);
     let h = 1e-6;
     for _ in 0..200 {
-        let (xi, xj, z) = (rng.pose(10.0), rng.pose(10.0), rng.pose(3.0));
+        let (xi, xj, z) = (
+            random_pose(&mut rng, 10.0),
+            random_pose(&mut rng, 10.0),
+            random_pose(&mut rng, 3.0),
+        );
         let (a, b) = edge_jacobians(&xi, &xj, &z);
         for (which, jac) in [(0, a), (1, b)] {
             for c in 0..3 {
@@ -68,7 +60,11 @@ fn jacobians_match_numerical_differentiation() {
 fn edge_error_is_t2v_of_the_composition() {
     let mut rng = Rng(11);
     for _ in 0..100 {
-        let (xi, xj, z) = (rng.pose(10.0), rng.pose(10.0), rng.pose(3.0));
+        let (xi, xj, z) = (
+            random_pose(&mut rng, 10.0),
+            random_pose(&mut rng, 10.0),
+            random_pose(&mut rng, 3.0),
+        );
         let d = z.inverse().compose(&xi.inverse().compose(&xj));
         let e = edge_error(&xi, &xj, &z);
         assert!((e[0] - d.x).abs() < 1e-9 && (e[1] - d.y).abs() < 1e-9);
@@ -293,9 +289,9 @@ fn noisy_ring(n: usize, loop_every: usize, noise: f64, seed: u64) -> (PoseGraph,
     g.add_node(truth[0]).unwrap(); // fixed: the optimum of a consistent graph is the truth
     for t in &truth[1..] {
         g.add_node(Pose2::new(
-            t.x + rng.range(-0.3, 0.3),
-            t.y + rng.range(-0.3, 0.3),
-            t.theta + rng.range(-0.2, 0.2),
+            t.x + rng.uniform(-0.3, 0.3),
+            t.y + rng.uniform(-0.3, 0.3),
+            t.theta + rng.uniform(-0.2, 0.2),
         ))
         .unwrap();
     }
@@ -304,9 +300,9 @@ fn noisy_ring(n: usize, loop_every: usize, noise: f64, seed: u64) -> (PoseGraph,
     for (i, j) in pairs {
         let z = truth[i].between(&truth[j]);
         let z = Pose2::new(
-            z.x + rng.range(-noise, noise),
-            z.y + rng.range(-noise, noise),
-            z.theta + rng.range(-noise, noise),
+            z.x + rng.uniform(-noise, noise),
+            z.y + rng.uniform(-noise, noise),
+            z.theta + rng.uniform(-noise, noise),
         );
         g.add_edge(Edge::new(i, j, z, INFO)).unwrap();
     }
