@@ -49,7 +49,7 @@ def test_pattern_fast_equals_naive_through_the_bindings():
 def test_study_icp_recovers_a_small_displacement():
     # Points 6 cm / 4 cm apart: a shift under half the spacing pairs every point with its twin.
     d = np.array([0.013, -0.007])
-    r = _core.study_icp(_room_points(n=100, diagonal=False), _room_points(*d, n=100, diagonal=False), 0.01)
+    r = _core.study_icp(_room_points(n=100, diagonal=False), _room_points(*d, n=100, diagonal=False), 0.01, 5)
     np.testing.assert_allclose(r.pose[:2], d, atol=1e-9)
 
 
@@ -60,11 +60,11 @@ def test_bindings_reject_bad_arrays():
     with pytest.raises(ValueError, match="empty"):
         _core.pattern_match(np.zeros((0, 2)), good, 50.0, 0.1)
     with pytest.raises(ValueError, match="non-finite"):
-        _core.study_icp(good, np.array([[np.nan, 0.0]]), 0.01)
+        _core.study_icp(good, np.array([[np.nan, 0.0]]), 0.01, 5)
     with pytest.raises(ValueError, match="resolution"):
         _core.pattern_match(good, good, -1.0, 0.1)
     with pytest.raises(ValueError, match="offsets"):
-        _core.occupancy_map(np.zeros((2, 3)), np.zeros((3, 2)), np.array([0, 5, 3]), 20.0)
+        _core.occupancy_map(np.zeros((2, 3)), np.zeros((3, 2)), np.array([0, 5, 3]), 20.0, 1.0, 0.7, 0.4, 0.98)
 
 
 def _small_run():

@@ -34,7 +34,7 @@ def study_icp(
     previous: npt.NDArray[np.float64],
     current: npt.NDArray[np.float64],
     bin_size: float,
-    top_bins: int = 5,
+    top_bins: int,
     initial: tuple[float, float, float] = (0.0, 0.0, 0.0),
 ) -> MatchResult: ...
 def occupancy_map(
@@ -42,20 +42,20 @@ def occupancy_map(
     points: npt.NDArray[np.float64],
     offsets: npt.NDArray[np.int64],
     resolution: float,
-    margin: float = 1.0,
-    p_hit: float = 0.7,
-    p_miss: float = 0.4,
-    p_clamp: float = 0.98,
+    margin: float,
+    p_hit: float,
+    p_miss: float,
+    p_clamp: float,
 ) -> tuple[npt.NDArray[np.float32], tuple[float, float]]: ...
 def occupancy_pixels(
     poses: npt.NDArray[np.float64],
     points: npt.NDArray[np.float64],
     offsets: npt.NDArray[np.int64],
     resolution: float,
-    margin: float = 1.0,
-    p_hit: float = 0.7,
-    p_miss: float = 0.4,
-    p_clamp: float = 0.98,
+    margin: float,
+    p_hit: float,
+    p_miss: float,
+    p_clamp: float,
 ) -> tuple[npt.NDArray[np.uint8], tuple[float, float]]: ...
 def optimize_g2o(text: str, max_iterations: int = 100) -> tuple[str, dict[str, float | int | bool]]: ...
 def release_free_memory() -> bool: ...

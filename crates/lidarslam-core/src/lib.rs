@@ -13,7 +13,6 @@ pub mod matching;
 pub mod options;
 pub mod pipeline;
 pub mod pose_graph;
-pub mod scan;
 pub mod sim;
 pub mod submap;
 /// Fixtures of the unit tests, benches and examples (seeded RNG, simulated scenes,

@@ -11,11 +11,11 @@
 //! full-resolution grid and a 7-level pyramid for every finished submap cost
 //! gigabytes on an hour-long log.
 
-use std::collections::HashSet;
 use std::sync::Arc;
 
 use crate::error::Result;
 use crate::geometry::Pose2;
+use crate::grid::cell_set::CellSet;
 use crate::grid::probability::{ProbabilityGrid, ProbabilityOptions};
 use crate::grid::GridGeometry;
 use crate::matching::branch_and_bound::BranchAndBoundTarget;
@@ -76,9 +76,8 @@ pub struct Submap {
     points: Vec<[f64; 2]>,
     /// ...and beyond it (ICP only).
     far_points: Vec<[f64; 2]>,
-    voxels: HashSet<(i64, i64)>,
+    voxels: CellSet,
     grid_range: f64,
-    voxel: f64,
     neighbours: usize,
     /// Shared with the loop-closure searches running in the background (see `Slam`).
     icp: Option<Arc<IcpTarget>>,
@@ -187,9 +186,8 @@ impl Submap {
             resolution: res,
             points: Vec::new(),
             far_points: Vec::new(),
-            voxels: HashSet::new(),
+            voxels: CellSet::new(options.voxel_m),
             grid_range: options.grid_range_m,
-            voxel: options.voxel_m,
             neighbours: options.neighbours,
             icp: None,
             previous: None,
@@ -220,10 +218,7 @@ impl Submap {
             if is_near {
                 ends.push(p);
             }
-            if self.voxels.insert((
-                (p[0] / self.voxel).floor() as i64,
-                (p[1] / self.voxel).floor() as i64,
-            )) {
+            if self.voxels.insert(p) {
                 if is_near {
                     self.points.push(p)
                 } else {
@@ -288,7 +283,7 @@ impl Submap {
         if !self.finished {
             self.icp_target()?;
             self.grid = None;
-            self.voxels = HashSet::new();
+            self.voxels.clear();
             self.points = Vec::new(); // the ICP target holds a copy, in the same order
             self.far_points = Vec::new();
             self.seen = Some(Arc::new(SeenMask::from_rays(&self.rays)));

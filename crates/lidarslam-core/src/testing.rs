@@ -248,3 +248,28 @@ pub fn assert_recovers_random_poses(
         );
     }
 }
+
+/// The first point of every `voxel`-sized square cell, in input order (a thinned scan).
+pub fn voxel_downsample(points: &[[f64; 2]], voxel: f64) -> Vec<[f64; 2]> {
+    let mut cells = crate::grid::cell_set::CellSet::new(voxel);
+    points
+        .iter()
+        .copied()
+        .filter(|p| cells.insert(*p))
+        .collect()
+}
+
+/// A 12 m x 9 m room with three partition walls and the given round pillars (no
+/// symmetry to alias).
+pub fn furnished_room(pillars: Vec<[f64; 3]>) -> World {
+    let walls = vec![
+        [0.0, 0.0, 12.0, 0.0],
+        [12.0, 0.0, 12.0, 9.0],
+        [12.0, 9.0, 0.0, 9.0],
+        [0.0, 9.0, 0.0, 0.0],
+        [4.0, 0.0, 4.0, 2.5],
+        [8.0, 9.0, 8.5, 6.0],
+        [0.0, 5.0, 1.5, 5.5],
+    ];
+    World::new(walls, pillars).unwrap()
+}

@@ -21,10 +21,7 @@ pub(crate) fn optimize_g2o<'py>(
     let (out, report, vertices, edges) = py
         .detach(|| -> Result<_, Error> {
             let mut g = g2o::parse(text)?;
-            let mut lm = LevenbergMarquardt::new(LmOptions {
-                max_iterations,
-                ..LmOptions::default()
-            })?;
+            let mut lm = LevenbergMarquardt::new(LmOptions::with_iterations(max_iterations))?;
             let report = lm.optimize(&mut g.graph)?;
             let (v, e) = (g.graph.nodes().len(), g.graph.edges().len());
             Ok((g2o::write(&g.graph, Some(&g.ids))?, report, v, e))

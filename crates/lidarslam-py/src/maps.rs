@@ -50,7 +50,7 @@ fn map_scans(
 /// sensor frame, scan `k` being rows `offsets[k]..offsets[k+1]`. Returns (probabilities
 /// (H, W) float32 with NaN = unknown, row 0 = lowest y; (origin_x, origin_y)).
 #[pyfunction]
-#[pyo3(signature = (poses, points, offsets, resolution, margin=1.0, p_hit=0.7, p_miss=0.4, p_clamp=0.98))]
+#[pyo3(signature = (poses, points, offsets, resolution, margin, p_hit, p_miss, p_clamp))]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn occupancy_map<'py>(
     py: Python<'py>,
@@ -84,7 +84,7 @@ pub(crate) fn occupancy_map<'py>(
 /// `occupancy_map`'s probabilities; (origin_x, origin_y)). Built in bands of rows: memory
 /// for one byte per cell, not a float grid of the whole map.
 #[pyfunction]
-#[pyo3(signature = (poses, points, offsets, resolution, margin=1.0, p_hit=0.7, p_miss=0.4, p_clamp=0.98))]
+#[pyo3(signature = (poses, points, offsets, resolution, margin, p_hit, p_miss, p_clamp))]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn occupancy_pixels<'py>(
     py: Python<'py>,

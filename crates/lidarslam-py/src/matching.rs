@@ -88,7 +88,7 @@ pub(crate) fn pattern_match<'py>(
 
 /// The study's ICP: nearest-neighbour vectors, histogram, mean of the top bins.
 #[pyfunction]
-#[pyo3(name = "study_icp", signature = (previous, current, bin_size, top_bins=5, initial=(0.0, 0.0, 0.0)))]
+#[pyo3(name = "study_icp", signature = (previous, current, bin_size, top_bins, initial=(0.0, 0.0, 0.0)))]
 pub(crate) fn study_icp_match<'py>(
     py: Python<'py>,
     previous: PyReadonlyArray2<'py, f64>,

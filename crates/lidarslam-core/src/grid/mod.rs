@@ -1,5 +1,9 @@
-//! Grids over the plane: the occupancy map built from estimated poses.
+//! Grids over the plane: the probability grids scans are matched against
+//! (`probability`, its max-pooled `pyramid`, the `cells` views the matchers read), the
+//! occupancy map built from estimated poses (`occupancy`), and the cells points fall in
+//! (`cell_set`).
 
+pub mod cell_set;
 pub mod cells;
 pub mod occupancy;
 pub mod probability;

@@ -6,6 +6,7 @@ use super::search::{search, Closure};
 use super::LoopClosureOptions;
 use crate::error::Result;
 use crate::geometry::Pose2;
+use crate::grid::cell_set::CellSet;
 use crate::matching::branch_and_bound::{BranchAndBoundMatcher, BranchAndBoundOptions};
 use crate::matching::search::SearchWindow;
 use crate::matching::ScanMatcher;
@@ -132,17 +133,13 @@ pub fn global_query(
         return Vec::new();
     };
     let r2 = grid_range * grid_range;
-    let mut seen = std::collections::HashSet::new();
+    let mut seen = CellSet::new(resolution);
     let mut out = Vec::new();
     for &(pose, points) in nodes.iter().rev() {
         let rel = last.between(&pose);
         for q in points.iter().filter(|p| p[0] * p[0] + p[1] * p[1] <= r2) {
             let p = rel.transform_point(*q);
-            let cell = (
-                (p[0] / resolution).floor() as i64,
-                (p[1] / resolution).floor() as i64,
-            );
-            if seen.insert(cell) {
+            if seen.insert(p) {
                 out.push(p);
             }
         }

@@ -5,7 +5,7 @@ use crate::submap::{LoopTarget, Submap, SubmapOptions};
 
 /// The pipeline tests' furnished room (no symmetry to alias).
 fn room() -> World {
-    crate::pipeline::tests::furnished_room(vec![[6.0, 4.5, 0.6], [10.0, 2.0, 0.3], [2.5, 7.5, 0.4]])
+    crate::testing::furnished_room(vec![[6.0, 4.5, 0.6], [10.0, 2.0, 0.3], [2.5, 7.5, 0.4]])
 }
 
 /// A finished submap of scans along a short drive, anchored at the first pose.

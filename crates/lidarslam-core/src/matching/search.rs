@@ -331,10 +331,5 @@ pub(crate) fn check_min_score(min_score: f64) -> Result<f64> {
     }
 }
 
-/// The old path of the test scenes, kept for the ICP tests (`matching/icp*`) until they
-/// use [`crate::testing`] directly.
-#[cfg(test)]
-pub(crate) use crate::testing as scenes;
-
 #[cfg(test)]
 mod tests;

@@ -325,4 +325,4 @@ impl Slam {
 }
 
 #[cfg(test)]
-pub(crate) mod tests;
+mod tests;

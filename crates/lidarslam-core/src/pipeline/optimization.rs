@@ -78,10 +78,7 @@ impl Schedule {
         }
         let t0 = Instant::now();
         let mut copy = graph.clone();
-        let options = LmOptions {
-            max_iterations: iterations,
-            ..LmOptions::default()
-        };
+        let options = LmOptions::with_iterations(iterations);
         let pending = background.submit(move || -> Result<(Vec<Pose2>, f64)> {
             let report = LevenbergMarquardt::new(options)?.optimize(&mut copy)?;
             Ok((copy.nodes().to_vec(), report.seconds))
@@ -104,10 +101,7 @@ impl Schedule {
         }
         // A fresh optimizer per call: nodes arrive between calls, so the structure cache
         // of a kept one would never be reused.
-        let mut lm = LevenbergMarquardt::new(LmOptions {
-            max_iterations: iterations,
-            ..LmOptions::default()
-        })?;
+        let mut lm = LevenbergMarquardt::new(LmOptions::with_iterations(iterations))?;
         let report = lm.optimize(graph)?;
         stats.optimizations += 1;
         stats.optimize_seconds += report.seconds;

@@ -1,18 +1,5 @@
 use super::*;
-
-/// A 12 m x 9 m room with three partition walls and the given round pillars.
-pub(crate) fn furnished_room(pillars: Vec<[f64; 3]>) -> crate::sim::World {
-    let walls = vec![
-        [0.0, 0.0, 12.0, 0.0],
-        [12.0, 0.0, 12.0, 9.0],
-        [12.0, 9.0, 0.0, 9.0],
-        [0.0, 9.0, 0.0, 0.0],
-        [4.0, 0.0, 4.0, 2.5],
-        [8.0, 9.0, 8.5, 6.0],
-        [0.0, 5.0, 1.5, 5.5],
-    ];
-    crate::sim::World::new(walls, pillars).unwrap()
-}
+use crate::testing::furnished_room;
 
 /// Two laps of a circle in a furnished room, scans every 3 cm: loops close.
 fn two_laps(options: SlamOptions) -> (Vec<(f64, Pose2)>, SlamStats) {

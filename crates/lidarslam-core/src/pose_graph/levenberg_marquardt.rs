@@ -75,6 +75,14 @@ impl Default for LmOptions {
 }
 
 impl LmOptions {
+    /// The defaults, with at most `max_iterations` iterations.
+    pub fn with_iterations(max_iterations: usize) -> LmOptions {
+        LmOptions {
+            max_iterations,
+            ..LmOptions::default()
+        }
+    }
+
     pub fn validate(&self) -> Result<()> {
         crate::error::non_negative("relative_cost_tolerance", self.relative_cost_tolerance)?;
         crate::error::non_negative("step_tolerance", self.step_tolerance)?;

@@ -5,8 +5,8 @@
 use super::cholesky::cholesky;
 use super::prior::translation_prior;
 use super::*;
-use crate::matching::search::scenes::{room, scan, Rng};
-use crate::scan::voxel_downsample;
+use crate::testing::voxel_downsample;
+use crate::testing::{room, scan, Rng};
 
 pub(super) fn icp(metric: IcpMetric) -> Icp {
     Icp {
@@ -65,7 +65,7 @@ fn a_faded_prior_still_pins_a_corridor_s_axis() {
     // A featureless corridor: the scan fixes y and the heading, not x. From a guess
     // 0.2 m off along the axis and 0.1 m across, with the prior on the guess: x stays
     // at the guess (the faded prior keeps its full weight there) and y is the truth's.
-    let world = crate::matching::search::scenes::corridor();
+    let world = crate::testing::corridor();
     let target = IcpTarget::new(
         &scan(&world, &Pose2::IDENTITY, 720, 15.0),
         DEFAULT_NEIGHBOURS,
@@ -204,7 +204,7 @@ fn point_to_point_recovers_fifty_poses_noise_free() {
     // neighbour: up to 9 mm / 0.44 deg off here; point-to-line has no such problem.)
     // Tolerance: 1 mm, 0.05 degrees.
     let world = room();
-    let points = voxel_downsample(&scan(&world, &Pose2::IDENTITY, 720, 20.0), 0.1).unwrap();
+    let points = voxel_downsample(&scan(&world, &Pose2::IDENTITY, 720, 20.0), 0.1);
     let target = IcpTarget::new(&points, DEFAULT_NEIGHBOURS).unwrap();
     let m = icp(IcpMetric::PointToPoint);
     let results = assert_recovers(
@@ -258,7 +258,7 @@ fn point_to_point_within_millimetres_with_one_centimetre_noise() {
     // 0.3 m away). Tolerance: 3 mm, 0.05 degrees.
     let world = room();
     let mut rng = Rng(10);
-    let points = voxel_downsample(&scan(&world, &Pose2::IDENTITY, 720, 20.0), 0.1).unwrap();
+    let points = voxel_downsample(&scan(&world, &Pose2::IDENTITY, 720, 20.0), 0.1);
     let target = IcpTarget::new(&jitter(&mut rng, &points, 0.01), DEFAULT_NEIGHBOURS).unwrap();
     let m = Icp {
         options: IcpOptions {

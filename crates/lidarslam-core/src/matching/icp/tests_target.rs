@@ -4,7 +4,7 @@
 use super::nearest::{self, Fan, KdTree2};
 use super::tests::{icp, jitter, random_cases};
 use super::*;
-use crate::matching::search::scenes::{room, scan, Rng};
+use crate::testing::{room, scan, Rng};
 
 #[test]
 fn kept_correspondences_equal_fresh_searches() {

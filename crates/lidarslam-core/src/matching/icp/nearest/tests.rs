@@ -3,7 +3,7 @@
 
 use super::*;
 use crate::geometry::Pose2;
-use crate::matching::search::scenes::{room, scan, Rng};
+use crate::testing::{room, scan, Rng};
 
 /// Point sets for the search tests: uniform, on lines (like scans), on a coarse grid
 /// (many equal distances) and with duplicates; sizes across the leaf size.
