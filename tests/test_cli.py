@@ -101,7 +101,7 @@ def test_bad_input_file_is_one_line_and_exit_2(tmp_path):
         (["run", "{sim}", "--config", "{tmp}/bad_slam.toml"], "bad_slam.toml: [slam.frontend] correlative: unknown variant `sometimes`"),
         (["run", "{sim}", "--config", "{tmp}/bad_bar.toml"], "bad_bar.toml: [slam.loop_closure.global] verify_min_score = 1.5: must be within [0, 1]"),
         (["run", "{sim}", "--config", "{tmp}/bad_key.toml"], "bad_key.toml: [slam.loop_closure] dummy: unknown key"),
-        (["run", "{sim}", "--config", "{tmp}/bad_map.toml"], "bad_map.toml: [map] resolution = 0.0: must be > 0"),
+        (["run", "{sim}", "--config", "{tmp}/bad_map.toml"], "bad_map.toml: [map] cell_m = 0.0: must be > 0"),
         (["run", "{tmp}/junk.bag"], "not a ROS bag"),
         (["run", "{tmp}/junk.bag", "--angle-convention", "uniform"], "does not apply to a bag (choose message or carmen)"),
         (["run", "{sim}", "--angle-convention", "message"], "does not apply to a CARMEN log (choose carmen or uniform)"),
@@ -111,7 +111,7 @@ def test_bad_arguments_exit_2(args, needle, tmp_path, simulated):
     (tmp_path / "bad_slam.toml").write_text('[slam.frontend]\ncorrelative = "sometimes"\n')
     (tmp_path / "bad_bar.toml").write_text("[slam.loop_closure.global]\nverify_min_score = 1.5\n")
     (tmp_path / "bad_key.toml").write_text("[slam.loop_closure]\ndummy = 1\n")
-    (tmp_path / "bad_map.toml").write_text("[map]\nresolution = 0.0\n")
+    (tmp_path / "bad_map.toml").write_text("[map]\ncell_m = 0.0\n")
     (tmp_path / "junk.bag").write_text("junk\n")
     args = [a.format(tmp=tmp_path, sim=simulated) for a in args]
     p = cli(*args)
@@ -177,3 +177,30 @@ def test_optimize_bad_file_names_the_line(tmp_path):
     g.write_text("VERTEX_SE2 0 0 0 0\nEDGE_SE2 0 x\n")
     p = cli("optimize", str(g))
     assert p.returncode == 2 and "bad.g2o: line 2:" in p.stderr and "Traceback" not in p.stderr
+
+
+def test_failures_are_one_line_with_the_status_of_their_kind():
+    from lidarslam import _core
+    from lidarslam.cli import failure
+    from lidarslam.errors import InputError
+
+    class PanicException(BaseException):  # what pyo3 raises for a Rust panic
+        pass
+
+    cases = [
+        (InputError("bad line", "x.log", 3), 2, "lidarslam: error: x.log:3: bad line"),
+        (_core.InputError("[slam] nope: unknown key"), 2, "lidarslam: error: [slam] nope: unknown key"),
+        (_core.IoError("x: cannot read"), 2, "lidarslam: error: x: cannot read"),
+        (FileNotFoundError("no such file"), 2, "lidarslam: error: no such file"),
+        (_core.NumericalError("numerical failure: solve"), 1, "lidarslam: error: numerical failure: solve"),
+        (_core.InternalError("internal error: the background work panicked"), 1, "lidarslam: internal error (InternalError)"),
+        (PanicException("index out of bounds\nmore"), 1, "lidarslam: internal error (PanicException): index out of bounds"),
+        (KeyError("k"), 1, "lidarslam: internal error (KeyError)"),
+        (KeyboardInterrupt(), 130, "lidarslam: interrupted"),
+    ]
+    for e, status, start in cases:
+        code, message = failure(e)
+        assert (code, message.startswith(start)) == (status, True), (e, code, message)
+        if status == 1 and "internal" in start:
+            assert message.splitlines()[1].startswith("lidarslam: this is a bug")
+    assert issubclass(_core.InputError, ValueError) and issubclass(_core.NumericalError, ArithmeticError)

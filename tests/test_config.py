@@ -52,21 +52,21 @@ def test_each_slam_default_is_defined_once_in_the_core():
 
 def test_overrides_and_errors(tmp_path):
     p = tmp_path / "c.toml"
-    p.write_text("[pattern]\nresolution = 200\n[slam.loop_closure]\nevery = 5\n")
+    p.write_text("[pattern]\ncells_per_m = 200\n[slam.loop_closure]\nevery = 5\n")
     cfg = load_config(p)
-    assert cfg.pattern.resolution == 200.0
+    assert cfg.pattern.cells_per_m == 200.0
     assert slam_settings(cfg)["loop_closure"]["every"] == 5
     assert slam_settings(cfg)["loop_closure"]["min_score"] == 0.65
     for text, message in (
-        ("[pattern]\nresolutoin = 200\n", "unknown key `resolutoin`"),
+        ("[pattern]\ncells_per_mm = 200\n", "unknown key `cells_per_mm`"),
         ("[nope]\n", "unknown section"),
-        ("[pattern]\nresolution = 'high'\n", "expected float"),
+        ("[pattern]\ncells_per_m = 'high'\n", "expected float"),
         ("[pattern\n", "not valid TOML"),
         ("[slam.loop_closure]\ndummy = 1\n", r"c.toml: \[slam.loop_closure\] dummy: unknown key"),
         ("[slam.frontend.icp]\nprior_fade = -1\n", r"c.toml: \[slam.frontend.icp\] prior_fade = -1.0: must be a finite number >= 0"),
         ("[slam.frontend]\nwindow_m = 'wide'\n", r"c.toml: \[slam.frontend\] window_m: invalid type"),
         ("[slam]\nloop_every = 5\n", r"c.toml: \[slam\] loop_every: unknown key"),
-        ("[map]\nresolution = 0\n", r"c.toml: \[map\] resolution = 0.0: must be > 0"),
+        ("[map]\ncell_m = 0\n", r"c.toml: \[map\] cell_m = 0.0: must be > 0"),
     ):
         p.write_text(text)
         with pytest.raises(InputError, match=message):

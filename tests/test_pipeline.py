@@ -92,7 +92,7 @@ def test_tracking_a_simulated_run_is_accurate_and_deterministic():
 def test_map_shows_the_walls():
     cfg, sim = _small_run()
     probs, origin = build_map(sim.ground_truth.poses, sim.scans, cfg.map)
-    res = cfg.map.resolution
+    res = cfg.map.cell_m
 
     def p_at(x, y):
         return probs[int((y - origin[1]) / res), int((x - origin[0]) / res)]
@@ -106,7 +106,7 @@ def test_map_shows_the_walls():
 @pytest.mark.parametrize("resolution, every", [(0.05, 1), (0.005, 10)])
 def test_map_pixels_in_bands_are_the_probabilities_pixels(resolution, every):
     cfg, sim = _small_run()
-    mc = dataclasses.replace(cfg.map, resolution=resolution)  # 0.005: 15 M cells, four bands
+    mc = dataclasses.replace(cfg.map, cell_m=resolution)  # 0.005: 15 M cells, four bands
     poses, scans = sim.ground_truth.poses[::every], sim.scans[::every]
     pixels, origin = build_map_pixels(poses, scans, mc)
     probs, origin_p = build_map(poses, scans, mc)

@@ -35,36 +35,43 @@ def _first_line(e: BaseException) -> str:
     return str(e).splitlines()[0] if str(e) else type(e).__name__
 
 
+def failure(e: BaseException) -> tuple[int, str] | None:
+    """The exit status and message of a command that raised ``e``, or None to let it
+    through (typer's own exits and usage errors). Bad input (ours, the core's
+    ``InputError``, a file that cannot be read): 2; a numerical failure (the core's
+    ``NumericalError``): 1; anything else is a bug (the core's ``InternalError``, a Rust
+    panic, ours): 1, with a request to report it. Always one line of cause, never a
+    traceback."""
+    if isinstance(e, (typer.Exit, typer.Abort, SystemExit, GeneratorExit)):
+        return None
+    if type(e).__module__.split(".")[0] in ("click", "typer"):
+        return None
+    if isinstance(e, KeyboardInterrupt):
+        return 130, "lidarslam: interrupted"
+    if isinstance(e, (InputError, ValueError, OSError)):
+        return 2, f"lidarslam: error: {_first_line(e)}"
+    if isinstance(e, ArithmeticError):
+        return 1, f"lidarslam: error: {_first_line(e)}"
+    return 1, (
+        f"lidarslam: internal error ({type(e).__name__}): {_first_line(e)}\n"
+        "lidarslam: this is a bug; please report it with the command that caused it"
+    )
+
+
 def command(name: str | None = None) -> Callable[[Callable[..., None]], Callable[..., None]]:
-    """Registers a subcommand whose bad input ends in one line on stderr and exit status 2."""
+    """Registers a subcommand whose failures end in one line on stderr (see `failure`)."""
 
     def register(f: Callable[..., None]) -> Callable[..., None]:
         @functools.wraps(f)
         def wrapper(*args: Any, **kwargs: Any) -> None:
             try:
                 f(*args, **kwargs)
-            except (InputError, ValueError, OSError) as e:
-                # Bad input (ours, the core's `InputError`, a file that cannot be read).
-                print(f"lidarslam: error: {_first_line(e)}", file=sys.stderr)
-                raise typer.Exit(2) from None
-            except KeyboardInterrupt:
-                print("lidarslam: interrupted", file=sys.stderr)
-                raise typer.Exit(130) from None
-            except ArithmeticError as e:
-                # The core's `NumericalError`: not the input's fault as far as we know.
-                print(f"lidarslam: error: {_first_line(e)}", file=sys.stderr)
-                raise typer.Exit(1) from None
-            except (typer.Exit, typer.Abort):
-                raise
-            except BaseException as e:  # noqa: BLE001 - a bug (the core's InternalError, a Rust panic, ours)
-                if isinstance(e, (SystemExit, GeneratorExit)) or type(e).__module__.split(".")[0] in ("click", "typer"):
+            except BaseException as e:  # noqa: BLE001 - sorted by `failure`
+                outcome = failure(e)
+                if outcome is None:
                     raise
-                print(
-                    f"lidarslam: internal error ({type(e).__name__}): {_first_line(e)}\n"
-                    "lidarslam: this is a bug; please report it with the command that caused it",
-                    file=sys.stderr,
-                )
-                raise typer.Exit(1) from None
+                print(outcome[1], file=sys.stderr)
+                raise typer.Exit(outcome[0]) from None
 
         return app.command(name)(wrapper)
 
@@ -376,7 +383,7 @@ def sweep(
             values = [float(v) for v in resolutions.split(",") if v.strip()]
         except ValueError:
             raise InputError(f"--resolutions must be comma-separated numbers, got {resolutions!r}") from None
-        cfg = dataclasses.replace(cfg, sweep=dataclasses.replace(cfg.sweep, resolutions=values))
+        cfg = dataclasses.replace(cfg, sweep=dataclasses.replace(cfg.sweep, cells_per_m=values))
     out.mkdir(parents=True, exist_ok=True)
     with _progress() as progress:
         task = progress.add_task("sweep", total=scans_per_sweep(cfg))

@@ -36,7 +36,7 @@ class LidarConfig:
     range_min: float = 0.05  # metres; readings below it are no return
     noise_std: float = 0.005  # Gaussian range noise, metres (standard deviation)
     dropout: float = 0.0  # probability that a beam returns nothing
-    resolution: float = 0.0  # cells per metre at which the world is rasterized; 0 = exact geometry
+    raster_cells_per_m: float = 0.0  # cells per metre at which the world is rasterized; 0 = exact geometry
 
 
 @dataclass
@@ -55,7 +55,7 @@ class SimConfig:
 class PatternConfig:
     """The study's pattern match."""
 
-    resolution: float = 50.0  # cells per metre of the 0/1 matrices
+    cells_per_m: float = 50.0  # cells per metre of the 0/1 matrices
     search_distance: float = 0.15  # farthest motion tried between two scans, metres (per axis)
 
 
@@ -63,7 +63,7 @@ class PatternConfig:
 class StudyIcpConfig:
     """The study's ICP (nearest-neighbour vectors, histogram, mean of the top bins)."""
 
-    resolution: float = 50.0  # histogram bins per metre (bin width = 1 / resolution)
+    bins_per_m: float = 50.0  # histogram bins per metre (bin width = 1 / bins_per_m)
     top_bins: int = 5  # number of most frequent vectors averaged (the study: five)
 
 
@@ -71,14 +71,14 @@ class StudyIcpConfig:
 class MapConfig:
     """The occupancy grid written as map.pgm / map.yaml / map.png."""
 
-    resolution: float = 0.05  # metres per cell (ROS map_server convention)
+    cell_m: float = 0.05  # metres per cell (the map.yaml's resolution, ROS map_server's convention)
     p_hit: float = 0.7  # probability a return stands for
     p_miss: float = 0.4  # probability a beam passing through a cell stands for
     p_clamp: float = 0.98  # cell probabilities are clamped to [1 - p_clamp, p_clamp]
     margin: float = 1.0  # free border around the mapped area, metres
 
     def check(self) -> None:
-        _require(self.resolution > 0 and math.isfinite(self.resolution), "resolution", self.resolution, "must be > 0")
+        _require(self.cell_m > 0 and math.isfinite(self.cell_m), "cell_m", self.cell_m, "must be > 0")
         _require(0 < self.p_hit < 1, "p_hit", self.p_hit, "must be within (0, 1)")
         _require(0 < self.p_miss < 1, "p_miss", self.p_miss, "must be within (0, 1)")
         _require(0.5 < self.p_clamp < 1, "p_clamp", self.p_clamp, "must be within (0.5, 1)")
@@ -107,7 +107,7 @@ class SweepConfig:
     """The study's experiment: precision and runtime against resolution."""
 
     world: str = "room"  # the simulated world of the experiment (the study's room)
-    resolutions: list[float] = field(default_factory=lambda: [50.0 * k for k in range(1, 11)])  # cells per metre
+    cells_per_m: list[float] = field(default_factory=lambda: [50.0 * k for k in range(1, 11)])  # the resolutions compared, cells per metre
     algorithms: list[str] = field(default_factory=lambda: ["pattern", "study-icp"])  # matchers compared
     rasterize_world: bool = True  # the simulated lidar sees the world rasterized at each resolution, as in the study
     beams: int = 3600  # lidar beams in the experiment (dense: 0.1 degree steps)

@@ -120,8 +120,8 @@ def write_outputs(
     if result.graph_g2o is not None:
         with atomic_write(out / "graph.g2o") as f:
             f.write(result.graph_g2o)
-    write_map_pixels(out / "map.pgm", out / "map.yaml", pixels, config.map.resolution, origin)
-    render_map_pixels_png(out / "map.png", pixels, config.map.resolution, origin, drawn)
+    write_map_pixels(out / "map.pgm", out / "map.yaml", pixels, config.map.cell_m, origin)
+    render_map_pixels_png(out / "map.png", pixels, config.map.cell_m, origin, drawn)
     m["peak_memory_mb"] = peak_memory_mb()
     write_json(out / "metrics.json", m)
     return m

@@ -46,12 +46,12 @@ class RunResult:
 def _match_function(matcher: str, config: Config) -> Callable[[np.ndarray, np.ndarray], _core.MatchResult]:
     if matcher == "pattern":
         p = config.pattern
-        return lambda prev, cur: _core.pattern_match(prev, cur, p.resolution, p.search_distance)
+        return lambda prev, cur: _core.pattern_match(prev, cur, p.cells_per_m, p.search_distance)
     if matcher == "study-icp":
         c = config.study_icp
-        if c.resolution <= 0:
-            raise ValueError(f"study_icp resolution must be > 0, got {c.resolution}")
-        return lambda prev, cur: _core.study_icp(prev, cur, 1.0 / c.resolution, c.top_bins)
+        if c.bins_per_m <= 0:
+            raise ValueError(f"[study_icp] bins_per_m must be > 0, got {c.bins_per_m}")
+        return lambda prev, cur: _core.study_icp(prev, cur, 1.0 / c.bins_per_m, c.top_bins)
     raise ValueError(f"unknown matcher {matcher!r} (known: {', '.join(MATCHERS)})")
 
 
@@ -308,9 +308,9 @@ def build_map_pixels_from_points(
 
 
 def _map_options(cfg: MapConfig) -> tuple[float, float, float, float, float]:
-    if cfg.resolution <= 0:
-        raise ValueError(f"map resolution must be > 0, got {cfg.resolution}")
-    return 1.0 / cfg.resolution, cfg.margin, cfg.p_hit, cfg.p_miss, cfg.p_clamp
+    if cfg.cell_m <= 0:
+        raise ValueError(f"[map] cell_m must be > 0, got {cfg.cell_m}")
+    return 1.0 / cfg.cell_m, cfg.margin, cfg.p_hit, cfg.p_miss, cfg.p_clamp
 
 
 def _map_input(

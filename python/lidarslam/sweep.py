@@ -31,15 +31,15 @@ def experiment_config(config: Config, resolution: float) -> Config:
         config.lidar,
         beams=sw.beams,
         noise_std=sw.noise_std,
-        resolution=resolution if sw.rasterize_world else 0.0,
+        raster_cells_per_m=resolution if sw.rasterize_world else 0.0,
     )
     search = sw.window_cells / resolution if sw.window_cells > 0 else sw.search_distance
     return dataclasses.replace(
         config,
         lidar=lidar,
         sim=dataclasses.replace(config.sim, world=sw.world, heading="fixed"),
-        pattern=dataclasses.replace(config.pattern, resolution=resolution, search_distance=search),
-        study_icp=dataclasses.replace(config.study_icp, resolution=resolution),
+        pattern=dataclasses.replace(config.pattern, cells_per_m=resolution, search_distance=search),
+        study_icp=dataclasses.replace(config.study_icp, bins_per_m=resolution),
     )
 
 
@@ -58,9 +58,9 @@ def run_sweep(
         if a not in STUDY_MATCHERS:
             raise ValueError(f"unknown sweep algorithm {a!r} (known: {', '.join(STUDY_MATCHERS)})")
     rows = []
-    for res in config.sweep.resolutions:
+    for res in config.sweep.cells_per_m:
         if res <= 0:
-            raise ValueError(f"sweep resolutions must be > 0, got {res}")
+            raise ValueError(f"[sweep] cells_per_m must be > 0, got {res}")
         cfg = experiment_config(config, res)
         sim = simulate(cfg, seed)
         for algorithm in config.sweep.algorithms:
@@ -106,7 +106,7 @@ def scans_per_sweep(config: Config) -> int:
 
     w = get_world(config.sweep.world)
     poses, _ = drive(w.path, speed=config.sim.speed, rate=config.sim.rate, heading="fixed", laps=config.sim.laps)
-    return len(poses) * len(config.sweep.resolutions) * len(config.sweep.algorithms)
+    return len(poses) * len(config.sweep.cells_per_m) * len(config.sweep.algorithms)
 
 
 __all__ = ["COLUMNS", "experiment_config", "run_sweep", "scans_per_sweep", "write_sweep_csv"]

@@ -3,23 +3,27 @@
 //! For each scan:
 //! 1. Predict its pose by constant velocity (no odometry): the last scan-to-scan
 //!    motion repeated. When the caller gives odometry (asked for explicitly), the
-//!    prediction is the odometry's motion since the previous scan instead. Per scan, not per second, by default: lidars scan at a fixed
-//!    rate, while log timestamps can be bursty (the Intel log has thousands of
-//!    consecutive scans stamped 1 ms apart), which would turn a time-scaled velocity
-//!    into wild predictions. `Prediction::PerSecond` scales by the time gap instead.
+//!    prediction is the odometry's motion since the previous scan instead. Per scan,
+//!    not per second, by default: lidars scan at a fixed rate, while log timestamps can
+//!    be bursty (the Intel log has thousands of consecutive scans stamped 1 ms apart),
+//!    which would turn a time-scaled velocity into wild predictions.
+//!    `Prediction::PerSecond` scales by the time gap instead.
 //! 2. Match it against the older of the (up to two) active submaps: an exhaustive
-//!    correlative search (Olson 2009) in a small window around the prediction, then
-//!    point-to-line ICP (Censi 2008) against the submap's fused points, held toward
-//!    the prediction by a prior (`icp.prior_translation`, `prior_rotation`: it pins what the scan cannot see,
-//!    such as a corridor's axis; `icp.prior_fade` fades it where the scan does see). With `correlative = Fallback` the search runs only
-//!    when ICP from the prediction scores below `icp_min_score`. A match scoring below
-//!    `retry_below_score` is searched again in the wider `retry_window` (a sudden turn
+//!    correlative search (Olson 2009) in a small window around the prediction
+//!    (`window_m`, `window_deg`), then point-to-line ICP (Censi 2008) against the
+//!    submap's fused points, held toward the prediction by a prior
+//!    (`icp.prior_translation`, `icp.prior_rotation`: it pins what the scan cannot
+//!    see, such as a corridor's axis; `icp.prior_fade` fades it where the scan does
+//!    see). With `correlative = Fallback` the search runs only when ICP from the
+//!    prediction scores below `icp_min_score`. A match scoring below
+//!    `retry_below_score` is searched again in the wider retry window (a sudden turn
 //!    the prediction missed: the hospital log turns up to 21 degrees between scans) and
 //!    the better-scoring match is kept. With odometry, a match scoring below
-//!    `retry_below_score` whose odometry prediction lies outside `window` of the
+//!    `retry_below_score` whose odometry prediction lies outside the window of the
 //!    constant-velocity one is tracked again from the latter, which wins if it scores
-//!    clearly better: a log's odometry can be attached at a wrong stamp (the Intel
-//!    bag's bursty IPC stamps), and the ICP prior would hold a corridor's axis to it.
+//!    better by `odometry_fallback_margin`: a log's odometry can be attached at a wrong
+//!    stamp (the Intel bag's bursty IPC stamps), and the ICP prior would hold a
+//!    corridor's axis to it.
 //! 3. Motion filter: the scan becomes a pose-graph node only if it moved or turned
 //!    enough since the last node (or enough time passed); nodes are inserted into the
 //!    active submaps. A new submap starts when the newest holds half its scans; the
@@ -236,6 +240,8 @@ impl Frontend {
             .copied()
             .filter(|p| p[0].hypot(p[1]) <= range)
             .collect();
+        // With fewer near returns than a wall's worth (20), the search keeps them all:
+        // too few points would make its score meaningless, and then the cost is small.
         let search_points = if near_points.len() >= 20 {
             &near_points[..]
         } else {
@@ -255,6 +261,9 @@ impl Frontend {
             };
             let coarse = search.match_scan(grid, search_points, &initial)?;
             let refined = icp.match_with_prior(icp_target, points, &coarse.pose, &initial)?;
+            // Two cells and two degrees: a little more than the search's own resolution
+            // (one cell, and an angular step of about a degree at the submaps' ranges),
+            // so that a refinement within the optimum's basin is kept.
             let cell = 2.0 * o.submap.cell_m;
             if near(&refined.pose, &coarse.pose, cell, 2f64.to_radians()) {
                 Ok((refined.pose, refined.score, false))

@@ -7,7 +7,7 @@
 //! (it has all its scans) it is frozen: it keeps only its fused points, in their ICP
 //! target (tens of kilobytes), and drops its grid. Loop closure rebuilds a grid and
 //! its branch-and-bound pyramid from the fused points on demand
-//! ([`Submap::bnb_target`]); the pipeline caches the few it is using. Keeping a
+//! ([`Submap::bnb_target`]); the loop closer caches the few it is using. Keeping a
 //! full-resolution grid and a 7-level pyramid for every finished submap cost
 //! gigabytes on an hour-long log.
 
@@ -37,7 +37,7 @@ crate::options! {
         /// Fused points keep one point per voxel of this size, metres.
         pub voxel_m: f64 = 0.05 => positive;
         /// Neighbours fitted per line for point-to-line ICP.
-        pub neighbours: usize = 5 => count_within(2, 64);
+        pub neighbours: usize = crate::matching::icp::DEFAULT_NEIGHBOURS => count_within(2, 64);
         /// Depth of the branch-and-bound pyramid of a finished submap's grid.
         pub pyramid_depth: usize = 7 => count_within(1, 16);
         /// Returns farther than this from the robot (metres) enter only the fused points
@@ -79,7 +79,7 @@ pub struct Submap {
     voxels: CellSet,
     grid_range: f64,
     neighbours: usize,
-    /// Shared with the loop-closure searches running in the background (see `Slam`).
+    /// Shared with the loop-closure searches running in the background (see `loop_closure::LoopCloser::plan`).
     icp: Option<Arc<IcpTarget>>,
     /// The target an insert made stale: the next one reuses its lines away from the
     /// points added since ([`IcpTarget::extended`]).

@@ -28,11 +28,11 @@ def beam_layout(cfg: LidarConfig) -> tuple[float, float]:
 
 def cast(world: World, poses: np.ndarray, cfg: LidarConfig, rng: np.random.Generator) -> np.ndarray:
     """Ranges ``(K, beams)`` seen from ``poses``; ``inf`` where there is no return."""
-    if cfg.noise_std < 0 or not 0.0 <= cfg.dropout <= 1.0 or cfg.max_range <= 0 or cfg.resolution < 0:
-        raise ValueError("lidar noise_std and resolution must be >= 0, dropout in [0, 1], max_range > 0")
+    if cfg.noise_std < 0 or not 0.0 <= cfg.dropout <= 1.0 or cfg.max_range <= 0 or cfg.raster_cells_per_m < 0:
+        raise ValueError("lidar noise_std and raster_cells_per_m must be >= 0, dropout in [0, 1], max_range > 0")
     a0, inc = beam_layout(cfg)
     angles = a0 + inc * np.arange(cfg.beams)
-    res = cfg.resolution if cfg.resolution > 0 else None
+    res = cfg.raster_cells_per_m if cfg.raster_cells_per_m > 0 else None
     ranges = _core.cast_rays(
         world.segment_array(), world.circle_array(), np.ascontiguousarray(poses, dtype=np.float64), angles, cfg.max_range, res
     )

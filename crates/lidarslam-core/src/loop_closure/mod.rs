@@ -108,7 +108,9 @@ struct Tentative {
     global: bool,
 }
 
-/// Branch-and-bound targets kept at once (each a grid and its pyramid).
+/// Branch-and-bound targets kept at once (each a grid and its pyramid), at least
+/// `max_candidates`. Not an option: the cache changes how often a target is rebuilt,
+/// never what a search finds (a target is a function of its submap).
 const BNB_CACHE: usize = 4;
 
 /// Plans the loop-closure searches of nodes and decides on what they found.

@@ -108,13 +108,12 @@ crate::options! {
     /// estimate tens of metres off by the time the robot comes back, beyond any window
     /// around it: the Freiburg hospital's return is 90-130 m away from where it is
     /// estimated. A global closure is never taken on its own: it waits for one from a later
-    /// node that agrees with it through the tracking between the two (see `Slam`, which
+    /// node that agrees with it through the tracking between the two (see `acceptance.rs`; `candidates.rs`
     /// also searches the submaps where a waiting closure puts later nodes), and is dropped
     /// when another from the same node puts the node elsewhere (a look-alike place).
     ///
-    /// On by default (every 20th node). On the hospital it ties the return to the first
-    /// loop (4.64 -> 0.21 m, wall 17 -> 52 s); Intel and Freiburg 079 are unchanged
-    /// (BENCHMARKS.md, "Measured in the tenth session").
+    /// On by default: what it does on the benchmark's logs is in BENCHMARKS.md
+    /// ("Measured in the tenth session").
     pub struct GlobalSearchOptions {
         /// Search from every n-th node (a multiple of the loop search's `every` is
         /// searched; 0 = no global search)...

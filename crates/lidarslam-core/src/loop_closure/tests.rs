@@ -3,7 +3,7 @@ use crate::options::Angle;
 use crate::sim::{scan_points, World};
 use crate::submap::{LoopTarget, Submap, SubmapOptions};
 
-/// The pipeline tests' furnished room (no symmetry to alias).
+/// The tests' furnished room (no symmetry to alias).
 fn room() -> World {
     crate::testing::furnished_room(vec![[6.0, 4.5, 0.6], [10.0, 2.0, 0.3], [2.5, 7.5, 0.4]])
 }

@@ -97,3 +97,47 @@ impl Background {
         Pending::Running(std::sync::Mutex::new(rx))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn pool(n: usize) -> rayon::ThreadPool {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build()
+            .unwrap()
+    }
+
+    #[test]
+    fn work_runs_in_the_background_or_here_with_the_same_result() {
+        for threads in [1, 2] {
+            let v = pool(threads).install(|| {
+                let mut b = Background::default();
+                let p = b.submit(|| 6 * 7);
+                p.wait()
+            });
+            assert_eq!(v, Ok(42), "{threads} thread(s)");
+        }
+    }
+
+    #[test]
+    fn a_panic_in_the_background_is_an_internal_error_not_a_panic() {
+        let r = pool(2).install(|| {
+            let mut b = Background::default();
+            let p = b.submit(|| -> u32 { panic!("boom") });
+            p.wait()
+        });
+        match r {
+            Err(crate::Error::Internal { what }) => assert!(what.contains("boom"), "{what}"),
+            other => panic!("{other:?}"),
+        }
+        // The thread survives its work's panic: the next work still runs.
+        let v = pool(2).install(|| {
+            let mut b = Background::default();
+            let _ = b.submit(|| -> u32 { panic!("first") }).wait();
+            b.submit(|| 1).wait()
+        });
+        assert_eq!(v, Ok(1));
+    }
+}
