@@ -65,7 +65,7 @@ def test_overrides_and_errors(tmp_path):
         ("[slam.loop_closure]\ndummy = 1\n", r"c.toml: \[slam.loop_closure\] dummy: unknown key"),
         ("[slam.frontend.icp]\nprior_fade = -1\n", r"c.toml: \[slam.frontend.icp\] prior_fade = -1.0: must be a finite number >= 0"),
         ("[slam.frontend]\nwindow_m = 'wide'\n", r"c.toml: \[slam.frontend\] window_m: invalid type"),
-        ("[slam]\nloop_every = 5\n", r"c.toml: \[slam\] loop_every: unknown key"),
+        ("[slam]\nloop_every = 5\n", r"c.toml: \[slam\] loop_every: unknown key .*moved to nested tables"),
         ("[map]\ncell_m = 0\n", r"c.toml: \[map\] cell_m = 0.0: must be > 0"),
     ):
         p.write_text(text)

@@ -196,7 +196,10 @@ def apply_overrides(config: Config, data: dict[str, Any], source: str = "config"
             try:
                 slam_settings(config)
             except _core.InputError as e:
-                raise InputError(str(e), source) from None
+                message = str(e)
+                if message.startswith("[slam] ") and "unknown key" in message:
+                    message += "; the flat [slam] keys of earlier versions moved to nested tables (see `lidarslam config`)"
+                raise InputError(message, source) from None
             continue
         current = getattr(config, section)
         known = {f.name for f in dataclasses.fields(current)}

@@ -234,6 +234,8 @@ impl Frontend {
         // The search uses the returns within `search_range` (and the grid's range: no
         // farther one is in the grid): far points would shrink its angular step (Hess et
         // al. 2016, eq. 7) and multiply its cost; ICP uses them all.
+        // (`hypot`, not the grids' squared test `geometry::within`: the two can round
+        // differently for a return at the range itself, and this one is measured so.)
         let range = o.search_range_m.min(submap.grid_range());
         let near_points: Vec<[f64; 2]> = points
             .iter()

@@ -15,6 +15,13 @@ pub struct Pose2 {
     pub theta: f64,
 }
 
+/// Is `p` (a return in its robot's frame) within `range2` (a squared range) of the
+/// origin? The grids' test of what enters them: at the range itself a return is in.
+#[inline]
+pub fn within(p: &[f64; 2], range2: f64) -> bool {
+    p[0] * p[0] + p[1] * p[1] <= range2
+}
+
 /// The mean of `points`, `None` if there are none.
 pub fn centroid(points: impl IntoIterator<Item = [f64; 2]>) -> Option<[f64; 2]> {
     let (mut sum, mut n) = ([0.0, 0.0], 0usize);

@@ -1,7 +1,10 @@
 //! lidarslam-core: odometry-free 2D lidar SLAM, the pure-Rust core.
 //!
 //! No Python here: `lidarslam-py` wraps this crate for the `lidarslam` package.
-//! Everything that takes user data returns [`Result`]; nothing here panics on input.
+//! Everything that takes user data returns [`Result`]; nothing here panics on input
+//! (the hidden `testing` fixtures, which are not API, may). Options are defined once,
+//! beside their component, with the [`options!`] macro (see [`options`]); the
+//! system is [`pipeline::Slam`]. README's "Layout" maps the modules.
 
 pub mod error;
 pub mod frontend;

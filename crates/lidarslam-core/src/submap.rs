@@ -205,7 +205,7 @@ impl Submap {
             return Ok(()); // finished: frozen
         };
         let r2 = self.grid_range * self.grid_range;
-        let near = |p: &[f64; 2]| p[0] * p[0] + p[1] * p[1] <= r2;
+        let near = |p: &[f64; 2]| crate::geometry::within(p, r2);
         if points.iter().all(near) {
             grid.insert_points(pose, points)?;
         } else {

@@ -37,7 +37,7 @@ fn view_centroid(points: &[[f64; 2]], range: f64) -> [f64; 2] {
         points
             .iter()
             .copied()
-            .filter(|p| p[0] * p[0] + p[1] * p[1] <= r2),
+            .filter(|p| crate::geometry::within(p, r2)),
     )
     .unwrap_or([0.0, 0.0])
 }

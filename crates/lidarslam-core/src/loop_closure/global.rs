@@ -137,7 +137,7 @@ pub fn global_query(
     let mut out = Vec::new();
     for &(pose, points) in nodes.iter().rev() {
         let rel = last.between(&pose);
-        for q in points.iter().filter(|p| p[0] * p[0] + p[1] * p[1] <= r2) {
+        for q in points.iter().filter(|p| crate::geometry::within(p, r2)) {
             let p = rel.transform_point(*q);
             if seen.insert(p) {
                 out.push(p);

@@ -4,7 +4,7 @@
 
 use super::LoopClosureOptions;
 use crate::error::Result;
-use crate::geometry::Pose2;
+use crate::geometry::{within, Pose2};
 use crate::matching::branch_and_bound::{
     BranchAndBoundMatcher, BranchAndBoundOptions, BranchAndBoundTarget,
 };
@@ -44,14 +44,10 @@ pub fn search(
     // only lower the score. ICP uses them all.
     let r2 = submap.grid_range * submap.grid_range;
     let near: Vec<[f64; 2]>;
-    let search_points = if points.iter().all(|p| p[0] * p[0] + p[1] * p[1] <= r2) {
+    let search_points = if points.iter().all(|p| within(p, r2)) {
         points
     } else {
-        near = points
-            .iter()
-            .copied()
-            .filter(|p| p[0] * p[0] + p[1] * p[1] <= r2)
-            .collect();
+        near = points.iter().copied().filter(|p| within(p, r2)).collect();
         &near[..]
     };
     // Over all points, a match scoring `min_score` where the submap saw scores at least
