@@ -124,7 +124,7 @@ def test_freiburg_079_look_alike_offices_do_not_bend_the_map(shared_data):
 def test_hospital_far_returns_hold_the_tracking_outdoors(shared_data):
     """The first 2700 scans of the Freiburg hospital (two of its outdoor stretches, and a
     return), default config. Its walls outdoors are often beyond 30 m: using returns up
-    to 80 m for ICP (while the grids keep those within ``grid_range``) keeps the turns
+    to 80 m for ICP (while the grids keep those within ``grid_range_m``) keeps the turns
     there right; with 30 m this part measured 0.43 m."""
     _, r, sub = slam_on_first_scans(
         shared_data / "fr-clinic" / "fr-clinic_robotlaser.orig.bag", shared_data / "fr-clinic" / "fr-clinic.relations", 2700

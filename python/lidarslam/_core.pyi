@@ -1,7 +1,5 @@
 """Type stubs of the compiled core. Private: use the wrappers in lidarslam.* instead."""
 
-from typing import Literal
-
 import numpy as np
 import numpy.typing as npt
 

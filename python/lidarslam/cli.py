@@ -437,6 +437,8 @@ def optimize(
         optimized, report = _core.optimize_g2o(text, iterations)
     except ValueError as e:
         raise InputError(str(e), graph) from None
+    except _core.NumericalError as e:
+        raise _core.NumericalError(f"{graph}: {e}") from None
     report = {k: report[k] for k in ("vertices", "edges", "initial_chi2", "final_chi2", "iterations", "seconds")}
     if out is not None:
         with atomic_write(out) as f:

@@ -79,8 +79,9 @@ class MapConfig:
 
     def check(self) -> None:
         _require(self.cell_m > 0 and math.isfinite(self.cell_m), "cell_m", self.cell_m, "must be > 0")
-        _require(0 < self.p_hit < 1, "p_hit", self.p_hit, "must be within (0, 1)")
-        _require(0 < self.p_miss < 1, "p_miss", self.p_miss, "must be within (0, 1)")
+        # The occupancy grid's own ranges (log-odds: a hit raises a cell, a miss lowers it).
+        _require(0.5 < self.p_hit < 1, "p_hit", self.p_hit, "must be within (0.5, 1)")
+        _require(0 < self.p_miss < 0.5, "p_miss", self.p_miss, "must be within (0, 0.5)")
         _require(0.5 < self.p_clamp < 1, "p_clamp", self.p_clamp, "must be within (0.5, 1)")
         _require(self.margin >= 0 and math.isfinite(self.margin), "margin", self.margin, "must be >= 0")
 

@@ -81,7 +81,7 @@ def base_points(scan: Scan, laser_offset: tuple[float, float, float], max_range:
 
 def map_range(config: Config, matcher: str) -> float:
     """The range within which a run's returns enter its map: the SLAM's grids hold the
-    returns within ``grid_range``, the study's matchers' maps all of them."""
+    returns within ``[slam.frontend.submap] grid_range_m``, the study's matchers' maps all of them."""
     return min(slam_ranges(config)) if matcher == "slam" else float("inf")
 
 

@@ -75,13 +75,14 @@ crate::options! {
         /// ...and degrees (each way).
         pub window_deg: Angle = Angle::degrees(10.0) => angle_up_to(180.0);
         /// The correlative search uses only returns within this range, metres (ICP uses all).
-        pub search_range_m: f64 = 1000.0 => positive;
+        pub search_range_m: f64 = 1000.0 => positive_or_inf;
         /// Below this ICP score (fraction of points matched) the correlative search runs
-        /// (with `correlative = "fallback"`).
-        pub icp_min_score: f64 = 0.7 => fraction;
+        /// (with `correlative = "fallback"`; above 1: always).
+        pub icp_min_score: f64 = 0.7 => non_negative;
         /// A match scoring below this is searched again in the retry window (a turn or a
-        /// jump the prediction missed); the better of the two is kept (0 = never).
-        pub retry_below_score: f64 = 0.9 => fraction;
+        /// jump the prediction missed); the better of the two is kept (0 = never, above
+        /// 1 = always).
+        pub retry_below_score: f64 = 0.9 => non_negative;
         /// Retry window, metres (each way)...
         pub retry_window_m: f64 = 0.3 => non_negative;
         /// ...and degrees (each way).
@@ -96,7 +97,7 @@ crate::options! {
         /// ...or this much rotation, degrees...
         pub min_rotation_deg: Angle = Angle::degrees(2.0) => angle_up_to(360.0);
         /// ...or this much time, seconds.
-        pub max_interval_s: f64 = 5.0 => non_negative;
+        pub max_interval_s: f64 = 5.0 => non_negative_or_inf;
         /// Nodes per submap.
         pub scans_per_submap: usize = 40 => count_within(2, 100_000);
         /// Submaps: grids, fused points, range.
@@ -231,7 +232,7 @@ impl Frontend {
         let grid = submap.grid().ok_or(crate::Error::EmptyScan {
             what: "active submap grid",
         })?;
-        // The search uses the returns within `search_range` (and the grid's range: no
+        // The search uses the returns within `search_range_m` (and the grid's range: no
         // farther one is in the grid): far points would shrink its angular step (Hess et
         // al. 2016, eq. 7) and multiply its cost; ICP uses them all.
         // (`hypot`, not the grids' squared test `geometry::within`: the two can round

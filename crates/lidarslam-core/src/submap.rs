@@ -30,7 +30,7 @@ crate::options! {
         pub sigma_m: f64 = 0.05 => non_negative;
         /// Grid value of unknown cells (and of everything outside the grid).
         pub unknown: f64 = 0.1 => fraction;
-        /// Grid value of a hit.
+        /// Grid value of a hit (at least `unknown`).
         pub hit: f64 = 1.0 => fraction;
         /// Free border the grid keeps around its hits, metres.
         pub margin_m: f64 = 1.0 => non_negative;
@@ -46,9 +46,26 @@ crate::options! {
         /// hundreds of megabytes, while ICP gains most from exactly those far, sparse walls.
         pub grid_range_m: f64 = 30.0 => positive;
     }
+    check Self::check_values;
 }
 
 impl SubmapOptions {
+    /// Checks what one field's check cannot: a hit is worth at least an unknown cell.
+    fn check_values(&self, section: &str) -> crate::Result<()> {
+        crate::options::apply_check(
+            &self.hit,
+            |hit: &f64| {
+                if *hit >= self.unknown {
+                    Ok(())
+                } else {
+                    Err(format!("must be >= unknown ({})", self.unknown))
+                }
+            },
+            section,
+            "hit",
+        )
+    }
+
     /// The probability grid's kernel and values.
     pub fn grid(&self) -> ProbabilityOptions {
         ProbabilityOptions {

@@ -8,6 +8,8 @@ use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString};
 
 use lidarslam_core::Pose2;
 
+use crate::errors::InputError;
+
 /// Rows of an (N, `cols`) float64 array, copied.
 pub(crate) fn rows<const C: usize>(
     name: &str,
@@ -44,7 +46,7 @@ pub(crate) fn toml_table(d: &Bound<'_, PyDict>, path: &str) -> PyResult<toml::Ta
     for (k, v) in d.iter() {
         let key: String = k
             .extract()
-            .map_err(|_| PyValueError::new_err(format!("[{path}]: keys must be strings")))?;
+            .map_err(|_| InputError::new_err(format!("[{path}]: keys must be strings")))?;
         let value = toml_value(&v, &format!("{path}.{key}"))?;
         table.insert(key, value);
     }
@@ -60,7 +62,7 @@ fn toml_value(v: &Bound<'_, PyAny>, path: &str) -> PyResult<toml::Value> {
         return v
             .extract::<i64>()
             .map(toml::Value::Integer)
-            .map_err(|_| PyValueError::new_err(format!("{path}: integer out of range")));
+            .map_err(|_| InputError::new_err(format!("{path}: integer out of range")));
     }
     if v.is_instance_of::<PyFloat>() {
         return Ok(toml::Value::Float(v.extract()?));
@@ -78,7 +80,7 @@ fn toml_value(v: &Bound<'_, PyAny>, path: &str) -> PyResult<toml::Value> {
             .collect::<PyResult<Vec<_>>>()
             .map(toml::Value::Array);
     }
-    Err(PyValueError::new_err(format!(
+    Err(InputError::new_err(format!(
         "{path}: cannot use a value of type {} in a configuration",
         v.get_type().name()?
     )))

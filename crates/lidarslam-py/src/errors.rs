@@ -9,25 +9,25 @@ use pyo3::PyErr;
 use lidarslam_core::Error;
 
 create_exception!(
-    _core,
+    lidarslam._core,
     InputError,
     PyValueError,
     "Bad input data or a bad option value (the core's message says which)."
 );
 create_exception!(
-    _core,
+    lidarslam._core,
     IoError,
     PyOSError,
     "Reading or writing a file failed."
 );
 create_exception!(
-    _core,
+    lidarslam._core,
     NumericalError,
     PyArithmeticError,
     "A numerical failure where there should be none (e.g. a solve that failed)."
 );
 create_exception!(
-    _core,
+    lidarslam._core,
     InternalError,
     PyRuntimeError,
     "A bug in lidarslam (e.g. a background thread that panicked): please report it."

@@ -148,9 +148,6 @@ pub(crate) enum IcpTargetArg<'py> {
 }
 
 /// ICP (point-to-line by default, Censi 2008) of `scan_points` (M, 2) against
-/// `target` ((N, 2) points, or an `IcpTarget`), from `initial`. Options as the core's
-/// `IcpOptions`; `neighbours` fits the target's lines when `target` is points.
-/// ICP (point-to-line by default, Censi 2008) of `scan_points` (M, 2) against
 /// `target` ((N, 2) points, or an `IcpTarget`), from `initial`. `options`: the core's
 /// `IcpOptions` by their TOML keys (`metric`, `kernel`, `kernel_scale_m`,
 /// `max_correspondence_m`, ...; see `lidarslam config`'s `[slam.frontend.icp]`), the

@@ -25,6 +25,11 @@ impl LoopCloser {
         found: Found,
     ) -> Result<Vec<Accepted>> {
         let Planned { node, weak, jobs } = planned;
+        // A failed search fails the node before anything is decided: no closure enters
+        // the log that the caller would not add to the graph.
+        if let Some(Err(e)) = found.iter().find(|r| r.is_err()) {
+            return Err(e.clone());
+        }
         let lc = self.options;
         let (estimate, submaps) = (state.estimate, state.map.submaps());
         let mut accepted = Vec::new();

@@ -227,7 +227,7 @@ impl LoopCloser {
     /// The finished submaps node `node` is searched against globally, if it is due
     /// (see [`super::GlobalSearchOptions`]): beyond the local searches `jobs` and the
     /// local reach, within it plus the drift the unclosed path allows, anchors at least
-    /// `spacing` apart; first those near waiting global closures, then the others in
+    /// `spacing_m` apart; first those near waiting global closures, then the others in
     /// turns after `global_cursor`, at most `max_candidates`.
     fn global_candidates(
         &self,
@@ -259,7 +259,7 @@ impl LoopCloser {
             d > reach
                 && d <= reach + g.drift_rate * self.unclosed_path(state.map, submap.anchor, node)
         });
-        // One submap per place: in anchor order, each at least `spacing` from those kept.
+        // One submap per place: in anchor order, each at least `spacing_m` from those kept.
         let anchor_of = |s: usize| estimate[submaps[s].anchor];
         let mut spaced: Vec<usize> = Vec::new();
         for s in candidates {

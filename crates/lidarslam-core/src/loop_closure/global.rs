@@ -13,13 +13,13 @@ use crate::matching::ScanMatcher;
 use crate::options::Angle;
 use crate::submap::LoopTarget;
 
-/// The global search of one finished submap (see [`GlobalSearchOptions`]): `query`
-/// (robot frame, see [`global_query`]) searched near `path` (the submap's nodes'
-/// positions in its frame, see `GlobalSearchOptions::path_margin_m`; empty = over the
-/// submap's whole extent) at headings within `global.heading_window_deg` of `heading` on a coarse grid, each
-/// 45-degree sector for its own best; the best three of those reaching
-/// `global.min_score` are searched again at full resolution in a small window, with
-/// the node's own scan `points`, and checked as [`search`] checks, with the bar of
+/// The global search of one finished submap (see [`super::GlobalSearchOptions`]):
+/// `query` (robot frame, see [`global_query`]) searched near `path` (the submap's nodes'
+/// positions in its frame, see `path_margin_m`; empty = over the submap's whole extent)
+/// at headings within `global.heading_window_deg` of `heading` on a coarse grid, each
+/// sector of at most `sector_deg` for its own best; the best `verified` of those
+/// reaching `global.min_score` are searched again at full resolution in a small window,
+/// with the node's own scan `points`, and checked as [`search`] checks, with the bar of
 /// `global.verify_min_score` and `global.verify_min_icp_score`; the verified one
 /// scoring best is returned.
 pub fn global_search(

@@ -13,17 +13,17 @@
 //! 3. The match is refined by point-to-line ICP against the submap's fused points; it
 //!    must keep `min_icp_score` of its points matched, and the refined pose must be
 //!    well determined: the largest translational standard deviation of ICP's
-//!    covariance must stay below `max_std`, and its translational uncertainty must be
+//!    covariance must stay below `max_std_m`, and its translational uncertainty must be
 //!    nearly isotropic (the ratio of the axes' standard deviations at most
 //!    `max_anisotropy`). This rejects the closures that slide along a corridor, where
 //!    branch and bound finds many equally good shifts.
 //! 4. The closure is checked against the current estimate: one that moves the node more
-//!    than `confirm_tolerance` waits for a second one that agrees (`confirm_all`,
+//!    than `confirm_m` / `confirm_deg` waits for a second one that agrees (`confirm_all`,
 //!    `confirm_within`), and one that moves it farther than the drift the path since
 //!    the last closure allows (`max_drift_rate`) for a second one to another pass
 //!    through the place.
-//! 5. The constraint enters the pose graph with a robust (Huber) kernel (the
-//!    pipeline's `closure_kernel`), so that a false closure that passed 2-4 has bounded
+//! 5. The constraint enters the pose graph with a robust (Huber) kernel
+//!    (`[slam.pose_graph] closure_kernel`), so that a false closure that passed 2-4 has bounded
 //!    influence instead of bending the map.
 //!
 //! Files: `options.rs` (what can be set), `search.rs` (steps 1-3 for one node and one
@@ -145,10 +145,6 @@ impl LoopCloser {
             global_cursor: 0,
             stats: LoopStats::default(),
         }
-    }
-
-    pub fn options(&self) -> &LoopClosureOptions {
-        &self.options
     }
 
     pub fn stats(&self) -> LoopStats {

@@ -129,7 +129,7 @@ crate::options! {
         /// The heading window is searched in sectors at most this wide, each for its own
         /// best: one best over all headings can be a look-alike that fails verification
         /// while the truth, a little lower on the coarse grid, lies at another heading.
-        pub sector_deg: Angle = Angle::degrees(45.0) => angle_up_to(360.0);
+        pub sector_deg: Angle = Angle::degrees(45.0) => angle_positive_up_to(360.0);
         /// Minimum coarse score of a candidate (it is then verified as a local closure).
         pub min_score: f64 = 0.6 => fraction;
         /// At most this many of the sectors' best coarse candidates are verified.
@@ -180,7 +180,7 @@ impl LoopClosureOptions {
     }
 
     /// Farthest a submap's anchor can be from a node and still be searched locally:
-    /// `max_distance` plus what the widest window adds beyond the base one.
+    /// `max_distance_m` plus what the widest window adds beyond the base one.
     pub fn reach(&self) -> f64 {
         self.max_distance_m + (self.wide_window_m - self.window_m).max(0.0)
     }

@@ -207,7 +207,7 @@ fn the_global_search_finds_a_node_whatever_the_estimate() {
 
 /// The search looks for the node near the submap's own path: found with a path
 /// that passes 1 m from it, not with one 11 m off (the window, the square on the
-/// path's box grown by `path_margin`, then holds only the room's west end), and found
+/// path's box grown by `path_margin_m`, then holds only the room's west end), and found
 /// again with that path when the margin is 0 (the whole extent).
 #[test]
 fn the_global_search_keeps_to_the_submaps_path() {

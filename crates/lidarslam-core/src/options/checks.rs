@@ -62,13 +62,31 @@ pub fn count_within(lo: usize, hi: usize) -> impl Fn(&usize) -> Check<String> {
     }
 }
 
-/// A number within [`lo`, `hi`].
-pub fn within(lo: f64, hi: f64) -> impl Fn(&f64) -> Check<String> {
-    move |v| {
-        if (lo..=hi).contains(v) {
+/// A number > 0, possibly infinite (a range or a time with no limit).
+pub fn positive_or_inf(v: &f64) -> Check<String> {
+    if *v > 0.0 {
+        Ok(())
+    } else {
+        Err("must be > 0 (inf = no limit)".into())
+    }
+}
+
+/// A number >= 0, possibly infinite.
+pub fn non_negative_or_inf(v: &f64) -> Check<String> {
+    if *v >= 0.0 {
+        Ok(())
+    } else {
+        Err("must be >= 0 (inf = no limit)".into())
+    }
+}
+
+/// An angle within (0, `max_deg`] degrees.
+pub fn angle_positive_up_to(max_deg: f64) -> impl Fn(&Angle) -> Check<String> {
+    move |a| {
+        if a.deg() > 0.0 && a.deg() <= max_deg {
             Ok(())
         } else {
-            Err(format!("must be within [{lo}, {hi}]"))
+            Err(format!("must be within (0, {max_deg}] degrees"))
         }
     }
 }

@@ -132,8 +132,10 @@ pub fn join(section: &str, key: &str) -> String {
 ///     }
 /// }
 /// ```
-/// The struct derives `Clone, Copy, Debug, PartialEq` and serde (unknown keys are
-/// errors; missing keys take their defaults).
+/// A check of several fields together follows the struct: `check Self::check_values;`
+/// (a `fn(&Self, section: &str) -> Result<()>`). The struct derives `Clone, Copy,
+/// Debug, PartialEq` and serde (unknown keys are errors; missing keys take their
+/// defaults).
 #[macro_export]
 macro_rules! options {
     (
@@ -144,6 +146,7 @@ macro_rules! options {
                 pub $field:ident : $ty:ty = $default:expr $(=> $check:expr)? ;
             )*
         }
+        $(check $struct_check:path;)?
     ) => {
         $(#[doc = $sdoc])*
         #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -175,6 +178,7 @@ macro_rules! options {
                     OptionField::check_nested(&self.$field, section, stringify!($field))?;
                     $( apply_check(&self.$field, $check, section, stringify!($field))?; )?
                 )*
+                $( $struct_check(self, section)?; )?
                 Ok(())
             }
             fn entries(&self) -> Vec<$crate::options::Entry> {

@@ -116,3 +116,23 @@ fn every_key_is_documented() {
         }
     }
 }
+
+#[test]
+fn limits_that_used_to_run_still_do_and_values_that_hang_or_fail_later_do_not() {
+    // No limit: an infinite range or interval is a valid choice.
+    let o = slam("max_range_m = inf\n[frontend]\nsearch_range_m = inf\nmax_interval_s = inf\n").unwrap();
+    assert!(o.max_range_m.is_infinite() && o.frontend.search_range_m.is_infinite());
+    // A zero sector would make the global search's sector count unbounded.
+    assert_eq!(
+        message("[loop_closure.global]\nsector_deg = 0.0\n"),
+        "[slam.loop_closure.global] sector_deg = 0.0: must be within (0, 360] degrees"
+    );
+    // A zero sigma would give the graph an infinite information.
+    assert!(message("[pose_graph]\nclosure_sigma_deg = 0\n")
+        .starts_with("[slam.pose_graph] closure_sigma_deg = 0.0: must be within (0, 180]"));
+    // Checks of several fields: a hit below an unknown cell.
+    assert_eq!(
+        message("[frontend.submap]\nunknown = 0.5\nhit = 0.4\n"),
+        "[slam.frontend.submap] hit = 0.4: must be >= unknown (0.5)"
+    );
+}

@@ -15,8 +15,9 @@ pub(crate) enum Pending<T> {
     /// The result (or the work's panic) arrives here. (In a mutex only so that `Slam`
     /// is `Sync`, as Python's bindings need.)
     Running(std::sync::Mutex<Receiver<std::thread::Result<T>>>),
-    /// Done on the caller's thread (one thread, or no background thread to be had).
-    Done(T),
+    /// Done on the caller's thread (one thread, or no background thread to be had),
+    /// with its panic caught as the background thread catches it.
+    Done(Result<T>),
 }
 
 impl<T> Pending<T> {
@@ -24,25 +25,34 @@ impl<T> Pending<T> {
     /// here, on the caller's thread.
     pub(crate) fn wait(self) -> Result<T> {
         match self {
-            Pending::Done(v) => Ok(v),
+            Pending::Done(result) => result,
             Pending::Running(rx) => match rx
                 .into_inner()
                 .map_err(|_| ())
                 .and_then(|rx| rx.recv().map_err(|_| ()))
             {
-                Ok(Ok(v)) => Ok(v),
-                Ok(Err(panic)) => Err(crate::Error::Internal {
-                    what: format!(
-                        "the SLAM's background work panicked: {}",
-                        panic_message(&*panic)
-                    ),
-                }),
-                Err(()) => Err(crate::Error::Numerical {
+                Ok(result) => result.map_err(panicked),
+                Err(()) => Err(crate::Error::Internal {
                     what: "the SLAM's background thread has ended".into(),
                 }),
             },
         }
     }
+}
+
+/// The error of a panicked work (a bug).
+fn panicked(panic: Box<dyn std::any::Any + Send>) -> crate::Error {
+    crate::Error::Internal {
+        what: format!(
+            "the SLAM's background work panicked: {}",
+            panic_message(&*panic)
+        ),
+    }
+}
+
+/// Runs `work` here, catching its panic.
+fn run_here<T>(work: impl FnOnce() -> T) -> Pending<T> {
+    Pending::Done(std::panic::catch_unwind(std::panic::AssertUnwindSafe(work)).map_err(panicked))
 }
 
 /// The message a panic was raised with, if it is text.
@@ -71,7 +81,7 @@ impl Background {
         work: impl FnOnce() -> T + Send + 'static,
     ) -> Pending<T> {
         if rayon::current_num_threads() <= 1 {
-            return Pending::Done(work());
+            return run_here(work);
         }
         if self.worker.is_none() {
             let (tx, rx) = std::sync::mpsc::channel::<Job>();
@@ -85,7 +95,7 @@ impl Background {
             self.worker = spawned.ok().map(|_| tx);
         }
         let Some(worker) = &self.worker else {
-            return Pending::Done(work());
+            return run_here(work);
         };
         let (tx, rx) = std::sync::mpsc::sync_channel(1);
         // The thread lives as long as `worker` and catches the work's panics, so the send
@@ -123,14 +133,16 @@ mod tests {
 
     #[test]
     fn a_panic_in_the_background_is_an_internal_error_not_a_panic() {
-        let r = pool(2).install(|| {
-            let mut b = Background::default();
-            let p = b.submit(|| -> u32 { panic!("boom") });
-            p.wait()
-        });
-        match r {
-            Err(crate::Error::Internal { what }) => assert!(what.contains("boom"), "{what}"),
-            other => panic!("{other:?}"),
+        for threads in [1, 2] {
+            let r = pool(threads).install(|| {
+                let mut b = Background::default();
+                let p = b.submit(|| -> u32 { panic!("boom") });
+                p.wait()
+            });
+            match r {
+                Err(crate::Error::Internal { what }) => assert!(what.contains("boom"), "{what}"),
+                other => panic!("{threads} thread(s): {other:?}"),
+            }
         }
         // The thread survives its work's panic: the next work still runs.
         let v = pool(2).install(|| {

@@ -13,10 +13,9 @@
 //! at later search nodes fixed by the node count, never "when ready": the output is the
 //! same for any timing and any thread count (with one thread the work is done at once
 //! and held until that point).
-
 //!
 //! Files: `executor.rs` (the background thread), `optimization.rs` (when the graph is
-//! optimized), `stats.rs` (the counters).
+//! optimized), `options.rs` (the system's options), `stats.rs` (the counters).
 
 mod executor;
 mod optimization;
@@ -134,7 +133,7 @@ impl Slam {
                 what: "scan timestamp",
             });
         }
-        // Checked here, once: a NaN is neither near nor far (see `SubmapOptions::grid_range`).
+        // Checked here, once: a NaN is neither near nor far (see `SubmapOptions::grid_range_m`).
         if points.iter().flatten().any(|v| !v.is_finite()) {
             return Err(crate::Error::NonFinite { what: "scan point" });
         }

@@ -62,7 +62,6 @@ impl Schedule {
 
     /// Starts the optimization of a copy of `graph` if none is running, closures have
     /// arrived and `every` nodes have passed; its poses apply at search node `apply_at`.
-    #[allow(clippy::too_many_arguments)]
     pub(crate) fn start_if_due(
         &mut self,
         every: usize,

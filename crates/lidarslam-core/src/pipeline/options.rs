@@ -9,7 +9,7 @@ crate::options! {
     pub struct SlamOptions {
         /// Returns farther than this from the sensor (metres) are not used at all (the
         /// readers drop them before tracking).
-        pub max_range_m: f64 = 80.0 => positive;
+        pub max_range_m: f64 = 80.0 => positive_or_inf;
         /// Odometry-free tracking against submaps.
         pub frontend: FrontendOptions = FrontendOptions::default();
         /// Loop closure.
@@ -25,11 +25,11 @@ crate::options! {
         /// Standard deviation of a tracking (chain) constraint, metres...
         pub tracking_sigma_m: f64 = 0.02 => positive;
         /// ...and degrees.
-        pub tracking_sigma_deg: Angle = Angle::degrees(0.2) => angle_up_to(180.0);
+        pub tracking_sigma_deg: Angle = Angle::degrees(0.2) => angle_positive_up_to(180.0);
         /// Standard deviation of a loop-closure constraint, metres...
         pub closure_sigma_m: f64 = 0.05 => positive;
         /// ...and degrees.
-        pub closure_sigma_deg: Angle = Angle::degrees(1.0) => angle_up_to(180.0);
+        pub closure_sigma_deg: Angle = Angle::degrees(1.0) => angle_positive_up_to(180.0);
         /// Huber kernel scale of loop closures (on the Mahalanobis norm): bounded
         /// influence, yet a closure far from the current estimate still pulls (a Cauchy
         /// kernel would ignore the very closures that correct a long loop's drift).
@@ -45,7 +45,7 @@ crate::options! {
         /// A periodic optimization runs in the background; its poses enter the graph this
         /// many loop-search rounds after it started (a point fixed by the node count, so
         /// that the result does not depend on timing).
-        pub apply_lag: usize = 2 => count_within(0, 1000);
+        pub apply_lag: usize = 2 => count_within(1, 1000);
         /// Levenberg-Marquardt iterations of a periodic optimization...
         pub iterations: usize = 10 => count_within(0, 100_000);
         /// ...and of the final optimization.
