@@ -102,6 +102,10 @@ def test_bad_input_file_is_one_line_and_exit_2(tmp_path):
         (["run", "{sim}", "--config", "{tmp}/bad_bar.toml"], "bad_bar.toml: [slam.loop_closure.global] verify_min_score = 1.5: must be within [0, 1]"),
         (["run", "{sim}", "--config", "{tmp}/bad_key.toml"], "bad_key.toml: [slam.loop_closure] dummy: unknown key"),
         (["run", "{sim}", "--config", "{tmp}/bad_map.toml"], "bad_map.toml: [map] cell_m = 0.0: must be > 0"),
+        (["simulate", "--laps", "100000000", "--out", "{tmp}/s"], "[sim] laps = 100000000: must be within [1, 10000]"),
+        (["simulate", "--laps", "10000", "--world", "office", "--out", "{tmp}/s"], "the drive would make about"),
+        (["simulate", "--config", "{tmp}/big_lidar.toml", "--out", "{tmp}/s"], "big_lidar.toml: [lidar] beams = 100000000: must be within [1, 100000]"),
+        (["optimize", "{tmp}/x.g2o", "--iterations", "-5"], "--iterations must be within [0, 1000000], got -5"),
         (["run", "{tmp}/junk.bag"], "not a ROS bag"),
         (["run", "{tmp}/junk.bag", "--angle-convention", "uniform"], "does not apply to a bag (choose message or carmen)"),
         (["run", "{sim}", "--angle-convention", "message"], "does not apply to a CARMEN log (choose carmen or uniform)"),
@@ -113,6 +117,7 @@ def test_bad_arguments_exit_2(args, needle, tmp_path, simulated):
     (tmp_path / "bad_key.toml").write_text("[slam.loop_closure]\ndummy = 1\n")
     (tmp_path / "bad_map.toml").write_text("[map]\ncell_m = 0.0\n")
     (tmp_path / "junk.bag").write_text("junk\n")
+    (tmp_path / "big_lidar.toml").write_text("[lidar]\nbeams = 100000000\n")
     args = [a.format(tmp=tmp_path, sim=simulated) for a in args]
     p = cli(*args)
     assert p.returncode == 2, (args, p.stdout, p.stderr)

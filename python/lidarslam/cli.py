@@ -432,6 +432,8 @@ def optimize(
     from lidarslam import _core
     from lidarslam.io._files import atomic_write, read_text
 
+    if not 0 <= iterations <= 1_000_000:
+        raise InputError(f"--iterations must be within [0, 1000000], got {iterations}")
     text = read_text(graph)
     try:
         optimized, report = _core.optimize_g2o(text, iterations)

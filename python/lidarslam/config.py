@@ -38,6 +38,17 @@ class LidarConfig:
     dropout: float = 0.0  # probability that a beam returns nothing
     raster_cells_per_m: float = 0.0  # cells per metre at which the world is rasterized; 0 = exact geometry
 
+    def check(self) -> None:
+        _require(1 <= self.beams <= 100_000, "beams", self.beams, "must be within [1, 100000]")
+        _require(0 < self.fov_deg <= 360, "fov_deg", self.fov_deg, "must be within (0, 360]")
+        _require(0 < self.max_range < math.inf, "max_range", self.max_range, "must be a finite number > 0")
+        _require(0 <= self.range_min < self.max_range, "range_min", self.range_min, "must be within [0, max_range)")
+        _require(0 <= self.noise_std < math.inf, "noise_std", self.noise_std, "must be a finite number >= 0")
+        _require(0 <= self.dropout <= 1, "dropout", self.dropout, "must be within [0, 1]")
+        _require(
+            0 <= self.raster_cells_per_m <= 10_000, "raster_cells_per_m", self.raster_cells_per_m, "must be within [0, 10000]"
+        )
+
 
 @dataclass
 class SimConfig:
@@ -49,6 +60,13 @@ class SimConfig:
     heading: str = "fixed"  # fixed (holonomic robot, the study's setting) | follow (turns along the path)
     turn_rate_deg: float = 90.0  # turning speed at corners when heading = follow, deg/s
     laps: int = 1  # times the world's closed path is driven
+
+    def check(self) -> None:
+        _require(0 < self.speed < math.inf, "speed", self.speed, "must be a finite number > 0")
+        _require(0 < self.rate <= 1000, "rate", self.rate, "must be within (0, 1000]")
+        _require(0 < self.turn_rate_deg < math.inf, "turn_rate_deg", self.turn_rate_deg, "must be a finite number > 0")
+        _require(1 <= self.laps <= 10_000, "laps", self.laps, "must be within [1, 10000]")
+        _require(self.heading in ("fixed", "follow"), "heading", self.heading, "must be fixed or follow")
 
 
 @dataclass
@@ -150,6 +168,17 @@ def _merge(base: dict[str, Any], changes: dict[str, Any]) -> dict[str, Any]:
         else:
             out[key] = copy.deepcopy(value)
     return out
+
+
+def check_section(name: str, section: Any) -> None:
+    """Runs a Python section's check (after a change in code, e.g. a CLI option):
+    raises ValueError naming the section and key."""
+    check = getattr(section, "check", None)
+    if check is not None:
+        try:
+            check()
+        except _CheckError as e:
+            raise ValueError(f"[{name}] {e.args[1]}") from None
 
 
 def slam_settings(config: Config) -> dict[str, Any]:

@@ -9,6 +9,9 @@ import numpy as np
 from lidarslam.se2 import wrap_angle
 
 
+MAX_POSES = 5_000_000  # poses a drive may make (120 MB of float64 poses and stamps)
+
+
 def drive(
     waypoints: list[tuple[float, float]],
     *,
@@ -33,9 +36,19 @@ def drive(
     pts = [tuple(map(float, p)) for p in waypoints]
     if len(pts) < 2:
         raise ValueError("a path needs at least two waypoints")
-    route = pts * laps + ([pts[0]] if closed else [])
     step = speed / rate
     turn_step = math.radians(turn_rate_deg) / rate
+    # The poses this drive makes, counted before any is (a turn in place takes at most
+    # a half turn per corner): a size that no memory holds is refused, not attempted.
+    lap = sum(math.dist(a, b) for a, b in zip(pts, pts[1:] + ([pts[0]] if closed else [])))
+    turns = len(pts) * math.pi / turn_step if heading == "follow" else 0.0
+    estimate = laps * (lap / step + turns) + 1
+    if not estimate <= MAX_POSES:
+        raise ValueError(
+            f"the drive would make about {estimate:.3g} poses (at most {MAX_POSES:g}): "
+            "lower [sim] laps or rate, or raise speed"
+        )
+    route = pts * laps + ([pts[0]] if closed else [])
     poses: list[tuple[float, float, float]] = []
     th = math.atan2(route[1][1] - route[0][1], route[1][0] - route[0][0]) if heading == "follow" else 0.0
     carry = 0.0  # distance already travelled into the current segment
