@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from lidarslam import _core
-from lidarslam.config import Config, dump_config, load_config, slam_settings
+from lidarslam.config import Config, apply_overrides, dump_config, load_config, slam_settings
 from lidarslam.errors import InputError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -31,13 +31,7 @@ def test_every_key_has_a_comment():
 def test_the_dump_reads_back_as_the_defaults():
     data = tomllib.loads(dump_config(Config()))
     assert _core.slam_options(data["slam"]) == _core.slam_options()
-    assert load_config_text(dump_config(Config())) == Config(slam=data["slam"])
-
-
-def load_config_text(text: str, tmp: Path | None = None) -> Config:
-    from lidarslam.config import apply_overrides
-
-    return apply_overrides(Config(), tomllib.loads(text))
+    assert apply_overrides(Config(), data) == Config(slam=data["slam"])
 
 
 def test_each_slam_default_is_defined_once_in_the_core():

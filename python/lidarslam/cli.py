@@ -260,18 +260,6 @@ def _load_input(
     return _Input(scans, gt, str(path), offset or (0.0, 0.0, 0.0), len(scans))
 
 
-def _check_slam_options(cfg: Config, source: Path | None) -> None:
-    """Bad [slam] values fail before any work, naming the config file (load_config
-    checks them already; this covers a Config built in code)."""
-    from lidarslam import _core
-    from lidarslam.config import slam_settings
-
-    try:
-        slam_settings(cfg)
-    except _core.InputError as e:
-        raise InputError(str(e), source) from None
-
-
 def _run_matcher(inp: _Input, matcher: str, cfg: Config, label: str, odometry: bool = False):
     from lidarslam.pipeline import MATCHERS, map_range, run_slam, track
 
@@ -318,7 +306,6 @@ def run(
     from lidarslam.outputs import write_outputs
 
     cfg = load_config(config)
-    _check_slam_options(cfg, config)
     matcher = matcher or cfg.run.matcher
     inp = _load_input(input, topic, laser_offset, odometry, angle_convention)
     result = _run_matcher(inp, matcher, cfg, matcher, odometry)
@@ -410,7 +397,6 @@ def demo(
     from lidarslam.sim import simulate as run_sim
 
     cfg = load_config(config)
-    _check_slam_options(cfg, config)
     d = cfg.demo
     cfg = dataclasses.replace(cfg, sim=dataclasses.replace(cfg.sim, world=d.world, heading=d.heading, laps=d.laps))
     with err_console.status(f"simulating the {d.world} world"):

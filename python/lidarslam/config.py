@@ -242,12 +242,10 @@ def apply_overrides(config: Config, data: dict[str, Any], source: str = "config"
             except TypeError as e:
                 raise InputError(f"[{section}] {key}: {e}", source) from None
         updated = dataclasses.replace(current, **changes)
-        check = getattr(updated, "check", None)
-        if check is not None:
-            try:
-                check()
-            except _CheckError as e:
-                raise InputError(f"[{section}] {e.args[1]}", source) from None
+        try:
+            check_section(section, updated)
+        except ValueError as e:
+            raise InputError(str(e), source) from None
         setattr(config, section, updated)
     return config
 

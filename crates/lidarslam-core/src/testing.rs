@@ -273,3 +273,11 @@ pub fn furnished_room(pillars: Vec<[f64; 3]>) -> World {
     ];
     World::new(walls, pillars).unwrap()
 }
+
+/// A rayon pool of `n` threads (determinism tests run the same work with 1 and 2).
+pub fn thread_pool(n: usize) -> rayon::ThreadPool {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(n)
+        .build()
+        .unwrap()
+}

@@ -31,8 +31,7 @@ class Simulation:
 def simulate(config: Config, seed: int = 0) -> Simulation:
     """Scans and ground truth of a robot driving ``config.sim.world``'s path."""
     sim, lidar = config.sim, config.lidar
-    check_section("sim", sim)
-    check_section("lidar", lidar)
+    check_section("sim", sim)  # [lidar] is checked by `cast`, before any ray
     world = get_world(sim.world)
     poses, stamps = drive(
         world.path, speed=sim.speed, rate=sim.rate, heading=sim.heading, turn_rate_deg=sim.turn_rate_deg, laps=sim.laps

@@ -9,7 +9,7 @@ import math
 import numpy as np
 
 from lidarslam import _core
-from lidarslam.config import LidarConfig
+from lidarslam.config import LidarConfig, check_section
 from lidarslam.sim.world import World
 
 
@@ -28,8 +28,7 @@ def beam_layout(cfg: LidarConfig) -> tuple[float, float]:
 
 def cast(world: World, poses: np.ndarray, cfg: LidarConfig, rng: np.random.Generator) -> np.ndarray:
     """Ranges ``(K, beams)`` seen from ``poses``; ``inf`` where there is no return."""
-    if cfg.noise_std < 0 or not 0.0 <= cfg.dropout <= 1.0 or cfg.max_range <= 0 or cfg.raster_cells_per_m < 0:
-        raise ValueError("lidar noise_std and raster_cells_per_m must be >= 0, dropout in [0, 1], max_range > 0")
+    check_section("lidar", cfg)
     a0, inc = beam_layout(cfg)
     angles = a0 + inc * np.arange(cfg.beams)
     res = cfg.raster_cells_per_m if cfg.raster_cells_per_m > 0 else None

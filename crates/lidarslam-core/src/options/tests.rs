@@ -120,7 +120,8 @@ fn every_key_is_documented() {
 #[test]
 fn limits_that_used_to_run_still_do_and_values_that_hang_or_fail_later_do_not() {
     // No limit: an infinite range or interval is a valid choice.
-    let o = slam("max_range_m = inf\n[frontend]\nsearch_range_m = inf\nmax_interval_s = inf\n").unwrap();
+    let o = slam("max_range_m = inf\n[frontend]\nsearch_range_m = inf\nmax_interval_s = inf\n")
+        .unwrap();
     assert!(o.max_range_m.is_infinite() && o.frontend.search_range_m.is_infinite());
     // A zero sector would make the global search's sector count unbounded.
     assert_eq!(

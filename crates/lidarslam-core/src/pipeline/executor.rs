@@ -111,13 +111,7 @@ impl Background {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn pool(n: usize) -> rayon::ThreadPool {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(n)
-            .build()
-            .unwrap()
-    }
+    use crate::testing::thread_pool as pool;
 
     #[test]
     fn work_runs_in_the_background_or_here_with_the_same_result() {

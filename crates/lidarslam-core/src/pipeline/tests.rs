@@ -1,5 +1,5 @@
 use super::*;
-use crate::testing::furnished_room;
+use crate::testing::{furnished_room, thread_pool as pool};
 
 /// Two laps of a circle in a furnished room, scans every 3 cm: loops close.
 fn two_laps(options: SlamOptions) -> (Vec<(f64, Pose2)>, SlamStats) {
@@ -19,13 +19,6 @@ fn two_laps(options: SlamOptions) -> (Vec<(f64, Pose2)>, SlamStats) {
     }
     slam.finish().unwrap();
     (slam.trajectory(), slam.stats())
-}
-
-fn pool(n: usize) -> rayon::ThreadPool {
-    rayon::ThreadPoolBuilder::new()
-        .num_threads(n)
-        .build()
-        .unwrap()
 }
 
 #[test]
