@@ -38,6 +38,7 @@ fn searches(c: &mut Criterion) {
     let pruned = BranchAndBoundMatcher {
         options: BranchAndBoundOptions {
             prune_below_min_score: true,
+            prior: None,
             ..bnb.options
         },
     };

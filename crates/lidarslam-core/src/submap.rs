@@ -324,6 +324,17 @@ impl Submap {
         )
     }
 
+    /// A coarse branch-and-bound target over the fused points (see
+    /// [`LoopTarget::build_coarse_bnb`]): the frontend's wide search.
+    pub fn coarse_bnb_target(&self, resolution: f64) -> Result<BranchAndBoundTarget> {
+        bnb_from_points(
+            self.points(),
+            resolution,
+            coarse_grid_options(self.grid_options, resolution),
+            self.depth,
+        )
+    }
+
     /// What a loop-closure search of this finished submap needs, shareable with another
     /// thread (`None` while the submap is active): its ICP target, grid range, and the
     /// recipe of its branch-and-bound target (see [`LoopTarget::build_bnb`]).
@@ -393,11 +404,17 @@ impl LoopTarget {
     /// metres, the kernel widened to two cells (a candidate lies up to half a cell and half
     /// an angular step from the truth), `depth` levels (the global search).
     pub fn build_coarse_bnb(&self, resolution: f64, depth: usize) -> Result<BranchAndBoundTarget> {
-        let options = ProbabilityOptions {
-            sigma: self.grid_options.sigma.max(2.0 * resolution),
-            ..self.grid_options
-        };
+        let options = coarse_grid_options(self.grid_options, resolution);
         bnb_from_points(self.points(), resolution, options, depth)
+    }
+}
+
+/// A coarse grid's kernel: widened to two cells (a candidate lies up to half a cell and
+/// half an angular step from the truth).
+fn coarse_grid_options(options: ProbabilityOptions, resolution: f64) -> ProbabilityOptions {
+    ProbabilityOptions {
+        sigma: options.sigma.max(2.0 * resolution),
+        ..options
     }
 }
 

@@ -191,6 +191,7 @@ pub fn matchers(
                 window,
                 min_score,
                 prune_below_min_score: false,
+                prior: None,
             },
         },
     )

@@ -77,6 +77,7 @@ pub fn global_search(
                 window,
                 min_score: g.min_score,
                 prune_below_min_score: true,
+                prior: None,
             },
         }
         .match_scan(&coarse, query, &centre)?;

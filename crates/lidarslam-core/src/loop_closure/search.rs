@@ -62,6 +62,7 @@ pub fn search(
             window,
             min_score: bar,
             prune_below_min_score: true,
+            prior: None,
         },
     };
     let coarse = bnb.match_scan(target, search_points, initial)?;

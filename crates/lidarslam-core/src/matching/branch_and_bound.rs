@@ -27,6 +27,15 @@
 //!    far plus the grid's maximum value for every point left fall below the best score:
 //!    such a node would be pruned by step 5 anyway (strictly below: ties are kept).
 //!
+//! 7. With a motion prior (`BranchAndBoundOptions::prior`), every score is lowered by
+//!    the cost of its offset `(d, θ)` from the initial guess ([`MotionPrior`]), as
+//!    Cartographer's real-time correlative matcher weighs its candidates by their
+//!    distance from the prediction (Hess et al. 2016, Sec. IV; Olson 2009, Sec. III). A
+//!    node's bound is lowered by the smallest cost over its box (its angle is fixed;
+//!    `min_d2` gives the nearest translation), so it still bounds every leaf below, and
+//!    the result is the exhaustive optimum of the score minus the cost. The prior also
+//!    prunes: far nodes' bounds are low.
+//!
 //! `iterations` counts the nodes scored (inner nodes and leaves, fully or until dropped).
 
 use std::cmp::Ordering;
@@ -84,6 +93,42 @@ pub struct BranchAndBoundOptions {
     /// exhaustive one whenever that reaches `min_score`; otherwise the result only
     /// says `converged = false`.
     pub prune_below_min_score: bool,
+    /// Weight every candidate by a Gaussian prior around the initial guess (step 7).
+    pub prior: Option<MotionPrior>,
+}
+
+/// A prior on the offset `(d, θ)` from the initial guess (step 7): no cost up to
+/// `flat_m` and `flat_rad`, a Gaussian's negative log beyond, in the units of the score,
+/// `((d - flat_m)² / σ_t² + (|θ| - flat_rad)² / σ_θ²) / (2 n)`: the score is a mean over
+/// the scan's points, and `n` is how many independent observations they count as. The
+/// cost grows with `d` and `|θ|`, as step 7 needs.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MotionPrior {
+    /// Offsets up to these cost nothing, metres...
+    pub flat_m: f64,
+    /// ...and radians.
+    pub flat_rad: f64,
+    /// Standard deviation beyond them, metres (> 0)...
+    pub sigma_m: f64,
+    /// ...and radians (> 0).
+    pub sigma_rad: f64,
+    /// `n`: the points' worth in independent observations (> 0).
+    pub observations: f64,
+}
+
+impl MotionPrior {
+    /// The cost of an offset of `d2` square metres and `theta` radians.
+    pub fn cost(&self, d2: f64, theta: f64) -> f64 {
+        let d = (d2.sqrt() - self.flat_m).max(0.0) / self.sigma_m;
+        let t = (theta.abs() - self.flat_rad).max(0.0) / self.sigma_rad;
+        0.5 * (d * d + t * t) / self.observations
+    }
+
+    /// The cost of `pose` seen from `initial`.
+    pub fn cost_of(&self, initial: &Pose2, pose: &Pose2) -> f64 {
+        let o = initial.between(pose);
+        self.cost(o.x * o.x + o.y * o.y, o.theta)
+    }
 }
 
 impl Default for BranchAndBoundOptions {
@@ -92,6 +137,7 @@ impl Default for BranchAndBoundOptions {
             window: SearchWindow::default(),
             min_score: 0.5,
             prune_below_min_score: false,
+            prior: None,
         }
     }
 }
@@ -234,6 +280,14 @@ impl ScanMatcher for BranchAndBoundMatcher {
             top += 1;
         }
         let vmax = target.max_value;
+        // Step 7: the smallest prior cost over a node's box (0 without a prior).
+        let (res, step) = (space.resolution, space.angular_step);
+        let prior = self.options.prior;
+        let cost = |n: &Node| {
+            prior.map_or(0.0, |p| {
+                p.cost(n.min_d2 as f64 / (res * res), n.first.angle as f64 * step)
+            })
+        };
         let bound = |s: &RotatedScan, dx: i64, dy: i64, h: usize| match (h, &levels[h]) {
             (0, _) => search::score(&grid_view, &s.cells, dx, dy),
             (_, LevelView::Values(v)) => search::score(v, &s.cells, dx, dy),
@@ -251,7 +305,11 @@ impl ScanMatcher for BranchAndBoundMatcher {
                         dy,
                         score: bound(s, dx, dy, top),
                     };
-                    stack.push(Node::new(i, c, top, w));
+                    let mut node = Node::new(i, c, top, w);
+                    if prior.is_some() {
+                        node.first.score -= cost(&node);
+                    }
+                    stack.push(node);
                 }
             }
         }
@@ -285,20 +343,27 @@ impl ScanMatcher for BranchAndBoundMatcher {
                     continue;
                 }
                 evaluated += 1;
-                // Step 6: a child sure to score below the best leaf is dropped unfinished.
-                let floor = best.map_or(f64::NEG_INFINITY, |b| b.score);
+                let first = Candidate {
+                    angle: s.angle,
+                    dx,
+                    dy,
+                    score: 0.0,
+                };
+                let mut child = Node::new(node.scan, first, h, w);
+                let cost = cost(&child);
+                // Step 6: a child sure to score below the best leaf is dropped unfinished
+                // (with a prior, the floor of its score before the cost, lowered by 1e-12
+                // so that rounding cannot drop a tie).
+                let floor = best.map_or(f64::NEG_INFINITY, |b| {
+                    if prior.is_some() {
+                        b.score + cost - 1e-12
+                    } else {
+                        b.score
+                    }
+                });
                 if let Some(score) = level_score(h, s, dx, dy, vmax, floor) {
-                    children.push(Node::new(
-                        node.scan,
-                        Candidate {
-                            angle: s.angle,
-                            dx,
-                            dy,
-                            score,
-                        },
-                        h,
-                        w,
-                    ));
+                    child.first.score = if prior.is_some() { score - cost } else { score };
+                    children.push(child);
                 }
             }
             children.sort_by(|a, b| a.promise(b));

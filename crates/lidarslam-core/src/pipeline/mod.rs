@@ -313,6 +313,7 @@ impl Slam {
             correlative_runs: frontend.correlative_runs,
             retries: frontend.retries,
             odometry_fallbacks: frontend.odometry_fallbacks,
+            wide_searches: frontend.wide_searches,
             loop_searches: lc.loop_searches,
             global_searches: lc.global_searches,
             global_closures: lc.global_closures,

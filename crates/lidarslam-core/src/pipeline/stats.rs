@@ -26,6 +26,8 @@ pub struct SlamStats {
     /// Scans given odometry that the frontend tracked again from the constant-velocity
     /// prediction (the odometry's matched poorly).
     pub odometry_fallbacks: usize,
+    /// Scans the frontend searched by branch and bound in its wide window.
+    pub wide_searches: usize,
     /// Time optimization took from tracking (copying the graph, waiting for a
     /// background optimization, the final optimizations)...
     pub optimize_seconds: f64,

@@ -68,10 +68,11 @@ fn the_global_search_is_deterministic_too() {
 }
 
 #[test]
-fn odometry_that_jumps_falls_back_to_the_constant_velocity_prediction() {
+fn odometry_that_jumps_is_overcome() {
     // A straight drive through a furnished room at 5 cm per scan, with the log's
     // odometry right except at four scans, where it is 0.5 m ahead (an odometry
-    // message attached at a wrong stamp): beyond the frontend's windows.
+    // message attached at a wrong stamp): beyond the frontend's first two windows. The
+    // ladder's wide searches or the constant-velocity fallback find the scan.
     use crate::sim::scan_points;
     let world = furnished_room(vec![[6.0, 6.5, 0.6], [9.0, 2.0, 0.3], [2.5, 7.5, 0.4]]);
     let mut options = SlamOptions::default();
@@ -96,7 +97,10 @@ fn odometry_that_jumps_falls_back_to_the_constant_velocity_prediction() {
     }
     let stats = slam.stats();
     assert!(worst < 0.02, "worst tracking error {worst} m, {stats:?}");
-    assert!(stats.odometry_fallbacks >= jumps.len(), "{stats:?}");
+    assert!(
+        stats.odometry_fallbacks + stats.wide_searches >= jumps.len(),
+        "{stats:?}"
+    );
 }
 
 #[test]

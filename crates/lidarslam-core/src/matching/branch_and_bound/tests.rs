@@ -237,6 +237,7 @@ fn pruning_below_min_score_keeps_every_optimum_that_reaches_it() {
     let pruned = BranchAndBoundMatcher {
         options: BranchAndBoundOptions {
             prune_below_min_score: true,
+            prior: None,
             ..plain.options
         },
     };
@@ -354,4 +355,77 @@ fn bad_inputs_are_errors() {
     assert!(bad
         .match_scan(&target, &[[0.0, 0.0]], &Pose2::IDENTITY)
         .is_err());
+}
+
+/// With a motion prior, branch and bound returns the optimum of score minus cost over
+/// every candidate (a plain loop), on room scans from random offsets, with and without
+/// flat parts of the prior, at every depth; and the prior changes the answer where the
+/// data alone pick a candidate farther away.
+#[test]
+fn prior_equals_exhaustive_of_score_minus_cost() {
+    let world = room();
+    let res = 10.0;
+    let map = outline(&world, 0.02);
+    let grid = ProbabilityGrid::from_points(&map, res, ProbabilityOptions::default()).unwrap();
+    let mut rng = Rng(2023);
+    let mut moved = 0;
+    for case in 0..14 {
+        let truth = Pose2::new(
+            rng.uniform(-1.0, 1.0),
+            rng.uniform(-1.0, 1.0),
+            rng.uniform(-0.5, 0.5),
+        );
+        let points: Vec<[f64; 2]> = scan(&world, &truth, 60, 20.0);
+        let initial = Pose2::new(
+            truth.x + rng.uniform(-0.4, 0.4),
+            truth.y + rng.uniform(-0.4, 0.4),
+            truth.theta + rng.uniform(-0.2, 0.2),
+        );
+        let prior = MotionPrior {
+            flat_m: [0.0, 0.1, 0.3][case % 3],
+            flat_rad: [0.0, 0.05, 0.2][case % 3],
+            sigma_m: rng.uniform(0.05, 0.5),
+            sigma_rad: rng.uniform(0.05, 0.5),
+            observations: rng.uniform(0.05, 2.0),
+        };
+        let window = SearchWindow {
+            linear: 0.6,
+            angular: 0.4,
+        };
+        let target = BranchAndBoundTarget::new(grid.clone(), 1 + case % 7).unwrap();
+        let found = BranchAndBoundMatcher {
+            options: BranchAndBoundOptions {
+                window,
+                min_score: 0.0,
+                prune_below_min_score: false,
+                prior: Some(prior),
+            },
+        }
+        .match_scan(&target, &points, &initial)
+        .unwrap();
+        let space = search::prepare_space(&grid, &points, &initial, &window).unwrap();
+        let (mut best, mut plain): (Option<Candidate>, Option<Candidate>) = (None, None);
+        search::for_each_candidate(&grid, &points, &initial, &window, |c| {
+            if plain.is_none_or(|b| c.beats(&b)) {
+                plain = Some(c);
+            }
+            let d2 = (c.dx * c.dx + c.dy * c.dy) as f64 / (res * res);
+            let c = Candidate {
+                score: c.score - prior.cost(d2, c.angle as f64 * space.angular_step),
+                ..c
+            };
+            if best.is_none_or(|b| c.beats(&b)) {
+                best = Some(c);
+            }
+        })
+        .unwrap();
+        let best = best.unwrap();
+        assert_eq!(found.pose, space.pose(&best), "case {case}");
+        assert!((found.score - best.score).abs() < 1e-12, "case {case}");
+        moved += (space.pose(&plain.unwrap()) != found.pose) as usize;
+    }
+    assert!(
+        moved >= 3,
+        "the prior changed the optimum in only {moved} cases"
+    );
 }

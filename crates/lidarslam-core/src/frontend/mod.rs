@@ -29,108 +29,16 @@
 //!    active submaps. A new submap starts when the newest holds half its scans; the
 //!    oldest is finished (frozen, ready for loop closure) when it holds them all.
 
+mod options;
+mod track;
+
+pub use options::{Correlative, FrontendOptions, Prediction};
+
 use crate::error::Result;
 use crate::geometry::{wrap_angle, Pose2};
 use crate::map_store::MapStore;
-use crate::matching::correlative::{CorrelativeMatcher, CorrelativeOptions};
-use crate::matching::icp::{Icp, IcpOptions};
-use crate::matching::search::SearchWindow;
-use crate::matching::ScanMatcher;
-use crate::options::Angle;
-use crate::submap::{Submap, SubmapOptions};
-
-/// When the frontend runs its correlative search.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Correlative {
-    /// Before every refinement.
-    Always,
-    /// Only when ICP from the prediction scores below `icp_min_score`.
-    Fallback,
-}
-
-/// How the constant-velocity prediction uses time.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Prediction {
-    /// The last motion, once per scan (timestamps ignored).
-    PerScan,
-    /// The last motion per second, times the time gap (gaps under 10 ms are ignored).
-    PerSecond,
-}
-
-crate::option_enum!(Correlative, Prediction);
-
-crate::options! {
-    /// Odometry-free tracking: prediction, scan-to-submap matching, the motion filter.
-    pub struct FrontendOptions {
-        /// Constant-velocity prediction: per_scan (the last motion once per scan: robust
-        /// to bursty timestamps) or per_second (scaled by the time gap).
-        pub prediction: Prediction = Prediction::PerScan;
-        /// When the correlative search runs: always (before every ICP refinement) or
-        /// fallback (only when ICP from the prediction scores below `icp_min_score`).
-        pub correlative: Correlative = Correlative::Always;
-        /// Correlative search window around the prediction, metres (each way)...
-        pub window_m: f64 = 0.15 => non_negative;
-        /// ...and degrees (each way).
-        pub window_deg: Angle = Angle::degrees(10.0) => angle_up_to(180.0);
-        /// The correlative search uses only returns within this range, metres (ICP uses all).
-        pub search_range_m: f64 = 1000.0 => positive_or_inf;
-        /// Below this ICP score (fraction of points matched) the correlative search runs
-        /// (with `correlative = "fallback"`; above 1: always).
-        pub icp_min_score: f64 = 0.7 => non_negative;
-        /// A match scoring below this is searched again in the retry window (a turn or a
-        /// jump the prediction missed); the better of the two is kept (0 = never, above
-        /// 1 = always).
-        pub retry_below_score: f64 = 0.9 => non_negative;
-        /// Retry window, metres (each way)...
-        pub retry_window_m: f64 = 0.3 => non_negative;
-        /// ...and degrees (each way).
-        pub retry_window_deg: Angle = Angle::degrees(25.0) => angle_up_to(180.0);
-        /// With odometry: how much better (in score) the match from the constant-velocity
-        /// prediction must be to replace the one from the odometry's. Measured on the
-        /// three logs with odometry (BENCHMARKS.md): 0 swapped good odometry away on the
-        /// hospital; 0.05 improved every run there.
-        pub odometry_fallback_margin: f64 = 0.05 => fraction;
-        /// Motion filter: a scan becomes a node after this much translation, metres...
-        pub min_translation_m: f64 = 0.1 => finite;
-        /// ...or this much rotation, degrees...
-        pub min_rotation_deg: Angle = Angle::degrees(2.0) => angle_up_to(360.0);
-        /// ...or this much time, seconds.
-        pub max_interval_s: f64 = 5.0 => non_negative_or_inf;
-        /// Nodes per submap.
-        pub scans_per_submap: usize = 40 => count_within(2, 100_000);
-        /// Submaps: grids, fused points, range.
-        pub submap: SubmapOptions = SubmapOptions::default();
-        /// ICP refinement of each scan against its submap, held toward the prediction.
-        pub icp: IcpOptions = IcpOptions {
-            max_correspondence_m: 0.3,
-            kernel_scale_m: 0.05,
-            prior_translation: 10.0,
-            prior_rotation: 1.0,
-            prior_fade: 3.0,
-            ..IcpOptions::default()
-        };
-    }
-}
-
-impl FrontendOptions {
-    /// The correlative search window.
-    pub fn window(&self) -> SearchWindow {
-        SearchWindow {
-            linear: self.window_m,
-            angular: self.window_deg.rad(),
-        }
-    }
-
-    /// The retry window.
-    pub fn retry_window(&self) -> SearchWindow {
-        SearchWindow {
-            linear: self.retry_window_m,
-            angular: self.retry_window_deg.rad(),
-        }
-    }
-}
+use crate::matching::branch_and_bound::MotionPrior;
+use crate::submap::Submap;
 
 /// What the frontend did with one scan.
 #[derive(Clone, Copy, Debug)]
@@ -150,6 +58,8 @@ pub struct FrontendStats {
     pub correlative_runs: usize,
     /// Scans searched again in the retry window.
     pub retries: usize,
+    /// Scans searched by branch and bound in the wide window.
+    pub wide_searches: usize,
     /// Scans (with odometry) tracked again from the constant-velocity prediction.
     pub odometry_fallbacks: usize,
 }
@@ -168,6 +78,8 @@ pub struct Frontend {
     /// Odometry of the previous scan, when the caller gives odometry.
     last_odometry: Option<Pose2>,
     stats: FrontendStats,
+    /// Running mean of the squared prediction errors (translation m², rotation rad²).
+    spread: [f64; 2],
     /// Wall time of each scan-to-submap match (step 2), seconds.
     match_seconds: Vec<f32>,
 }
@@ -188,6 +100,11 @@ impl Frontend {
             last_node_stamp: f64::NEG_INFINITY,
             last_odometry: None,
             stats: FrontendStats::default(),
+            // Before any motion is seen, the prior spans the wide window.
+            spread: [
+                (0.5 * options.wide_window_m).powi(2),
+                (0.5 * options.wide_window_deg.rad()).powi(2),
+            ],
             match_seconds: Vec::new(),
         })
     }
@@ -206,91 +123,23 @@ impl Frontend {
         &self.match_seconds
     }
 
-    /// Step 2: the scan's pose in the local frame, its score, and whether its search
-    /// missed (ICP left the searched window's optimum: the pose lies outside the window).
-    fn track(&mut self, points: &[[f64; 2]], predicted: &Pose2) -> Result<(Pose2, f64, bool)> {
-        let o = self.options;
-        let target = self.active[0];
-        let submap = self.map.submap_mut(target);
-        let anchor = submap.anchor_local;
-        let initial = anchor.between(predicted);
-        let icp = Icp { options: o.icp };
-        // Does `m` stay within `linear` metres and `angular` radians of `from`?
-        let near = |m: &Pose2, from: &Pose2, linear: f64, angular: f64| {
-            let d = from.between(m);
-            d.x.hypot(d.y) <= linear && d.theta.abs() <= angular
-        };
-        let direct = icp.match_scan(submap.icp_target()?, points, &initial)?;
-        let direct_ok = direct.converged
-            && direct.score >= o.icp_min_score
-            && near(&direct.pose, &initial, o.window_m, o.window_deg.rad());
-        if direct_ok && o.correlative == Correlative::Fallback {
-            return Ok((anchor.compose(&direct.pose), direct.score, false));
+    /// The wide search's motion prior: flat over the retry window, Gaussian beyond it
+    /// with the spread of the recent prediction errors (at least the retry window's), so
+    /// that a log whose motion the prediction misses by metres lets the search reach as
+    /// far, and a dense log keeps it near (the adaptive threshold of KISS-ICP, Vizzo et
+    /// al. 2023, Sec. III-C, applied to the search).
+    fn prior(&self) -> MotionPrior {
+        let o = &self.options;
+        MotionPrior {
+            flat_m: o.retry_window_m,
+            flat_rad: o.retry_window_deg.rad(),
+            sigma_m: self.spread[0].sqrt().max(o.retry_window_m).max(1e-3),
+            sigma_rad: self.spread[1]
+                .sqrt()
+                .max(o.retry_window_deg.rad())
+                .max(1e-3),
+            observations: o.prior_observations,
         }
-        self.stats.correlative_runs += 1;
-        let submap = &self.map.submaps()[target];
-        let grid = submap.grid().ok_or(crate::Error::EmptyScan {
-            what: "active submap grid",
-        })?;
-        // The search uses the returns within `search_range_m` (and the grid's range: no
-        // farther one is in the grid): far points would shrink its angular step (Hess et
-        // al. 2016, eq. 7) and multiply its cost; ICP uses them all.
-        // (`hypot`, not the grids' squared test `geometry::within`: the two can round
-        // differently for a return at the range itself, and this one is measured so.)
-        let range = o.search_range_m.min(submap.grid_range());
-        let near_points: Vec<[f64; 2]> = points
-            .iter()
-            .copied()
-            .filter(|p| p[0].hypot(p[1]) <= range)
-            .collect();
-        // With fewer near returns than a wall's worth (20), the search keeps them all:
-        // too few points would make its score meaningless, and then the cost is small.
-        let search_points = if near_points.len() >= 20 {
-            &near_points[..]
-        } else {
-            points
-        };
-        let icp_target = submap.built_icp_target().ok_or(crate::Error::EmptyScan {
-            what: "active submap points",
-        })?;
-        // Correlative search in `window`, then ICP held toward the prediction; the
-        // refinement may not leave the cell and angular step the search resolved.
-        let search_and_refine = |window: SearchWindow| -> Result<(Pose2, f64, bool)> {
-            let search = CorrelativeMatcher {
-                options: CorrelativeOptions {
-                    window,
-                    min_score: 0.0,
-                },
-            };
-            let coarse = search.match_scan(grid, search_points, &initial)?;
-            let refined = icp.match_with_prior(icp_target, points, &coarse.pose, &initial)?;
-            // Two cells and two degrees: a little more than the search's own resolution
-            // (one cell, and an angular step of about a degree at the submaps' ranges),
-            // so that a refinement within the optimum's basin is kept.
-            let cell = 2.0 * o.submap.cell_m;
-            if near(&refined.pose, &coarse.pose, cell, 2f64.to_radians()) {
-                Ok((refined.pose, refined.score, false))
-            } else {
-                // The refinement left the window's optimum: the window missed the scan's pose.
-                Ok((coarse.pose, refined.score, true))
-            }
-        };
-        let (best, refined_score, missed) = search_and_refine(o.window())?;
-        let mut score = refined_score.max(if direct_ok { direct.score } else { 0.0 });
-        let (mut pose, mut missed) = if direct_ok && direct.score > refined_score {
-            (direct.pose, false)
-        } else {
-            (best, missed)
-        };
-        let retry = score < o.retry_below_score;
-        if retry {
-            let (wide, wide_score, wide_missed) = search_and_refine(o.retry_window())?;
-            if wide_score > score {
-                (pose, score, missed) = (wide, wide_score, wide_missed);
-            }
-        }
-        self.stats.retries += retry as usize;
-        Ok((anchor.compose(&pose), score, missed))
     }
 
     /// The pose predicted for a scan at `stamp` (with its odometry pose, if given).
@@ -335,13 +184,19 @@ impl Frontend {
             Some(predicted) if points.is_empty() => (predicted, 0.0),
             Some(predicted) => {
                 let t0 = std::time::Instant::now();
-                let (mut pose, mut score, missed) = self.track(points, &predicted)?;
+                let track::Track {
+                    mut pose,
+                    mut score,
+                    missed,
+                    ..
+                } = self.track(points, &predicted, self.prior())?;
                 if let Some(cv) = fallback {
                     let o = self.options;
                     let d = predicted.between(&cv);
                     let apart = d.x.hypot(d.y) > o.window_m || d.theta.abs() > o.window_deg.rad();
                     if apart && (score < o.retry_below_score || missed) {
-                        let (other, other_score, _) = self.track(points, &cv)?;
+                        let other = self.track(points, &cv, self.prior())?;
+                        let (other, other_score) = (other.pose, other.score);
                         self.stats.odometry_fallbacks += 1;
                         if other_score > score + o.odometry_fallback_margin
                             || (missed && other_score >= score)
@@ -351,6 +206,11 @@ impl Frontend {
                     }
                 }
                 self.match_seconds.push(t0.elapsed().as_secs_f32());
+                // The running mean over about the last ten scans.
+                let e = predicted.between(&pose);
+                let a = 0.1;
+                self.spread[0] += a * (e.x * e.x + e.y * e.y - self.spread[0]);
+                self.spread[1] += a * (e.theta * e.theta - self.spread[1]);
                 (pose, score)
             }
         };

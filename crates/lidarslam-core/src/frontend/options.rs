@@ -1,0 +1,119 @@
+//! The frontend's options: prediction, the ladder of searches, the motion filter, submaps.
+
+use crate::matching::icp::IcpOptions;
+use crate::matching::search::SearchWindow;
+use crate::options::Angle;
+use crate::submap::SubmapOptions;
+
+/// When the frontend runs its correlative search.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Correlative {
+    /// Before every refinement.
+    Always,
+    /// Only when ICP from the prediction scores below `icp_min_score`.
+    Fallback,
+}
+
+/// How the constant-velocity prediction uses time.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Prediction {
+    /// The last motion, once per scan (timestamps ignored).
+    PerScan,
+    /// The last motion per second, times the time gap (gaps under 10 ms are ignored).
+    PerSecond,
+}
+
+crate::option_enum!(Correlative, Prediction);
+
+crate::options! {
+    /// Odometry-free tracking: prediction, scan-to-submap matching, the motion filter.
+    pub struct FrontendOptions {
+        /// Constant-velocity prediction: per_scan (the last motion once per scan: robust
+        /// to bursty timestamps) or per_second (scaled by the time gap).
+        pub prediction: Prediction = Prediction::PerScan;
+        /// When the correlative search runs: always (before every ICP refinement) or
+        /// fallback (only when ICP from the prediction scores below `icp_min_score`).
+        pub correlative: Correlative = Correlative::Always;
+        /// Correlative search window around the prediction, metres (each way)...
+        pub window_m: f64 = 0.15 => non_negative;
+        /// ...and degrees (each way).
+        pub window_deg: Angle = Angle::degrees(10.0) => angle_up_to(180.0);
+        /// The correlative search uses only returns within this range, metres (ICP uses all).
+        pub search_range_m: f64 = 1000.0 => positive_or_inf;
+        /// Below this ICP score (fraction of points matched) the correlative search runs
+        /// (with `correlative = "fallback"`; above 1: always).
+        pub icp_min_score: f64 = 0.7 => non_negative;
+        /// A match scoring below this is searched again in the retry window (a turn or a
+        /// jump the prediction missed); the better of the two is kept (0 = never, above
+        /// 1 = always).
+        pub retry_below_score: f64 = 0.9 => non_negative;
+        /// Retry window, metres (each way)...
+        pub retry_window_m: f64 = 0.3 => non_negative;
+        /// ...and degrees (each way).
+        pub retry_window_deg: Angle = Angle::degrees(25.0) => angle_up_to(180.0);
+        /// Wide window of the ladder's last search (branch and bound on a coarse grid,
+        /// `frontend/track.rs`), metres (each way; at most the retry window's = never)...
+        pub wide_window_m: f64 = 3.5 => non_negative;
+        /// ...and degrees (each way).
+        pub wide_window_deg: Angle = Angle::degrees(90.0) => angle_up_to(180.0);
+        /// Cell size of the wide searches' coarse grid, metres.
+        pub wide_cell_m: f64 = 0.1 => positive;
+        /// The wide searches' motion prior: how many independent observations a scan's
+        /// points count as (its cost is a Gaussian's negative log divided by this, in
+        /// units of the fit, a mean over the points). Smaller holds the match nearer the
+        /// prediction.
+        pub prior_observations: f64 = 20.0 => positive;
+        /// With odometry: how much better (in score) the match from the constant-velocity
+        /// prediction must be to replace the one from the odometry's. Measured on the
+        /// three logs with odometry (BENCHMARKS.md): 0 swapped good odometry away on the
+        /// hospital; 0.05 improved every run there.
+        pub odometry_fallback_margin: f64 = 0.05 => fraction;
+        /// Motion filter: a scan becomes a node after this much translation, metres...
+        pub min_translation_m: f64 = 0.1 => finite;
+        /// ...or this much rotation, degrees...
+        pub min_rotation_deg: Angle = Angle::degrees(2.0) => angle_up_to(360.0);
+        /// ...or this much time, seconds.
+        pub max_interval_s: f64 = 5.0 => non_negative_or_inf;
+        /// Nodes per submap.
+        pub scans_per_submap: usize = 40 => count_within(2, 100_000);
+        /// Submaps: grids, fused points, range.
+        pub submap: SubmapOptions = SubmapOptions::default();
+        /// ICP refinement of each scan against its submap, held toward the prediction.
+        pub icp: IcpOptions = IcpOptions {
+            max_correspondence_m: 0.3,
+            kernel_scale_m: 0.05,
+            prior_translation: 10.0,
+            prior_rotation: 1.0,
+            prior_fade: 3.0,
+            ..IcpOptions::default()
+        };
+    }
+}
+
+impl FrontendOptions {
+    /// The correlative search window.
+    pub fn window(&self) -> SearchWindow {
+        SearchWindow {
+            linear: self.window_m,
+            angular: self.window_deg.rad(),
+        }
+    }
+
+    /// The wide window (step 4 of the ladder, `track.rs`).
+    pub fn wide_window(&self) -> SearchWindow {
+        SearchWindow {
+            linear: self.wide_window_m,
+            angular: self.wide_window_deg.rad(),
+        }
+    }
+
+    /// The retry window.
+    pub fn retry_window(&self) -> SearchWindow {
+        SearchWindow {
+            linear: self.retry_window_m,
+            angular: self.retry_window_deg.rad(),
+        }
+    }
+}
