@@ -7,12 +7,16 @@ motion), and prints a Markdown table of the relations metric beside the publishe
 figures, with wall time and real-time factor.
 
     python benchmarks/slam_benchmark.py [--data ../shared/data] [--only intel] [--no-odometry-row]
-        [--perturb N] [--angle-convention carmen]
+        [--perturb N] [--every K] [--angle-convention carmen]
 
 ``--perturb N`` adds N runs of each log (no odometry) with every range multiplied by
 ``1 + 1e-9 * g`` (g standard normal, seed k for run k): a change far below any sensor's
 precision that shows how far the result moves with the tie-breaks and rounding of the
 matching on each log (the spread of the figure, not a different experiment).
+
+``--every K`` keeps every K-th scan of each bag (a sparse version of the log: K times
+the motion between scans); the relations are scored on the scans kept (relations with
+an end dropped are skipped; the table's "relations" column says how many remain).
 
 ``--angle-convention carmen`` reads the bags with CARMEN's beam spacing (1 deg for 180
 beams, 0.5 deg for 360) instead of the messages' pi/(n-1), which the converter of the
@@ -24,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import itertools
 import os
 import statistics
 import time
@@ -84,15 +89,19 @@ def main() -> None:
     ap.add_argument("--only", choices=list(DATASETS), action="append")
     ap.add_argument("--no-odometry-row", action="store_true", help="skip the runs with odometry")
     ap.add_argument("--perturb", type=int, default=0, metavar="N", help="N extra runs per log with ranges perturbed by 1e-9")
+    ap.add_argument("--every", type=int, default=1, metavar="K", help="keep every K-th scan (a sparse log)")
     ap.add_argument("--angle-convention", choices=["message", "carmen"], default="message", help="beam angles of the bags (read_bag)")
     args = ap.parse_args()
     angles = args.angle_convention
+    if args.every < 1:
+        ap.error("--every must be >= 1")
+    every = args.every
     cfg = Config()
     print(
         "| dataset | odometry | ours trans (m) | ours rot (deg) | goal | Cartographer 2016 | Graph Mapping 2009 "
-        "| relations frame (other frame: trans) | wall (s) | real-time factor | closures |"
+        "| relations frame (other frame: trans) | wall (s) | real-time factor | closures | relations |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     runs = [(key, odo) for key in args.only or list(DATASETS) for odo in ((False,) if args.no_odometry_row else (False, True))]
     unperturbed: dict[str, float] = {}
     for key, odo in runs:
@@ -100,7 +109,7 @@ def main() -> None:
         bag = read_bag(Path(args.data) / bag_path, odometry=odo, angle_convention=angles)
         t0 = time.perf_counter()
         offset = bag.info.laser_offset or (0.0, 0.0, 0.0)
-        r = run_slam(bag, cfg, laser_offset=offset, odometry=odo)
+        r = run_slam(itertools.islice(bag, 0, None, every), cfg, laser_offset=offset, odometry=odo)
         wall = time.perf_counter() - t0
         e, other, frame = score(key, Path(args.data), r.trajectory, offset)
         if not odo:
@@ -109,7 +118,7 @@ def main() -> None:
         print(
             f"| {name} | {'yes' if odo else 'no'} | {e['trans_abs_mean']:.4f} ± {e['trans_abs_std']:.4f} | {e['rot_abs_mean']:.3f} ± {e['rot_abs_std']:.3f} "
             f"| {goal[0]} / {goal[1]} | {carto[0]} / {carto[1]} | {gm[0]} / {gm[1]} | {frame} ({other['trans_abs_mean']:.4f}) | {wall:.1f} | {duration / wall:.0f}x "
-            f"| {r.stats['loop_closures']} |",
+            f"| {r.stats['loop_closures']} | {e['n']} |",
             flush=True,
         )
     if args.perturb > 0:
@@ -122,7 +131,7 @@ def main() -> None:
             for k in range(1, args.perturb + 1):
                 bag = read_bag(Path(args.data) / bag_path, odometry=False, angle_convention=angles)
                 offset = bag.info.laser_offset or (0.0, 0.0, 0.0)
-                r = run_slam(perturbed(bag, k), cfg, laser_offset=offset)
+                r = run_slam(perturbed(itertools.islice(bag, 0, None, every), k), cfg, laser_offset=offset)
                 figures.append(score(key, Path(args.data), r.trajectory, offset)[0]["trans_abs_mean"])
             every = [unperturbed[key], *figures]
             print(

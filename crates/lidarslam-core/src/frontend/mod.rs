@@ -58,8 +58,10 @@ pub struct FrontendStats {
     pub correlative_runs: usize,
     /// Scans searched again in the retry window.
     pub retries: usize,
-    /// Scans searched by branch and bound in the wide window.
+    /// Branch-and-bound searches of the ladder's wide steps (up to two per scan).
     pub wide_searches: usize,
+    /// Wide searches whose match replaced the narrower ones'.
+    pub wide_matches: usize,
     /// Scans (with odometry) tracked again from the constant-velocity prediction.
     pub odometry_fallbacks: usize,
 }
@@ -80,6 +82,7 @@ pub struct Frontend {
     stats: FrontendStats,
     /// Running mean of the squared prediction errors (translation m², rotation rad²).
     spread: [f64; 2],
+
     /// Wall time of each scan-to-submap match (step 2), seconds.
     match_seconds: Vec<f32>,
 }
@@ -211,6 +214,7 @@ impl Frontend {
                 let a = 0.1;
                 self.spread[0] += a * (e.x * e.x + e.y * e.y - self.spread[0]);
                 self.spread[1] += a * (e.theta * e.theta - self.spread[1]);
+
                 (pose, score)
             }
         };

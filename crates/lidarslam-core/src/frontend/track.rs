@@ -1,28 +1,29 @@
 //! Step 2 of the frontend: the scan's pose against the older active submap, found by a
-//! ladder of searches that widens only while the match is poor or its optimum lies on
-//! its window's edge (the truth may lie beyond: a trust region's test).
+//! ladder of searches that widens only while the match is poor.
 //!
 //! 1. ICP from the prediction (kept alone with `correlative = Fallback` if it scores
 //!    `icp_min_score` within the window).
 //! 2. Correlative search in `window` (Olson 2009), refined by ICP held toward the
 //!    prediction.
-//! 3. Below `retry_below_score`, or on the edge: the same in `retry_window` (a turn the
-//!    prediction missed).
-//! 4. Still so: branch and bound (Hess et al. 2016, Sec. V) on a coarse grid of the
-//!    submap, in the window halfway (in ratio) between the retry window and
-//!    `wide_window`, then in the wide window; each optimum refined as in step 2, held
-//!    toward itself. A scan a metre and tens of degrees from its prediction (a sparse
-//!    log, dropped frames, a hand-carried sensor) is found here; branch and bound makes
-//!    the wide windows affordable, and dense logs, whose matches score well, seldom
-//!    reach them.
+//! 3. Below `retry_below_score`: the same in `retry_window` (a turn the prediction
+//!    missed); the higher inlier fraction wins.
+//! 4. Still below it, or with the optimum on its window's edge (the truth may lie
+//!    beyond: a trust region's test), if `wide_window` reaches beyond the retry
+//!    window: branch and bound (Hess et al. 2016, Sec. V) on a coarse grid of the
+//!    submap, in the window halfway (in ratio) between the retry window and the wide
+//!    one, then in the wide one; each optimum searched again as in step 2 around
+//!    itself, the refinement still held toward the prediction (where the scan cannot
+//!    see, as along a corridor, the prediction is all there is). A scan a metre and
+//!    tens of degrees from its prediction (a sparse log, dropped frames, a hand-carried
+//!    sensor) is found here; branch and bound makes the wide windows affordable.
 //!
-//! The matches are compared by their fit (the mean grid value of the points, Hess et
-//! al. 2016, eq. 6, at the refined pose: unlike the inlier fraction it does not
-//! saturate). Steps 4 search with, and compare by, the fit less the cost of a motion
-//! prior ([`MotionPrior`]): flat over the retry window, Gaussian beyond it with the
-//! spread of the recent prediction errors (`Frontend::prior`). Without it, a corridor
-//! whose axis the scan cannot see would be matched anywhere along it; with it, a far
-//! match wins only by fitting much better.
+//! Step 4 searches with, and compares by, the fit (the mean grid value of the points,
+//! Hess et al. 2016, eq. 6, at the refined pose: unlike the inlier fraction it does not
+//! saturate, so two matches a few degrees apart are told apart) less the cost of a
+//! motion prior ([`MotionPrior`]): flat over the retry window, Gaussian beyond it with
+//! the spread of the recent prediction errors (`Frontend::prior`). Without the prior, a
+//! corridor whose axis the scan cannot see would be matched anywhere along it; with it,
+//! a far match wins only by fitting much better.
 
 use super::Frontend;
 use crate::error::Result;
@@ -49,13 +50,6 @@ pub(super) struct Track {
     pub missed: bool,
     /// The search's optimum lay on its window's edge (the ladder widens).
     pub edge: bool,
-}
-
-impl Track {
-    /// The ladder's order: the better fit.
-    fn better_than(&self, other: &Track) -> bool {
-        self.fit > other.fit
-    }
 }
 
 /// Does `m` stay within `linear` metres and `angular` radians of `from`?
@@ -147,7 +141,7 @@ impl Frontend {
             ];
             let edge = d[0].abs().max(d[1].abs()) > window.linear - 0.5 * o.submap.cell_m
                 || d[2].abs() > window.angular - 0.5 * step;
-            let refined = icp.match_with_prior(icp_target, points, &coarse.pose, centre)?;
+            let refined = icp.match_with_prior(icp_target, points, &coarse.pose, &initial)?;
             // Two cells and two degrees: a little more than the search's own resolution
             // (one cell, and an angular step of about a degree at the submaps' ranges),
             // so that a refinement within the optimum's basin is kept.
@@ -173,24 +167,27 @@ impl Frontend {
                 edge: false,
             };
         }
-        if best.score < o.retry_below_score || best.edge {
+        if best.score < o.retry_below_score {
             self.stats.retries += 1;
             let retry = search_and_refine(&initial, o.retry_window())?;
-            if retry.better_than(&best) {
+            if retry.score > best.score {
                 best = retry;
+            } else {
+                best.edge |= retry.edge;
             }
         }
-        // Steps 4-5: branch and bound on a coarse grid, in the window halfway (in ratio)
-        // between the retry window and the wide one, then in the wide one.
-        let wide = o.wide_window();
+        // Steps 4-5: branch and bound on a coarse grid, in the wide window, and first in
+        // the one halfway (in ratio) between it and the retry window.
         let retry = o.retry_window();
+        let wide = o.wide_window();
         let middle = SearchWindow {
             linear: (wide.linear * retry.linear).sqrt(),
             angular: (wide.angular * retry.angular).sqrt(),
         };
+        let reaches = wide.linear > retry.linear;
         let mut coarse_grid: Option<BranchAndBoundTarget> = None;
         for window in [middle, wide] {
-            if (best.score >= o.retry_below_score && !best.edge) || wide.linear <= retry.linear {
+            if (best.score >= o.retry_below_score && !best.edge) || !reaches {
                 break;
             }
             self.stats.wide_searches += 1;
@@ -210,6 +207,7 @@ impl Frontend {
             let found = search_and_refine(&found.pose, o.window())?;
             let posterior = |t: &Track| t.fit - prior.cost_of(&initial, &t.pose);
             if posterior(&found) > posterior(&best) {
+                self.stats.wide_matches += 1;
                 best = found;
             }
         }

@@ -314,6 +314,7 @@ impl Slam {
             retries: frontend.retries,
             odometry_fallbacks: frontend.odometry_fallbacks,
             wide_searches: frontend.wide_searches,
+            wide_matches: frontend.wide_matches,
             loop_searches: lc.loop_searches,
             global_searches: lc.global_searches,
             global_closures: lc.global_closures,

@@ -28,6 +28,8 @@ pub struct SlamStats {
     pub odometry_fallbacks: usize,
     /// Scans the frontend searched by branch and bound in its wide window.
     pub wide_searches: usize,
+    /// Wide searches whose match replaced the narrower ones'.
+    pub wide_matches: usize,
     /// Time optimization took from tracking (copying the graph, waiting for a
     /// background optimization, the final optimizations)...
     pub optimize_seconds: f64,

@@ -115,3 +115,44 @@ fn non_finite_points_are_errors_near_or_far() {
     }
     assert_eq!(slam.stats().scans, 0);
 }
+
+/// A sparse drive: one and a half laps of an ellipse in the furnished room with scans
+/// 0.5-1.2 m and up to 40 degrees apart at random (a low scan rate, a hand-carried
+/// sensor swinging), without loop closure. Returns the worst position error.
+fn sparse_drive(options: SlamOptions) -> f64 {
+    use crate::sim::scan_points;
+    use crate::testing::Rng;
+    let world = furnished_room(vec![[6.0, 4.5, 0.6], [10.0, 2.0, 0.3], [2.5, 7.5, 0.4]]);
+    let mut slam = Slam::new(options).unwrap();
+    let mut rng = Rng(17);
+    let (mut a, mut worst, mut start) = (0.0f64, 0.0f64, None);
+    for k in 0..36 {
+        let truth = Pose2::new(
+            6.0 + 3.5 * a.cos(),
+            4.5 + 2.5 * a.sin(),
+            a + std::f64::consts::FRAC_PI_2 + rng.uniform(-0.2, 0.2),
+        );
+        let pose = slam
+            .add_scan(k as f64, &scan_points(&world, &truth, 360, 20.0))
+            .unwrap();
+        let first = *start.get_or_insert(truth);
+        let d = first.between(&truth).between(&pose);
+        worst = worst.max(d.x.hypot(d.y));
+        a += rng.uniform(0.15, 0.35);
+    }
+    worst
+}
+
+#[test]
+fn a_sparse_drive_is_tracked_by_the_wide_searches_and_lost_without() {
+    let mut options = SlamOptions::default();
+    options.loop_closure.enabled = false;
+    let without = sparse_drive(options);
+    options.frontend.wide_window_m = 3.5;
+    let with = sparse_drive(options);
+    assert!(with < 0.05, "worst error {with} m with the wide searches");
+    assert!(
+        without > 0.3,
+        "worst error {without} m without: the drive is too easy"
+    );
+}
