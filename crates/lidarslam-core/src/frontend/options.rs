@@ -57,8 +57,8 @@ crate::options! {
         /// `frontend/track.rs`), metres (each way; at most the retry window's, as by
         /// default, = never). For logs whose scans lie far apart (about a metre: `3.5`
         /// tracks them, BENCHMARKS.md); off by default until loop closure no longer
-        /// depends on the drift: on the hospital log it changes which closures are
-        /// found, and two of five perturbed runs lose the map.
+        /// depends on the drift: on the hospital log it changes the tracking in a few
+        /// places, and with that which closures are found: a perturbed run lost the map.
         pub wide_window_m: f64 = 0.0 => non_negative;
         /// ...and degrees (each way).
         pub wide_window_deg: Angle = Angle::degrees(90.0) => angle_up_to(180.0);
