@@ -7,7 +7,7 @@ motion), and prints a Markdown table of the relations metric beside the publishe
 figures, with wall time and real-time factor.
 
     python benchmarks/slam_benchmark.py [--data ../shared/data] [--only intel] [--no-odometry-row]
-        [--perturb N] [--every K] [--angle-convention carmen]
+        [--perturb N] [--every K] [--config FILE] [--angle-convention carmen]
 
 ``--perturb N`` adds N runs of each log (no odometry) with every range multiplied by
 ``1 + 1e-9 * g`` (g standard normal, seed k for run k): a change far below any sensor's
@@ -38,7 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from lidarslam import metrics
-from lidarslam.config import Config
+from lidarslam.config import Config, load_config
 from lidarslam.io import read_bag, read_relations
 from lidarslam.outputs import peak_memory_mb
 from lidarslam.pipeline import run_slam
@@ -89,6 +89,7 @@ def main() -> None:
     ap.add_argument("--only", choices=list(DATASETS), action="append")
     ap.add_argument("--no-odometry-row", action="store_true", help="skip the runs with odometry")
     ap.add_argument("--perturb", type=int, default=0, metavar="N", help="N extra runs per log with ranges perturbed by 1e-9")
+    ap.add_argument("--config", help="a TOML config (default: the defaults)")
     ap.add_argument("--every", type=int, default=1, metavar="K", help="keep every K-th scan (a sparse log)")
     ap.add_argument("--angle-convention", choices=["message", "carmen"], default="message", help="beam angles of the bags (read_bag)")
     args = ap.parse_args()
@@ -96,7 +97,7 @@ def main() -> None:
     if args.every < 1:
         ap.error("--every must be >= 1")
     every = args.every
-    cfg = Config()
+    cfg = load_config(args.config) if args.config else Config()
     print(
         "| dataset | odometry | ours trans (m) | ours rot (deg) | goal | Cartographer 2016 | Graph Mapping 2009 "
         "| relations frame (other frame: trans) | wall (s) | real-time factor | closures | relations |"

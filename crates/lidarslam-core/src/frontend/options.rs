@@ -58,7 +58,8 @@ crate::options! {
         /// default, = never). For logs whose scans lie far apart (about a metre: `3.5`
         /// tracks them, BENCHMARKS.md); off by default until loop closure no longer
         /// depends on the drift: on the hospital log it changes the tracking in a few
-        /// places, and with that which closures are found: a perturbed run lost the map.
+        /// places, and with that which closures are found: four of five perturbed runs
+        /// lost the map.
         pub wide_window_m: f64 = 0.0 => non_negative;
         /// ...and degrees (each way).
         pub wide_window_deg: Angle = Angle::degrees(90.0) => angle_up_to(180.0);
