@@ -73,7 +73,7 @@ def one(data: Path, key: str, every: int, config: str | None, out: str | None) -
         "wall_s": wall,
         "peak_mb": peak_memory_mb(),
         "loop_closures": r.stats.get("loop_closures"),
-        "lost": r.stats.get("lost_scans"),
+        "wide_matches": r.stats.get("wide_matches"),
     }
 
 
@@ -95,7 +95,7 @@ def main() -> None:
         out = str(Path(args.save) / f"{args.one}.txt") if args.save else None
         print(json.dumps(one(Path(args.data), args.one, args.every, args.config, out)))
         return
-    print("| log | scans | median step (m) | ATE RMSE (m) | ATE max (m) | closures | lost | wall (s) | peak (MiB) |")
+    print("| log | scans | median step (m) | ATE RMSE (m) | ATE max (m) | closures | wide matches | wall (s) | peak (MiB) |")
     print("|---|---|---|---|---|---|---|---|---|")
     rmses = []
     for key in args.only or list(LOGS):
@@ -119,7 +119,7 @@ def main() -> None:
                 f.write(json.dumps(r) + "\n")
         print(
             f"| {key} | {r['scans']} | {r['median_step_m']:.2f} | {r['ate_rmse']:.3f} | {r['ate_max']:.3f} "
-            f"| {r['loop_closures']} | {r['lost']} | {r['wall_s']:.1f} | {r['peak_mb']:.0f} |",
+            f"| {r['loop_closures']} | {r['wide_matches']} | {r['wall_s']:.1f} | {r['peak_mb']:.0f} |",
             flush=True,
         )
     print(f"\nmedian ATE RMSE {statistics.median(rmses):.3f} m, worst {max(rmses):.3f} m")
