@@ -18,7 +18,9 @@
 //!    prediction scores below `icp_min_score`. A match scoring below
 //!    `retry_below_score` is searched again in the wider retry window (a sudden turn
 //!    the prediction missed: the hospital log turns up to 21 degrees between scans) and
-//!    the better-scoring match is kept. With odometry, a match scoring below
+//!    the better-scoring match is kept; with `wide_window_m` set, a match still poor is
+//!    searched by branch and bound over metres and tens of degrees (`track.rs`, the
+//!    ladder's step 4). With odometry, a match scoring below
 //!    `retry_below_score` whose odometry prediction lies outside the window of the
 //!    constant-velocity one is tracked again from the latter, which wins if it scores
 //!    better by `odometry_fallback_margin`: a log's odometry can be attached at a wrong
@@ -82,7 +84,6 @@ pub struct Frontend {
     stats: FrontendStats,
     /// Running mean of the squared prediction errors (translation m², rotation rad²).
     spread: [f64; 2],
-
     /// Wall time of each scan-to-submap match (step 2), seconds.
     match_seconds: Vec<f32>,
 }
@@ -214,7 +215,6 @@ impl Frontend {
                 let a = 0.1;
                 self.spread[0] += a * (e.x * e.x + e.y * e.y - self.spread[0]);
                 self.spread[1] += a * (e.theta * e.theta - self.spread[1]);
-
                 (pose, score)
             }
         };

@@ -41,14 +41,9 @@ use crate::matching::ScanMatcher;
 pub(super) struct Track {
     pub pose: Pose2,
     pub score: f64,
-    /// How well the search's points fit the submap's grid at `pose`: their mean grid
-    /// value (Hess et al. 2016, eq. 6, at the refined pose). The ladder compares its
-    /// matches by it: unlike the inlier fraction it does not saturate (every point
-    /// within the correspondence distance counts fully there), so two matches a few
-    /// degrees apart are told apart.
-    pub fit: f64,
     pub missed: bool,
-    /// The search's optimum lay on its window's edge (the ladder widens).
+    /// The search's optimum lay on its window's edge (the ladder widens; only tested
+    /// when it can, `wide_window_m` beyond the retry window).
     pub edge: bool,
 }
 
@@ -80,7 +75,6 @@ impl Frontend {
             return Ok(Track {
                 pose: anchor.compose(&direct.pose),
                 score: direct.score,
-                fit: 0.0,
                 missed: false,
                 edge: false,
             });
@@ -111,11 +105,23 @@ impl Frontend {
         let icp_target = submap.built_icp_target().ok_or(crate::Error::EmptyScan {
             what: "active submap points",
         })?;
-        let d_max = search_points
-            .iter()
-            .map(|p| p[0].hypot(p[1]))
-            .fold(0.0, f64::max);
-        let step = crate::matching::search::angular_step(o.submap.cell_m, d_max);
+        let retry = o.retry_window();
+        let wide = o.wide_window();
+        let reaches = wide.linear > retry.linear;
+        // The search's angular step (eq. 7), for the edge test.
+        let step = if reaches {
+            let d_max = search_points
+                .iter()
+                .map(|p| p[0].hypot(p[1]))
+                .fold(0.0, f64::max);
+            crate::matching::search::angular_step(o.submap.cell_m, d_max)
+        } else {
+            0.0
+        };
+        // How well the search's points fit the submap's grid at `pose`: their mean grid
+        // value (Hess et al. 2016, eq. 6). Step 4 compares by it: unlike the inlier
+        // fraction it does not saturate (every point within the correspondence distance
+        // counts fully there), so two matches a few degrees apart are told apart.
         let fit = |pose: &Pose2| {
             let sum: f64 = search_points
                 .iter()
@@ -139,8 +145,9 @@ impl Frontend {
                 coarse.pose.y - centre.y,
                 crate::geometry::wrap_angle(coarse.pose.theta - centre.theta),
             ];
-            let edge = d[0].abs().max(d[1].abs()) > window.linear - 0.5 * o.submap.cell_m
-                || d[2].abs() > window.angular - 0.5 * step;
+            let edge = reaches
+                && (d[0].abs().max(d[1].abs()) > window.linear - 0.5 * o.submap.cell_m
+                    || d[2].abs() > window.angular - 0.5 * step);
             let refined = icp.match_with_prior(icp_target, points, &coarse.pose, &initial)?;
             // Two cells and two degrees: a little more than the search's own resolution
             // (one cell, and an angular step of about a degree at the submaps' ranges),
@@ -152,7 +159,6 @@ impl Frontend {
             Ok(Track {
                 pose,
                 score: refined.score,
-                fit: fit(&pose),
                 missed,
                 edge,
             })
@@ -162,14 +168,13 @@ impl Frontend {
             best = Track {
                 pose: direct.pose,
                 score: direct.score,
-                fit: fit(&direct.pose),
                 missed: false,
                 edge: false,
             };
         }
         if best.score < o.retry_below_score {
             self.stats.retries += 1;
-            let retry = search_and_refine(&initial, o.retry_window())?;
+            let retry = search_and_refine(&initial, retry)?;
             if retry.score > best.score {
                 best = retry;
             } else {
@@ -178,13 +183,10 @@ impl Frontend {
         }
         // Steps 4-5: branch and bound on a coarse grid, in the wide window, and first in
         // the one halfway (in ratio) between it and the retry window.
-        let retry = o.retry_window();
-        let wide = o.wide_window();
         let middle = SearchWindow {
             linear: (wide.linear * retry.linear).sqrt(),
             angular: (wide.angular * retry.angular).sqrt(),
         };
-        let reaches = wide.linear > retry.linear;
         let mut coarse_grid: Option<BranchAndBoundTarget> = None;
         for window in [middle, wide] {
             if (best.score >= o.retry_below_score && !best.edge) || !reaches {
@@ -205,7 +207,7 @@ impl Frontend {
             }
             .match_scan(target, search_points, &initial)?;
             let found = search_and_refine(&found.pose, o.window())?;
-            let posterior = |t: &Track| t.fit - prior.cost_of(&initial, &t.pose);
+            let posterior = |t: &Track| fit(&t.pose) - prior.cost_of(&initial, &t.pose);
             if posterior(&found) > posterior(&best) {
                 self.stats.wide_matches += 1;
                 best = found;

@@ -93,7 +93,7 @@ pub struct BranchAndBoundOptions {
     /// exhaustive one whenever that reaches `min_score`; otherwise the result only
     /// says `converged = false`.
     pub prune_below_min_score: bool,
-    /// Weight every candidate by a Gaussian prior around the initial guess (step 7).
+    /// Lower every candidate's score by the cost of a motion prior (step 7).
     pub prior: Option<MotionPrior>,
 }
 
@@ -280,7 +280,8 @@ impl ScanMatcher for BranchAndBoundMatcher {
             top += 1;
         }
         let vmax = target.max_value;
-        // Step 7: the smallest prior cost over a node's box (0 without a prior).
+        // Step 7: the smallest prior cost over a node's box (0 without a prior, and
+        // `score - 0.0` is `score` exactly).
         let (res, step) = (space.resolution, space.angular_step);
         let prior = self.options.prior;
         let cost = |n: &Node| {
@@ -306,9 +307,7 @@ impl ScanMatcher for BranchAndBoundMatcher {
                         score: bound(s, dx, dy, top),
                     };
                     let mut node = Node::new(i, c, top, w);
-                    if prior.is_some() {
-                        node.first.score -= cost(&node);
-                    }
+                    node.first.score -= cost(&node);
                     stack.push(node);
                 }
             }
@@ -362,7 +361,7 @@ impl ScanMatcher for BranchAndBoundMatcher {
                     }
                 });
                 if let Some(score) = level_score(h, s, dx, dy, vmax, floor) {
-                    child.first.score = if prior.is_some() { score - cost } else { score };
+                    child.first.score = score - cost;
                     children.push(child);
                 }
             }
