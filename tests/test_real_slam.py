@@ -25,7 +25,7 @@ HOSPITAL_BOUND_TRANS, HOSPITAL_BOUND_ROT = 0.10, 0.78
 # Whole log; measured 0.1261 m, 0.902 deg (0.2098 m scoring every point, 4.64 m without the
 # global search); perturbed ranges (seeds 1-6) gave 0.126-0.137 m and once 0.389 m.
 HOSPITAL_WHOLE_BOUND_TRANS, HOSPITAL_WHOLE_BOUND_ROT = 0.17, 1.15
-FR079_ALIASED_BOUND = 0.05  # laser frame, whole log, twice the loop searches; measured 0.0415 m (0.45 m without the drift limit)
+FR079_ALIASED_BOUND = 0.05  # laser frame, whole log, twice the loop searches; measured 0.0414 m (0.45 m in the eighth session)
 
 
 def test_run_on_the_ccny_bag(shared_data, tmp_path):
@@ -106,9 +106,10 @@ def test_intel_at_carmen_beam_spacing_turns_as_its_relations(shared_data):
 
 def test_freiburg_079_look_alike_offices_do_not_bend_the_map(shared_data):
     """Twice the loop searches (every 5th node) on the whole Freiburg 079 log. Its rows of
-    identical offices then give four closures 2.4-3.7 m off that agree with each other, so
-    confirmation passes them; beyond the drift limit (``[slam.loop_closure] max_drift_rate``) they need a
-    closure to another pass, which look-alike offices of one corridor do not give."""
+    identical offices once gave four closures 2.4-3.7 m off that agreed with each other
+    and bent the map (0.45 m); a limit on how far a closure may move its node held them
+    off. The limit also held back every true closure of a drifted loop and is gone: the
+    checks since then keep the offices out without it (0.0414 m measured)."""
     bag = read_bag(shared_data / "fr079" / "fr079.orig.bag", odometry=False)
     cfg = Config()
     cfg = dataclasses.replace(cfg, slam={"loop_closure": {"every": 5}})
@@ -116,8 +117,7 @@ def test_freiburg_079_look_alike_offices_do_not_bend_the_map(shared_data):
     e = metrics.relations_error(
         metrics.at_offset(r.trajectory, bag.info.laser_offset), read_relations(shared_data / "fr079" / "fr079.relations")
     )
-    print(f"\nfr079, loop search every 5th node: {e['trans_abs_mean']:.4f} m, {r.stats['closures_beyond_drift']} beyond the drift")
-    assert r.stats["closures_beyond_drift"] > 0
+    print(f"\nfr079, loop search every 5th node: {e['trans_abs_mean']:.4f} m, {r.stats['loop_closures']} closures")
     assert e["trans_abs_mean"] < FR079_ALIASED_BOUND, e
 
 

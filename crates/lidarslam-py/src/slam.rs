@@ -114,7 +114,6 @@ impl Slam {
         d.set_item("loop_searches", s.loop_searches)?;
         d.set_item("loop_closures", s.loop_closures)?;
         d.set_item("closures_removed", s.closures_removed)?;
-        d.set_item("closures_beyond_drift", s.closures_beyond_drift)?;
         d.set_item("global_searches", s.global_searches)?;
         d.set_item("global_closures", s.global_closures)?;
         d.set_item("global_ambiguous", s.global_ambiguous)?;

@@ -1,11 +1,10 @@
 //! Step 4 of loop closure: which of a node's found closures enter the graph, against the
-//! current estimate, the drift the unclosed path allows, and each other
+//! current estimate and each other
 //! ([`LoopCloser::decide`]).
 
 use super::{Found, LoopCloser, Planned, State, Tentative};
 use crate::error::Result;
 use crate::geometry::Pose2;
-use crate::map_store::MapStore;
 
 /// An accepted closure: node `node`'s pose `pose` in the frame of node `anchor`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -24,7 +23,7 @@ impl LoopCloser {
         planned: Planned,
         found: Found,
     ) -> Result<Vec<Accepted>> {
-        let Planned { node, weak, jobs } = planned;
+        let Planned { node, jobs } = planned;
         // A failed search fails the node before anything is decided: no closure enters
         // the log that the caller would not add to the graph.
         if let Some(Err(e)) = found.iter().find(|r| r.is_err()) {
@@ -61,10 +60,8 @@ impl LoopCloser {
                 continue;
             }
             let anchor = submaps[s].anchor;
-            let beyond = global || (!weak && !self.within_drift(state, anchor, node, &c.pose));
-            self.stats.closures_beyond_drift += beyond as usize;
             let checked = window.is_none_or(|w| lc.is_grown(&w)) || lc.confirm_all;
-            if !beyond
+            if !global
                 && (!checked
                     || lc.confirm_within == 0
                     || self.agrees_with_estimate(estimate, anchor, node, &c.pose))
@@ -73,25 +70,15 @@ impl LoopCloser {
                 continue;
             }
             // A closure that moves the node (one found in a grown window, or any with
-            // `confirm_all`) waits for a second one, from another node, that agrees with it
-            // through the tracking between the two nodes. One that moves it beyond the
-            // drift allowed needs that second closure to be to another pass through the
-            // place (anchors at least `min_node_gap` apart): a look-alike place repeats
-            // within one pass (Freiburg 079's offices), a tracking error shows from every pass.
-            // A global closure is confirmed by any later one that agrees (the return of a
-            // long loop may pass only one earlier pass).
+            // `confirm_all`), and every global one, waits for a second one, from another
+            // node, that agrees with it through the tracking between the two nodes. How
+            // far it moves the node does not matter: drift is what a closure corrects.
             self.tentative
                 .retain(|t| t.node + lc.confirm_within >= node);
             let mut confirmed = false;
             for k in 0..self.tentative.len() {
                 let t = self.tentative[k];
                 if t.node == node || !self.agrees(state, &t, anchor, node, &c.pose) {
-                    continue;
-                }
-                if (beyond || t.beyond)
-                    && !(global || t.global)
-                    && t.anchor.abs_diff(anchor) < lc.min_node_gap
-                {
                     continue;
                 }
                 confirmed = true;
@@ -110,7 +97,6 @@ impl LoopCloser {
                 anchor,
                 pose: c.pose,
                 accepted: confirmed,
-                beyond,
                 global,
             });
         }
@@ -157,20 +143,6 @@ impl LoopCloser {
         let local = state.map.nodes_local();
         let via_tracking = local[t.node].between(&local[node]);
         self.within_confirm_tolerance(&via_tracking.between(&via_closures))
-    }
-
-    /// Does a closure (node `node`'s pose `pose` in node `anchor`'s frame) move the node
-    /// no farther from the current estimate than the drift since the last closure allows
-    /// (`LoopClosureOptions::max_drift_rate`)?
-    fn within_drift(&self, state: State<'_>, anchor: usize, node: usize, pose: &Pose2) -> bool {
-        let lc = &self.options;
-        if lc.max_drift_rate <= 0.0 {
-            return true;
-        }
-        let nodes = state.estimate;
-        let d = nodes[anchor].between(&nodes[node]).between(pose);
-        let map: &MapStore = state.map;
-        d.x.hypot(d.y) <= lc.confirm_m + lc.max_drift_rate * self.unclosed_path(map, anchor, node)
     }
 
     fn within_confirm_tolerance(&self, d: &Pose2) -> bool {

@@ -6,9 +6,10 @@ use std::time::Instant;
 
 use rayon::prelude::*;
 
+use super::place::{self, places_of, QuerySignature};
 use super::{
-    global_query, global_search, search, Found, LoopCloser, LoopClosureOptions, Planned, State,
-    Tentative,
+    global_query, global_search, place_search, search, Found, LoopCloser, LoopClosureOptions,
+    Planned, State, Tentative,
 };
 use crate::error::Result;
 use crate::geometry::Pose2;
@@ -28,6 +29,10 @@ enum LoopJob {
     /// Over the submap near its own path: its nodes' positions in its frame
     /// ([`global_search`]).
     Global { path: Vec<[f64; 2]> },
+    /// Around a place of the submap that looks like the node's surroundings: `centre` is
+    /// the node's pose in the submap's frame that the place's signature gives
+    /// ([`place_search`]).
+    Place { bnb: super::BnbCell, centre: Pose2 },
 }
 
 /// The centroid of a scan's returns within `range` (robot frame); the origin if none.
@@ -132,6 +137,9 @@ impl LoopCloser {
             self.global_cursor = submaps[last].anchor;
         }
         jobs.extend(global.iter().map(|&s| (s, None)));
+        let places = self.place_candidates(state, node, &jobs);
+        let place_jobs = jobs.len();
+        jobs.extend(places.iter().map(|&(s, _)| (s, None)));
         heres.resize(jobs.len(), here);
         let mut work = Vec::with_capacity(jobs.len());
         for (k, (&(s, window), here)) in jobs.iter().zip(&heres).enumerate() {
@@ -141,6 +149,10 @@ impl LoopCloser {
             })?;
             let initial = estimate[submap.anchor].between(here);
             let kind = match window {
+                None if k >= place_jobs => LoopJob::Place {
+                    bnb: self.cache_target(s),
+                    centre: places[k - place_jobs].1,
+                },
                 Some(window) => LoopJob::Local {
                     bnb: self.cache_target(s),
                     window,
@@ -217,11 +229,22 @@ impl LoopCloser {
                     LoopJob::Global { path } => {
                         global_search(&lc, target, &query, &points, initial.theta, path)
                     }
+                    LoopJob::Place { bnb, centre } => {
+                        let fine = bnb
+                            .get_or_init(|| target.build_bnb())
+                            .as_ref()
+                            .map_err(Clone::clone)?;
+                        let window = SearchWindow {
+                            linear: place::WINDOW_M,
+                            angular: place::WINDOW_DEG.to_radians(),
+                        };
+                        place_search(&lc, target, fine, &query, &points, centre, window)
+                    }
                 })
                 .collect();
             (found, t0.elapsed().as_secs_f64())
         };
-        Ok((Planned { node, weak, jobs }, run))
+        Ok((Planned { node, jobs }, run))
     }
 
     /// The finished submaps node `node` is searched against globally, if it is due
@@ -305,6 +328,106 @@ impl LoopCloser {
             chosen.extend((0..take).map(|k| rest[(start + k) % rest.len()]));
         }
         chosen
+    }
+
+    /// Is node `node` due for a global search (see [`super::GlobalSearchOptions`])?
+    fn global_due(&self, node: usize) -> bool {
+        let g = &self.options.global;
+        let last_closed = self.closure_log.iter().map(|&(_, n)| n).max();
+        g.every != 0 && node % g.every == 0 && node >= last_closed.unwrap_or(0) + g.after
+    }
+
+    /// The finished submaps node `node` is searched against at the places that look
+    /// most like its surroundings (`global.places` of them; see [`place`]), each with the
+    /// node's pose in its frame that the place gives: when a global search is due,
+    /// among the submaps beyond the local reach of the current estimate (within it the
+    /// local searches look) and beyond the searches `jobs`, one place per submap, those
+    /// scoring at least [`place::MIN_SCORE`], best first (ties in submap order).
+    fn place_candidates(
+        &mut self,
+        state: State<'_>,
+        node: usize,
+        jobs: &[(usize, Option<SearchWindow>)],
+    ) -> Vec<(usize, Pose2)> {
+        let wanted = self.options.global.places;
+        if wanted == 0 || !self.global_due(node) {
+            return Vec::new();
+        }
+        self.add_places(state);
+        let map = state.map;
+        // The nodes within `QUERY_PATH_M` of path before this one.
+        let path_to = |k: usize| map.path_to(k).unwrap_or(0.0);
+        let mut first = node;
+        while first > 0 && path_to(node) - path_to(first - 1) <= place::QUERY_PATH_M {
+            first -= 1;
+        }
+        let nodes: Vec<(Pose2, &[[f64; 2]])> = (first..=node)
+            .map(|k| (map.nodes_local()[k], map.node_points(k)))
+            .collect();
+        let query = global_query(&nodes, self.grid_range, self.options.global.cell_m);
+        let signature = QuerySignature::new(query, place::RADIUS_M);
+        let (estimate, submaps) = (state.estimate, map.submaps());
+        let here = estimate[node];
+        let reach = self.options.reach();
+        // The best place of each submap (places are in submap order).
+        let mut best: Vec<(f64, usize, Pose2)> = Vec::new();
+        for p in &self.places {
+            let s = p.submap;
+            if !self.searchable(state, s, node) || jobs.iter().any(|&(t, _)| t == s) {
+                continue;
+            }
+            let anchor = estimate[submaps[s].anchor];
+            if (anchor.x - here.x).hypot(anchor.y - here.y) <= reach {
+                continue;
+            }
+            let Some(m) = signature.compare(p) else {
+                continue;
+            };
+            if m.score < place::MIN_SCORE {
+                continue;
+            }
+            let centre = Pose2::new(p.centre.x, p.centre.y, m.heading);
+            match best.last_mut() {
+                Some(last) if last.1 == s => {
+                    if m.score > last.0 {
+                        *last = (m.score, s, centre);
+                    }
+                }
+                _ => best.push((m.score, s, centre)),
+            }
+        }
+        best.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+        best.truncate(wanted);
+        best.into_iter().map(|(_, s, c)| (s, c)).collect()
+    }
+
+    /// Adds the places of the submaps finished since the last call (submaps finish in
+    /// the order they were made).
+    fn add_places(&mut self, state: State<'_>) {
+        let submaps = state.map.submaps();
+        let local = state.map.nodes_local();
+        while self.places_done < submaps.len() && submaps[self.places_done].is_finished() {
+            let s = self.places_done;
+            let submap = &submaps[s];
+            if let Some(target) = submap.loop_target() {
+                let end = (submap.anchor + submap.scans).min(local.len());
+                let path: Vec<[f64; 2]> = local[submap.anchor..end]
+                    .iter()
+                    .map(|n| {
+                        let q = submap.anchor_local.between(n);
+                        [q.x, q.y]
+                    })
+                    .collect();
+                self.places.extend(places_of(
+                    s,
+                    target.points(),
+                    &path,
+                    place::SPACING_M,
+                    place::RADIUS_M,
+                ));
+            }
+            self.places_done += 1;
+        }
     }
 
     /// Can node `node` be searched against submap `s`? Finished, and anchored at least

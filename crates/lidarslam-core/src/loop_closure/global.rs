@@ -7,7 +7,9 @@ use super::LoopClosureOptions;
 use crate::error::Result;
 use crate::geometry::Pose2;
 use crate::grid::cell_set::CellSet;
-use crate::matching::branch_and_bound::{BranchAndBoundMatcher, BranchAndBoundOptions};
+use crate::matching::branch_and_bound::{
+    BranchAndBoundMatcher, BranchAndBoundOptions, BranchAndBoundTarget,
+};
 use crate::matching::search::SearchWindow;
 use crate::matching::ScanMatcher;
 use crate::options::Angle;
@@ -92,6 +94,65 @@ pub fn global_search(
     hits.sort_by(|a, b| b.score.total_cmp(&a.score));
     drop(coarse);
     let fine = submap.build_bnb()?;
+    let (verify, local) = verification(options, submap);
+    // The verified candidate that scores best at full resolution.
+    let mut best: Option<Closure> = None;
+    for hit in hits.iter().take(g.verified) {
+        if let Some(c) = search(&verify, submap, &fine, points, &hit.pose, local)? {
+            if best.is_none_or(|b| c.score > b.score) {
+                best = Some(c);
+            }
+        }
+    }
+    Ok(best)
+}
+
+/// The search of one finished submap at a place that looks like the node's surroundings
+/// (see [`super::place`]): `query` (robot frame, see [`global_query`]) searched in
+/// `window` around `centre` (the node's pose in the submap's frame that the place's
+/// signature gives) on the coarse grid; an optimum reaching `global.min_score` is searched
+/// again at full resolution with the node's own scan `points` on the submap's target
+/// `fine`, and checked as the global search's candidates are.
+pub fn place_search(
+    options: &LoopClosureOptions,
+    submap: &LoopTarget,
+    fine: &BranchAndBoundTarget,
+    query: &[[f64; 2]],
+    points: &[[f64; 2]],
+    centre: &Pose2,
+    window: SearchWindow,
+) -> Result<Option<Closure>> {
+    let g = &options.global;
+    if submap.points().is_empty() || query.is_empty() {
+        return Ok(None);
+    }
+    let coarse = submap.build_coarse_bnb(g.cell_m, g.pyramid_depth)?;
+    let stride = query.len().div_ceil(g.query_points.max(1)).max(1);
+    let query: Vec<[f64; 2]> = query.iter().step_by(stride).copied().collect();
+    let found = BranchAndBoundMatcher {
+        options: BranchAndBoundOptions {
+            window,
+            min_score: g.min_score,
+            prune_below_min_score: true,
+            prior: None,
+        },
+    }
+    .match_scan(&coarse, &query, centre)?;
+    if !found.converged {
+        return Ok(None);
+    }
+    drop(coarse);
+    let (verify, local) = verification(options, submap);
+    search(&verify, submap, fine, points, &found.pose, local)
+}
+
+/// The options and window a coarse candidate is verified with: a small window at full
+/// resolution, the global search's lower bars, every point counting.
+fn verification(
+    options: &LoopClosureOptions,
+    submap: &LoopTarget,
+) -> (LoopClosureOptions, SearchWindow) {
+    let g = &options.global;
     let step = crate::matching::search::angular_step(g.cell_m, submap.grid_range);
     let local = SearchWindow {
         linear: 2.0 * g.cell_m,
@@ -109,16 +170,7 @@ pub fn global_search(
         min_seen: 0.0,
         ..*options
     };
-    // The verified candidate that scores best at full resolution.
-    let mut best: Option<Closure> = None;
-    for hit in hits.iter().take(g.verified) {
-        if let Some(c) = search(&verify, submap, &fine, points, &hit.pose, local)? {
-            if best.is_none_or(|b| c.score > b.score) {
-                best = Some(c);
-            }
-        }
-    }
-    Ok(best)
+    (verify, local)
 }
 
 /// The global search's query: the points of `nodes` (each `(pose, points)`, poses in

@@ -18,16 +18,18 @@
 //!    `max_anisotropy`). This rejects the closures that slide along a corridor, where
 //!    branch and bound finds many equally good shifts.
 //! 4. The closure is checked against the current estimate: one that moves the node more
-//!    than `confirm_m` / `confirm_deg` waits for a second one that agrees (`confirm_all`,
-//!    `confirm_within`), and one that moves it farther than the drift the path since
-//!    the last closure allows (`max_drift_rate`) for a second one to another pass
-//!    through the place.
+//!    than `confirm_m` / `confirm_deg` waits for a second one, from another node, that
+//!    agrees with it (`confirm_all`, `confirm_within`), however far it moves the node
+//!    (drift is what it corrects; a limit on the correction, tried, held back the true
+//!    closures of a drifted loop: `injected_drift_is_undone_by_loop_closure`).
 //! 5. The constraint enters the pose graph with a robust (Huber) kernel
 //!    (`[slam.pose_graph] closure_kernel`), so that a false closure that passed 2-4 has bounded
 //!    influence instead of bending the map.
 //!
 //! Files: `options.rs` (what can be set), `search.rs` (steps 1-3 for one node and one
 //! submap), `global.rs` (the search that does not trust the estimate),
+//! `place.rs` (what a place looks like at any heading: the global search's optional
+//! place candidates),
 //! `candidates.rs` (which submaps a node is searched against, and in which windows:
 //! [`LoopCloser::plan`]), `acceptance.rs` (step 4: [`LoopCloser::decide`]).
 //!
@@ -40,12 +42,13 @@ mod acceptance;
 mod candidates;
 mod global;
 mod options;
+pub mod place;
 mod search;
 
 use std::sync::{Arc, OnceLock};
 
 pub use acceptance::Accepted;
-pub use global::{global_query, global_search};
+pub use global::{global_query, global_search, place_search};
 pub use options::{GlobalSearchOptions, LoopClosureOptions};
 pub use search::{search, Closure};
 
@@ -73,8 +76,6 @@ pub type Found = Vec<Result<Option<Closure>>>;
 /// The searches planned for one node, as [`LoopCloser::decide`] needs to know them.
 pub struct Planned {
     node: usize,
-    /// The frontend's score of the node was weak (the wide window was searched).
-    weak: bool,
     /// (submap, window) of each search; no window: a global search.
     jobs: Vec<(usize, Option<SearchWindow>)>,
 }
@@ -89,9 +90,6 @@ pub struct LoopStats {
     pub global_closures: usize,
     /// Global closures dropped because another from the same node put it elsewhere.
     pub global_ambiguous: usize,
-    /// Closures found that move their node beyond the drift allowed (accepted only once
-    /// a closure to another pass through the place agrees with them).
-    pub closures_beyond_drift: usize,
 }
 
 /// A loop closure waiting for (or having had) confirmation: node `node`'s pose in node
@@ -102,8 +100,6 @@ struct Tentative {
     anchor: usize,
     pose: Pose2,
     accepted: bool,
-    /// It moves its node beyond the drift allowed (see `within_drift`).
-    beyond: bool,
     /// Found by the global search.
     global: bool,
 }
@@ -129,6 +125,10 @@ pub struct LoopCloser {
     tentative: Vec<Tentative>,
     /// The anchor of the last submap the global search took in turn.
     global_cursor: usize,
+    /// The places of the finished submaps (see [`place`]), in submap order...
+    places: Vec<place::Place>,
+    /// ...of the first this many submaps.
+    places_done: usize,
     stats: LoopStats,
 }
 
@@ -143,6 +143,8 @@ impl LoopCloser {
             closure_log: Vec::new(),
             tentative: Vec::new(),
             global_cursor: 0,
+            places: Vec::new(),
+            places_done: 0,
             stats: LoopStats::default(),
         }
     }

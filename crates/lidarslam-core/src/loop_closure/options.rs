@@ -48,16 +48,6 @@ crate::options! {
         /// Every closure that disagrees with the current estimate by more than the
         /// tolerance waits for confirmation, not only those from grown windows.
         pub confirm_all: bool = true;
-        /// A closure that moves its node away from the current estimate by more than
-        /// `confirm_m + max_drift_rate * path` metres, `path` being the distance travelled
-        /// that no closure ties to the submap yet, is accepted only once a closure to
-        /// another pass through the place (a submap anchored at least `min_node_gap` nodes
-        /// away) agrees with it. Tracking drifts by a few percent of the distance
-        /// travelled; a larger correction is a look-alike place (Freiburg 079's rows of
-        /// identical offices give closures 2-4 m off that agree with each other, all to
-        /// submaps of one pass) or a jump of the tracking (which every pass shows). Not
-        /// applied when tracking is weak. 0 = no limit.
-        pub max_drift_rate: f64 = 0.05 => non_negative;
         /// Minimum ICP inlier fraction after refinement.
         pub min_icp_score: f64 = 0.75 => fraction;
         /// Nodes closer than this many to the submap's anchor are already tied to it by
@@ -159,6 +149,13 @@ crate::options! {
         pub query_nodes: usize = 20 => count_within(0, 10_000);
         /// At most about this many query points are scored (every n-th of the query).
         pub query_points: usize = 100 => count_within(1, 1_000_000);
+        /// Also search the submaps of this many places that look most like the node's
+        /// surroundings, beyond the local reach, however far the estimate puts them
+        /// (rotation-invariant place signatures, see `place.rs`; 0 = off). Each is
+        /// searched on the coarse grid around the pose its signature gives, then
+        /// verified as the others are. Off by default: see BENCHMARKS.md ("Place
+        /// signatures").
+        pub places: usize = 0 => count_within(0, 64);
     }
 }
 

@@ -254,6 +254,54 @@ fn the_global_search_keeps_to_the_submaps_path() {
     assert!(is_truth(&again), "{again:?}");
 }
 
+/// The places of the submap's path lead to the node however far the estimate is: the
+/// best place's signature puts the node within the place search's window of the truth,
+/// and the search from there finds it exactly; from 4 m off it does not.
+#[test]
+fn the_best_place_leads_the_place_search_to_the_node() {
+    let FarNode {
+        target,
+        truth,
+        points,
+        query,
+    } = far_node();
+    let options = LoopClosureOptions::default();
+    // The submap's path: far_node's drive, in its anchor's frame.
+    let path: Vec<[f64; 2]> = (0..30)
+        .map(|k| Pose2::new(0.0, 0.0, -0.1).transform_point([0.25 * k as f64, 0.05 * k as f64]))
+        .collect();
+    let places = place::places_of(0, target.points(), &path, place::SPACING_M, place::RADIUS_M);
+    assert!(places.len() >= 6, "{}", places.len());
+    let signature = place::QuerySignature::new(query.iter().copied(), place::RADIUS_M);
+    let (m, best) = places
+        .iter()
+        .filter_map(|p| Some((signature.compare(p)?, p)))
+        .max_by(|a, b| a.0.score.total_cmp(&b.0.score))
+        .expect("a place");
+    assert!(m.score >= place::MIN_SCORE, "{m:?}");
+    let window = SearchWindow {
+        linear: place::WINDOW_M,
+        angular: place::WINDOW_DEG.to_radians(),
+    };
+    let centre = Pose2::new(best.centre.x, best.centre.y, m.heading);
+    let d = truth.between(&centre);
+    assert!(
+        d.x.hypot(d.y) <= window.linear && d.theta.abs() <= window.angular,
+        "{d:?}"
+    );
+    let fine = target.build_bnb().unwrap();
+    let found = place_search(&options, &target, &fine, &query, &points, &centre, window)
+        .unwrap()
+        .expect("a closure");
+    assert_near(&found.pose, &truth, 0.03, 0.5);
+    let off = Pose2::new(truth.x + 4.0, truth.y, truth.theta);
+    let missed = place_search(&options, &target, &fine, &query, &points, &off, window).unwrap();
+    assert!(
+        missed.is_none_or(|c| truth.between(&c.pose).x.hypot(truth.between(&c.pose).y) > 0.5),
+        "{missed:?}"
+    );
+}
+
 #[test]
 fn the_global_query_fuses_nodes_in_the_last_frame_one_point_per_cell() {
     let a = [[1.0, 0.0], [1.05, 0.02], [40.0, 0.0]];

@@ -101,6 +101,18 @@ impl Slam {
         [g.closure_sigma_m, g.closure_sigma_deg.rad()]
     }
 
+    /// A tracking constraint `z` with the injected drift (see
+    /// [`PoseGraphOptions::inject_drift_deg_per_m`]); `None` when none is injected.
+    fn injected_drift(&self, z: &Pose2) -> Option<Pose2> {
+        let g = &self.options.pose_graph;
+        if g.inject_drift_deg_per_m == 0.0 && g.inject_scale == 0.0 {
+            return None;
+        }
+        let s = 1.0 + g.inject_scale;
+        let turn = g.inject_drift_deg_per_m.to_radians() * z.x.hypot(z.y);
+        Some(Pose2::new(s * z.x, s * z.y, z.theta + turn))
+    }
+
     /// Global pose of a local pose, through the latest graph node's correction.
     fn to_global(&self, local: &Pose2) -> Pose2 {
         let nodes_local = self.frontend.map().nodes_local();
@@ -140,16 +152,23 @@ impl Slam {
         let tracked = self.frontend.add(stamp, points, odometry.as_ref())?;
         self.stats.scans += 1;
         if let Some(node) = tracked.node {
-            let global = self.to_global(&tracked.local);
-            self.graph.add_node(global)?;
+            let mut global = self.to_global(&tracked.local);
             if node > 0 {
-                let z = self.frontend.map().nodes_local()[node - 1].between(&tracked.local);
+                let mut z = self.frontend.map().nodes_local()[node - 1].between(&tracked.local);
+                if let Some(biased) = self.injected_drift(&z) {
+                    // The chain carries the injected drift into the global estimate.
+                    global = self.graph.nodes()[node - 1].compose(&biased);
+                    z = biased;
+                }
+                self.graph.add_node(global)?;
                 self.graph.add_edge(Edge::new(
                     node - 1,
                     node,
                     z,
                     information(self.tracking_sigma()),
                 ))?;
+            } else {
+                self.graph.add_node(global)?;
             }
             self.optimization.node_added();
             if self.options.loop_closure.enabled
@@ -319,7 +338,6 @@ impl Slam {
             global_searches: lc.global_searches,
             global_closures: lc.global_closures,
             global_ambiguous: lc.global_ambiguous,
-            closures_beyond_drift: lc.closures_beyond_drift,
             ..self.stats
         }
     }

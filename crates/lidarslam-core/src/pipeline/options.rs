@@ -50,5 +50,11 @@ crate::options! {
         pub iterations: usize = 10 => count_within(0, 100_000);
         /// ...and of the final optimization.
         pub final_iterations: usize = 50 => count_within(0, 100_000);
+        /// For tests and benchmarks only: a drift injected into every tracking constraint,
+        /// degrees of turn per metre travelled (a gyro-like bias; the submaps stay true,
+        /// the chain between them bends, as drift bends a long loop)...
+        pub inject_drift_deg_per_m: f64 = 0.0 => finite;
+        /// ...and a relative error of the constraints' translation (0.01 = 1 % too long).
+        pub inject_scale: f64 = 0.0 => fraction;
     }
 }

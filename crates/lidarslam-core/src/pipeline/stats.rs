@@ -16,9 +16,6 @@ pub struct SlamStats {
     pub global_ambiguous: usize,
     /// Closures removed as outliers by the final optimization.
     pub closures_removed: usize,
-    /// Closures found that move their node beyond the drift allowed (accepted only once
-    /// a closure to another pass through the place agrees with them).
-    pub closures_beyond_drift: usize,
     pub optimizations: usize,
     pub correlative_runs: usize,
     /// Scans the frontend searched again in its retry window.

@@ -156,3 +156,49 @@ fn a_sparse_drive_is_tracked_by_the_wide_searches_and_lost_without() {
         "worst error {without} m without: the drive is too easy"
     );
 }
+
+/// The worst position error of a trajectory of [`two_laps`] against its truth (in the
+/// frame of the first pose).
+fn worst_error_of_two_laps(trajectory: &[(f64, Pose2)]) -> f64 {
+    let truth = |k: usize| {
+        let a = k as f64 * std::f64::consts::TAU / 1000.0;
+        Pose2::new(
+            6.0 + 3.5 * a.cos(),
+            4.5 + 2.5 * a.sin(),
+            a + std::f64::consts::FRAC_PI_2,
+        )
+    };
+    let first = truth(0);
+    trajectory
+        .iter()
+        .enumerate()
+        .map(|(k, (_, pose))| {
+            let d = first.between(&truth(k)).between(pose);
+            d.x.hypot(d.y)
+        })
+        .fold(0.0, f64::max)
+}
+
+/// A drift of 3 degrees per metre and 2 % of scale injected into the chain (about 60
+/// degrees and half a metre per lap) bends the laps by metres without loop closure;
+/// with it, the map must come back to within centimetres of the truth.
+///
+/// A limit on how far a closure may move its node (5 % of the path since the last
+/// closure, until the fifteenth session) held back every one of these (5.4 m).
+#[test]
+fn injected_drift_is_undone_by_loop_closure() {
+    let mut options = SlamOptions::default();
+    options.pose_graph.inject_drift_deg_per_m = 3.0;
+    options.pose_graph.inject_scale = 0.02;
+    options.loop_closure.enabled = false;
+    let (open, _) = two_laps(options);
+    let drifted = worst_error_of_two_laps(&open);
+    options.loop_closure.enabled = true;
+    let (closed, stats) = two_laps(options);
+    let corrected = worst_error_of_two_laps(&closed);
+    assert!(drifted > 2.0, "the injection drifts only {drifted} m");
+    assert!(
+        corrected < 0.1,
+        "worst error {corrected} m after loop closure, {stats:?}"
+    );
+}

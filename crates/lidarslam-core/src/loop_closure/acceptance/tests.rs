@@ -1,6 +1,7 @@
 use super::*;
 use crate::frontend::FrontendOptions;
 use crate::loop_closure::LoopClosureOptions;
+use crate::map_store::MapStore;
 
 fn closer() -> LoopCloser {
     LoopCloser::new(LoopClosureOptions::default(), &FrontendOptions::default())
@@ -42,25 +43,6 @@ fn unclosed_path_starts_after_the_last_closure_at_or_before_the_anchor() {
 }
 
 #[test]
-fn closures_may_not_move_a_node_beyond_the_drift_of_its_unclosed_path() {
-    let mut lc = closer();
-    let (map, estimate) = straight();
-    let state = State {
-        estimate: &estimate,
-        map: &map,
-    };
-    // Node 90 in node 10's frame is (40, 0); 40 m unclosed: at most 0.3 + 0.05 * 40 m off.
-    assert!(lc.within_drift(state, 10, 90, &Pose2::new(40.0, 0.0, 0.0)));
-    assert!(lc.within_drift(state, 10, 90, &Pose2::new(40.0, 2.25, 0.5)));
-    assert!(!lc.within_drift(state, 10, 90, &Pose2::new(42.35, 0.0, 0.0)));
-    lc.closure_log.push((5, 80)); // node 80 tied to an older submap: 5 m unclosed
-    assert!(lc.within_drift(state, 10, 90, &Pose2::new(40.5, 0.0, 0.0)));
-    assert!(!lc.within_drift(state, 10, 90, &Pose2::new(40.6, 0.0, 0.0)));
-    lc.options.max_drift_rate = 0.0; // no limit
-    assert!(lc.within_drift(state, 10, 90, &Pose2::new(100.0, 0.0, 0.0)));
-}
-
-#[test]
 fn closures_agree_through_the_tracking_between_them() {
     let lc = closer();
     // The old pass (nodes 0, 1) and the new one (nodes 2, 3); the new pass's local
@@ -87,7 +69,6 @@ fn closures_agree_through_the_tracking_between_them() {
         anchor: 0,
         pose: truth[0].between(&truth[2]),
         accepted: false,
-        beyond: false,
         global: false,
     };
     assert!(lc.agrees(state, &t, 1, 3, &truth[1].between(&truth[3])));
