@@ -38,8 +38,7 @@ pub fn global_search(
         return Ok(None);
     }
     let coarse = submap.build_coarse_bnb(g.cell_m, g.pyramid_depth)?;
-    let stride = query.len().div_ceil(g.query_points.max(1)).max(1);
-    let query: Vec<[f64; 2]> = query.iter().step_by(stride).copied().collect();
+    let query = subsample(query, g.query_points);
     let query = &query[..];
     let b = crate::grid::bounding_box(near.iter().copied())?;
     // A revisit passes where the robot has been: the node is looked for near the
@@ -74,15 +73,7 @@ pub fn global_search(
             linear: 0.5 * (b[2] - b[0]).max(b[3] - b[1]),
             angular: half,
         };
-        let found = BranchAndBoundMatcher {
-            options: BranchAndBoundOptions {
-                window,
-                min_score: g.min_score,
-                prune_below_min_score: true,
-                prior: None,
-            },
-        }
-        .match_scan(&coarse, query, &centre)?;
+        let found = coarse_match(options, &coarse, query, &centre, window)?;
         if found.converged {
             hits.push(found);
         }
@@ -127,23 +118,40 @@ pub fn place_search(
         return Ok(None);
     }
     let coarse = submap.build_coarse_bnb(g.cell_m, g.pyramid_depth)?;
-    let stride = query.len().div_ceil(g.query_points.max(1)).max(1);
-    let query: Vec<[f64; 2]> = query.iter().step_by(stride).copied().collect();
-    let found = BranchAndBoundMatcher {
-        options: BranchAndBoundOptions {
-            window,
-            min_score: g.min_score,
-            prune_below_min_score: true,
-            prior: None,
-        },
-    }
-    .match_scan(&coarse, &query, centre)?;
+    let query = subsample(query, g.query_points);
+    let found = coarse_match(options, &coarse, &query, centre, window)?;
     if !found.converged {
         return Ok(None);
     }
     drop(coarse);
     let (verify, local) = verification(options, submap);
     search(&verify, submap, fine, points, &found.pose, local)
+}
+
+/// About `n` of `query`'s points (every k-th).
+fn subsample(query: &[[f64; 2]], n: usize) -> Vec<[f64; 2]> {
+    let stride = query.len().div_ceil(n.max(1)).max(1);
+    query.iter().step_by(stride).copied().collect()
+}
+
+/// The branch-and-bound optimum of `query` on a submap's coarse grid, in `window` around
+/// `centre`, pruned below the global search's `min_score`.
+fn coarse_match(
+    options: &LoopClosureOptions,
+    coarse: &BranchAndBoundTarget,
+    query: &[[f64; 2]],
+    centre: &Pose2,
+    window: SearchWindow,
+) -> Result<crate::matching::MatchResult> {
+    BranchAndBoundMatcher {
+        options: BranchAndBoundOptions {
+            window,
+            min_score: options.global.min_score,
+            prune_below_min_score: true,
+            prior: None,
+        },
+    }
+    .match_scan(coarse, query, centre)
 }
 
 /// The options and window a coarse candidate is verified with: a small window at full

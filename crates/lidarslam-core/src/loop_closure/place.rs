@@ -164,42 +164,6 @@ impl PlaceSignature {
         }
         PlaceSignature { rings }
     }
-
-    /// Compares this query with a place's dilated signature ([`Self::dilated`]) at every
-    /// shift; the best (the first of equals). `None` if the query is empty or the place
-    /// leaves nothing to explain beyond chance.
-    pub fn compare(&self, place: &PlaceSignature) -> Option<PlaceMatch> {
-        let total = self.count() as f64;
-        // Expected hits at random headings: each ring's occupied bins times the place's
-        // density in that ring (the same at every shift).
-        let expected: f64 = self
-            .rings
-            .iter()
-            .zip(&place.rings)
-            .map(|(q, d)| q.count_ones() as f64 * d.count_ones() as f64 / SECTORS as f64)
-            .sum();
-        if total <= 0.0 || total - expected <= 0.0 {
-            return None;
-        }
-        let mut best = (0u32, 0u32);
-        for s in 0..SECTORS {
-            let hits: u32 = self
-                .rings
-                .iter()
-                .zip(&place.rings)
-                .map(|(q, d)| (rotate(*q, s) & d).count_ones())
-                .sum();
-            if hits > best.1 {
-                best = (s, hits);
-            }
-        }
-        Some(PlaceMatch {
-            score: (best.1 as f64 - expected) / (total - expected),
-            heading: crate::geometry::wrap_angle(
-                best.0 as f64 * std::f64::consts::TAU / SECTORS as f64,
-            ),
-        })
-    }
 }
 
 /// A mapped place: a position on a finished submap's path (submap frame, heading 0)
