@@ -13,7 +13,9 @@ use super::{
 };
 use crate::error::Result;
 use crate::geometry::Pose2;
+use crate::matching::branch_and_bound::BranchAndBoundTarget;
 use crate::matching::search::SearchWindow;
+use crate::submap::LoopTarget;
 
 /// One search of a node against a finished submap.
 enum LoopJob {
@@ -33,6 +35,30 @@ enum LoopJob {
     /// the node's pose in the submap's frame that the place's signature gives
     /// ([`place_search`]).
     Place { bnb: super::BnbCell, centre: Pose2 },
+}
+
+/// The scans of nodes `first..=node` fused in the frame of `node` (their tracked poses),
+/// returns within `grid_range` of their own scan, one per cell of `resolution`
+/// ([`global_query`]).
+fn fused_query(
+    map: &crate::map_store::MapStore,
+    first: usize,
+    node: usize,
+    grid_range: f64,
+    resolution: f64,
+) -> Vec<[f64; 2]> {
+    let nodes: Vec<(Pose2, &[[f64; 2]])> = (first..=node)
+        .map(|k| (map.nodes_local()[k], map.node_points(k)))
+        .collect();
+    global_query(&nodes, grid_range, resolution)
+}
+
+/// A submap's branch-and-bound target from its cache cell, built by the first search
+/// that needs it.
+fn built<'a>(bnb: &'a super::BnbCell, target: &LoopTarget) -> Result<&'a BranchAndBoundTarget> {
+    bnb.get_or_init(|| target.build_bnb())
+        .as_ref()
+        .map_err(Clone::clone)
 }
 
 /// The centroid of a scan's returns within `range` (robot frame); the origin if none.
@@ -178,13 +204,8 @@ impl LoopCloser {
             work.push((target, initial, kind));
         }
         let points = map.node_points(node).to_vec();
-        let fuse = |resolution: f64| {
-            let first = (node + 1).saturating_sub(lc.global.query_nodes.max(1));
-            let nodes: Vec<(Pose2, &[[f64; 2]])> = (first..=node)
-                .map(|k| (map.nodes_local()[k], map.node_points(k)))
-                .collect();
-            global_query(&nodes, self.grid_range, resolution)
-        };
+        let first = (node + 1).saturating_sub(lc.global.query_nodes.max(1));
+        let fuse = |resolution: f64| fused_query(map, first, node, self.grid_range, resolution);
         let query = if jobs.len() > locals {
             fuse(lc.global.cell_m)
         } else {
@@ -215,10 +236,7 @@ impl LoopCloser {
                 .par_iter()
                 .map(|(target, initial, kind)| match kind {
                     LoopJob::Local { bnb, window, fused } => {
-                        let bnb = bnb
-                            .get_or_init(|| target.build_bnb())
-                            .as_ref()
-                            .map_err(Clone::clone)?;
+                        let bnb = built(bnb, target)?;
                         let (options, scan) = if *fused {
                             (&relaxed, &fused_points)
                         } else {
@@ -230,15 +248,8 @@ impl LoopCloser {
                         global_search(&lc, target, &query, &points, initial.theta, path)
                     }
                     LoopJob::Place { bnb, centre } => {
-                        let fine = bnb
-                            .get_or_init(|| target.build_bnb())
-                            .as_ref()
-                            .map_err(Clone::clone)?;
-                        let window = SearchWindow {
-                            linear: place::WINDOW_M,
-                            angular: place::WINDOW_DEG.to_radians(),
-                        };
-                        place_search(&lc, target, fine, &query, &points, centre, window)
+                        let fine = built(bnb, target)?;
+                        place_search(&lc, target, fine, &query, &points, centre, place::window())
                     }
                 })
                 .collect();
@@ -261,12 +272,7 @@ impl LoopCloser {
         let lc = &self.options;
         let g = &lc.global;
         let (estimate, submaps) = (state.estimate, state.map.submaps());
-        let last_closed = self.closure_log.iter().map(|&(_, n)| n).max();
-        if g.every == 0
-            || g.max_candidates == 0
-            || node % g.every != 0
-            || node < last_closed.unwrap_or(0) + g.after
-        {
+        if g.max_candidates == 0 || !self.global_due(node) {
             return Vec::new();
         }
         let here = estimate[node];
@@ -361,10 +367,13 @@ impl LoopCloser {
         while first > 0 && path_to(node) - path_to(first - 1) <= place::QUERY_PATH_M {
             first -= 1;
         }
-        let nodes: Vec<(Pose2, &[[f64; 2]])> = (first..=node)
-            .map(|k| (map.nodes_local()[k], map.node_points(k)))
-            .collect();
-        let query = global_query(&nodes, self.grid_range, self.options.global.cell_m);
+        let query = fused_query(
+            map,
+            first,
+            node,
+            self.grid_range,
+            self.options.global.cell_m,
+        );
         let signature = QuerySignature::new(query, place::RADIUS_M);
         let (estimate, submaps) = (state.estimate, map.submaps());
         let here = estimate[node];

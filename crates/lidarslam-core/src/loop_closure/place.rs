@@ -13,22 +13,27 @@
 //! any query by chance, and only what it fits beyond chance says it is the same place.
 
 use crate::geometry::Pose2;
+use crate::matching::search::SearchWindow;
 
 /// Radius of a signature, metres.
 pub const RADIUS_M: f64 = 20.0;
 /// A finished submap has a place every this many metres along its path.
 pub const SPACING_M: f64 = 1.0;
 /// A node's query is its scan fused with those of the nodes before it over this much
-/// path (metres; a path length, not a node count, whatever the scan rate): a signature
-/// of one scan's view ranked the true places of the hospital's return 7th to 36th, one
-/// of 10 m first or second (BENCHMARKS.md, "Place signatures").
+/// path (metres; a path length, not a node count, whatever the scan rate): a query of
+/// about one scan's view ranked the true places of the hospital's return 7th to 36th,
+/// one of 10 m 1st to 4th (BENCHMARKS.md, "Place signatures").
 pub const QUERY_PATH_M: f64 = 10.0;
 /// Least score of a place searched.
 pub const MIN_SCORE: f64 = 0.3;
 /// The search window around the pose a place's signature gives: about the places'
-/// spacing and a signature's tolerance of offset, metres, and a few sectors, degrees.
-pub const WINDOW_M: f64 = 2.0;
-pub const WINDOW_DEG: f64 = 15.0;
+/// spacing and a signature's tolerance of offset (2 m), and a few sectors (15 degrees).
+pub fn window() -> SearchWindow {
+    SearchWindow {
+        linear: 2.0,
+        angular: 15f64.to_radians(),
+    }
+}
 
 /// Rings of a signature, equally wide out to its radius.
 pub const RINGS: usize = 20;

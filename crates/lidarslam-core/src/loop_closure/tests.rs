@@ -279,10 +279,7 @@ fn the_best_place_leads_the_place_search_to_the_node() {
         .max_by(|a, b| a.0.score.total_cmp(&b.0.score))
         .expect("a place");
     assert!(m.score >= place::MIN_SCORE, "{m:?}");
-    let window = SearchWindow {
-        linear: place::WINDOW_M,
-        angular: place::WINDOW_DEG.to_radians(),
-    };
+    let window = place::window();
     let centre = Pose2::new(best.centre.x, best.centre.y, m.heading);
     let d = truth.between(&centre);
     assert!(

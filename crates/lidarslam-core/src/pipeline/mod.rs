@@ -153,6 +153,7 @@ impl Slam {
         self.stats.scans += 1;
         if let Some(node) = tracked.node {
             let mut global = self.to_global(&tracked.local);
+            let mut step = None;
             if node > 0 {
                 let mut z = self.frontend.map().nodes_local()[node - 1].between(&tracked.local);
                 if let Some(biased) = self.injected_drift(&z) {
@@ -160,15 +161,16 @@ impl Slam {
                     global = self.graph.nodes()[node - 1].compose(&biased);
                     z = biased;
                 }
-                self.graph.add_node(global)?;
+                step = Some(z);
+            }
+            self.graph.add_node(global)?;
+            if let Some(z) = step {
                 self.graph.add_edge(Edge::new(
                     node - 1,
                     node,
                     z,
                     information(self.tracking_sigma()),
                 ))?;
-            } else {
-                self.graph.add_node(global)?;
             }
             self.optimization.node_added();
             if self.options.loop_closure.enabled
