@@ -18,7 +18,8 @@
 //!    prediction scores below `icp_min_score`. A match scoring below
 //!    `retry_below_score` is searched again in the wider retry window (a sudden turn
 //!    the prediction missed: the hospital log turns up to 21 degrees between scans) and
-//!    the better-scoring match is kept; with `wide_window_m` set, a match still poor is
+//!    the better-scoring match is kept; on a sparse log (`regime.rs`: scans far apart,
+//!    or a prediction that misses by tens of centimetres), a match still poor is
 //!    searched by branch and bound over metres and tens of degrees (`track.rs`, the
 //!    ladder's step 4). With odometry, a match scoring below
 //!    `retry_below_score` whose odometry prediction lies outside the window of the
@@ -32,6 +33,7 @@
 //!    oldest is finished (frozen, ready for loop closure) when it holds them all.
 
 mod options;
+mod regime;
 mod track;
 
 pub use options::{Correlative, FrontendOptions, Prediction};
@@ -84,6 +86,8 @@ pub struct Frontend {
     stats: FrontendStats,
     /// Running mean of the squared prediction errors (translation m², rotation rad²).
     spread: [f64; 2],
+    /// The recent scans' steps and prediction errors: is the log sparse?
+    motion: regime::MotionHistory,
     /// Wall time of each scan-to-submap match (step 2), seconds.
     match_seconds: Vec<f32>,
 }
@@ -109,6 +113,7 @@ impl Frontend {
                 (0.5 * options.wide_window_m).powi(2),
                 (0.5 * options.wide_window_deg.rad()).powi(2),
             ],
+            motion: regime::MotionHistory::default(),
             match_seconds: Vec::new(),
         })
     }
@@ -215,6 +220,9 @@ impl Frontend {
                 let a = 0.1;
                 self.spread[0] += a * (e.x * e.x + e.y * e.y - self.spread[0]);
                 self.spread[1] += a * (e.theta * e.theta - self.spread[1]);
+                if let Some((_, last)) = self.last {
+                    self.motion.record(&last.between(&pose), &e, &self.options);
+                }
                 (pose, score)
             }
         };

@@ -54,13 +54,11 @@ crate::options! {
         /// ...and degrees (each way).
         pub retry_window_deg: Angle = Angle::degrees(25.0) => angle_up_to(180.0);
         /// Wide window of the ladder's last search (branch and bound on a coarse grid,
-        /// `frontend/track.rs`), metres (each way; at most the retry window's, as by
-        /// default, = never). For logs whose scans lie far apart (about a metre: `3.5`
-        /// tracks them, BENCHMARKS.md); off by default until loop closure no longer
-        /// depends on the drift: on the hospital log it changes the tracking in a few
-        /// places, and with that which closures are found: four of five perturbed runs
-        /// lost the map.
-        pub wide_window_m: f64 = 0.0 => non_negative;
+        /// `frontend/track.rs`), metres (each way; at most the retry window's = never).
+        /// It runs only where the log is sparse (`frontend/regime.rs`: scans far apart,
+        /// or a prediction that misses by a sizeable part of the retry window), never on
+        /// a dense log, where a far match is a look-alike.
+        pub wide_window_m: f64 = 3.5 => non_negative;
         /// ...and degrees (each way).
         pub wide_window_deg: Angle = Angle::degrees(90.0) => angle_up_to(180.0);
         /// Cell size of the wide searches' coarse grid, metres.

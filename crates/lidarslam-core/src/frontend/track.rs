@@ -9,7 +9,7 @@
 //!    missed); the higher inlier fraction wins.
 //! 4. Still below it, or with the optimum on its window's edge (the truth may lie
 //!    beyond: a trust region's test), if `wide_window` reaches beyond the retry
-//!    window: branch and bound (Hess et al. 2016, Sec. V) on a coarse grid of the
+//!    window and the log is sparse (`regime.rs`; never on a dense log): branch and bound (Hess et al. 2016, Sec. V) on a coarse grid of the
 //!    submap, in the window halfway (in ratio) between the retry window and the wide
 //!    one, then in the wide one; each optimum searched again as in step 2 around
 //!    itself, the refinement still held toward the prediction (where the scan cannot
@@ -62,6 +62,7 @@ impl Frontend {
         prior: MotionPrior,
     ) -> Result<Track> {
         let o = self.options;
+        let sparse = self.motion.sparse(&o);
         let target = self.active[0];
         let submap = self.map.submap_mut(target);
         let anchor = submap.anchor_local;
@@ -107,7 +108,8 @@ impl Frontend {
         })?;
         let retry = o.retry_window();
         let wide = o.wide_window();
-        let reaches = wide.linear > retry.linear;
+        // Only on a sparse log (`regime.rs`): on a dense one a far match is a look-alike.
+        let reaches = wide.linear > retry.linear && sparse;
         // The search's angular step (eq. 7), for the edge test.
         let step = if reaches {
             let d_max = search_points

@@ -147,9 +147,9 @@ fn sparse_drive(options: SlamOptions) -> f64 {
 fn a_sparse_drive_is_tracked_by_the_wide_searches_and_lost_without() {
     let mut options = SlamOptions::default();
     options.loop_closure.enabled = false;
-    let without = sparse_drive(options);
-    options.frontend.wide_window_m = 3.5;
     let with = sparse_drive(options);
+    options.frontend.wide_window_m = 0.0;
+    let without = sparse_drive(options);
     assert!(with < 0.05, "worst error {with} m with the wide searches");
     assert!(
         without > 0.3,

@@ -1,0 +1,134 @@
+//! Is the log sparse? The ladder's wide steps (`track.rs`) run only where it is.
+//!
+//! A scan a metre and tens of degrees from its prediction needs the wide searches; on a
+//! dense log (scans centimetres apart) the retry window already holds every true
+//! motion, and a far match is a look-alike: a crowd or a door that hides the walls
+//! makes every pose fit poorly, and the best of metres of poor fits is not the truth.
+//! So the frontend measures which kind of log it tracks, from its own recent motion,
+//! as KISS-ICP adapts its correspondence threshold to the deviation of its motion
+//! model (Vizzo et al. 2023, Sec. III-C): over the last [`HISTORY`] scans that moved
+//! (by a tenth of the motion filter's thresholds: those that stood still say nothing
+//! about the motion), the log is sparse if the median step is longer than the retry
+//! window, or, once [`MIN_ERRORS`] scans have moved, if four median prediction errors
+//! (in translation or in rotation) exceed it. Medians, not means or tails: a few bad
+//! scans, or a burst of fast motion, do not switch a dense log over, nor does a start
+//! from standstill (whose first steps the prediction misses entirely). Until a scan has
+//! moved, the log may be either: the wide steps may run (the first motion of a sparse
+//! log is a metre; that of a dense one is centimetres, matched at once without them).
+
+use std::collections::VecDeque;
+
+use super::FrontendOptions;
+use crate::geometry::Pose2;
+
+/// Scans that moved over which the medians are taken: about forty seconds of a dense
+/// log, two hundred metres of a sparse one.
+pub(super) const HISTORY: usize = 200;
+/// A log is sparse if this many median prediction errors exceed the retry window...
+const ERRORS_PER_WINDOW: f64 = 4.0;
+/// ...measured over at least this many scans that moved.
+const MIN_ERRORS: usize = 10;
+
+/// The recent scans' motion: what [`MotionHistory::sparse`] decides from.
+#[derive(Clone, Debug, Default)]
+pub(super) struct MotionHistory {
+    /// (prediction error m, prediction error rad, step m) of the last [`HISTORY`]
+    /// scans that moved, oldest first.
+    recent: VecDeque<[f64; 3]>,
+}
+
+impl MotionHistory {
+    /// Records a tracked scan: `step` its motion since the previous scan, `error` the
+    /// prediction's error. Scans that moved less than a tenth of the motion filter's
+    /// thresholds are not recorded.
+    pub fn record(&mut self, step: &Pose2, error: &Pose2, options: &FrontendOptions) {
+        let moved = step.x.hypot(step.y) >= 0.1 * options.min_translation_m
+            || step.theta.abs() >= 0.1 * options.min_rotation_deg.rad();
+        if !moved {
+            return;
+        }
+        if self.recent.len() == HISTORY {
+            self.recent.pop_front();
+        }
+        self.recent.push_back([
+            error.x.hypot(error.y),
+            error.theta.abs(),
+            step.x.hypot(step.y),
+        ]);
+    }
+
+    /// Is the log sparse (see the module's doc)?
+    pub fn sparse(&self, options: &FrontendOptions) -> bool {
+        if self.recent.is_empty() {
+            return true;
+        }
+        let median = |i: usize| {
+            let mut v: Vec<f64> = self.recent.iter().map(|r| r[i]).collect();
+            v.sort_by(f64::total_cmp);
+            v[v.len() / 2]
+        };
+        let retry = options.retry_window();
+        median(2) > retry.linear
+            || (self.recent.len() >= MIN_ERRORS
+                && (ERRORS_PER_WINDOW * median(0) > retry.linear
+                    || ERRORS_PER_WINDOW * median(1) > retry.angular))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn history(steps: &[(Pose2, Pose2)]) -> MotionHistory {
+        let options = FrontendOptions::default();
+        let mut h = MotionHistory::default();
+        for (step, error) in steps {
+            h.record(step, error, &options);
+        }
+        h
+    }
+
+    #[test]
+    fn a_dense_log_is_not_sparse() {
+        let o = FrontendOptions::default();
+        // 5 cm steps predicted to 1 cm and 0.5 degrees, with a few bad scans among them.
+        let mut steps = vec![(Pose2::new(0.05, 0.0, 0.0), Pose2::new(0.01, 0.0, 0.009)); 180];
+        steps.extend(vec![
+            (Pose2::new(0.5, 0.0, 0.0), Pose2::new(0.6, 0.0, 0.5));
+            20
+        ]);
+        assert!(!history(&steps).sparse(&o));
+        // A start from standstill: the first steps are missed entirely by the prediction.
+        let start = vec![(Pose2::new(0.2, 0.0, 0.0), Pose2::new(0.2, 0.0, 0.0)); MIN_ERRORS - 1];
+        assert!(!history(&start).sparse(&o));
+    }
+
+    #[test]
+    fn long_steps_or_large_prediction_errors_make_a_log_sparse() {
+        let o = FrontendOptions::default();
+        assert!(MotionHistory::default().sparse(&o), "nothing known yet");
+        let long = vec![(Pose2::new(1.0, 0.0, 0.0), Pose2::new(0.01, 0.0, 0.0)); 1];
+        assert!(history(&long).sparse(&o), "a metre per scan");
+        // 20 cm steps (a dense log's), but predicted only to 10 cm: four errors exceed
+        // the 0.3 m retry window.
+        let erratic = vec![(Pose2::new(0.2, 0.0, 0.0), Pose2::new(0.1, 0.0, 0.0)); 10];
+        assert!(history(&erratic).sparse(&o), "10 cm prediction errors");
+        let turning = vec![(Pose2::new(0.2, 0.0, 0.3), Pose2::new(0.0, 0.0, 0.15)); 10];
+        assert!(history(&turning).sparse(&o), "8.6 degree prediction errors");
+    }
+
+    #[test]
+    fn standing_still_is_not_recorded_and_old_motion_is_forgotten() {
+        let o = FrontendOptions::default();
+        let mut steps = vec![(Pose2::new(1.0, 0.0, 0.0), Pose2::new(0.5, 0.0, 0.0)); 10];
+        // Standing still, however noisy the prediction: not recorded.
+        steps.extend(vec![(Pose2::IDENTITY, Pose2::new(0.001, 0.0, 0.0)); 1000]);
+        assert!(history(&steps).sparse(&o));
+        // A full history of dense motion replaces the sparse one.
+        steps.extend(vec![
+            (Pose2::new(0.1, 0.0, 0.0), Pose2::new(0.01, 0.0, 0.0));
+            HISTORY
+        ]);
+        assert!(!history(&steps).sparse(&o));
+    }
+}

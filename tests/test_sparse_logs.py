@@ -1,0 +1,38 @@
+"""Sparse logs, tracked by the default config: corrected CARMEN logs (scans about a metre
+and tens of degrees apart) end to end, ATE against their reference poses (skips when
+../shared/data is absent). Their default-config error before the frontend recognised
+sparse logs (`frontend/regime.rs`) was 13.4 m (fr101) and 18.4 m (belgioioso): the
+maps were noise."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from lidarslam import metrics
+from lidarslam.config import Config
+from lidarslam.io import read_carmen, read_carmen_poses
+from lidarslam.pipeline import run_slam
+
+# Bounds about 25% above what the default config measured (deterministic); `pytest -s`
+# prints the figures.
+SPARSE_LOGS = {
+    # log: (ATE RMSE bound m, measured m)
+    "fr101/freiburg-101-corrected.log.gz": (0.11, 0.083),
+    "belgioioso/belgioioso-corrected.log.gz": (0.40, 0.305),
+}
+
+
+@pytest.mark.parametrize("log", list(SPARSE_LOGS))
+def test_a_sparse_log_is_tracked_by_default(shared_data, log):
+    path = shared_data / log
+    scans = list(read_carmen(path))
+    reference = read_carmen_poses(path).poses
+    r = run_slam(scans, Config())
+    # One laser line, one scan, one reference pose: paired by order (the logs' stamps
+    # are rebased), SE(2)-aligned.
+    aligned = metrics.align(r.trajectory.poses, reference, "se2")
+    rmse = float(np.sqrt(np.mean(np.sum((aligned[:, :2] - reference[:, :2]) ** 2, axis=1))))
+    print(f"\n{log}: ATE RMSE {rmse:.4f} m, {r.stats['wide_matches']} wide matches")
+    assert r.stats["wide_searches"] > 0, "the sparse log was not recognised"
+    assert rmse < SPARSE_LOGS[log][0], rmse
