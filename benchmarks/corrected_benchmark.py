@@ -59,7 +59,7 @@ def one(data: Path, key: str, every: int, config: str | None, out: str | None) -
     wall = time.perf_counter() - t0
     est = r.trajectory.poses
     aligned = metrics.align(est, reference, "se2")
-    err = np.hypot(aligned[:, 0] - reference[:, 0], aligned[:, 1] - reference[:, 1])
+    ate = metrics._ate_of(aligned, reference)
     steps = np.hypot(*np.diff(reference[:, :2], axis=0).T)
     if out:
         np.savetxt(out, np.hstack([aligned, reference]), fmt="%.6f")
@@ -68,8 +68,8 @@ def one(data: Path, key: str, every: int, config: str | None, out: str | None) -
         "every": every,
         "scans": len(scans),
         "median_step_m": float(np.median(steps)) if len(steps) else 0.0,
-        "ate_rmse": float(np.sqrt(np.mean(err**2))),
-        "ate_max": float(err.max()),
+        "ate_rmse": ate["ate_rmse"],
+        "ate_max": ate["ate_max"],
         "wall_s": wall,
         "peak_mb": peak_memory_mb(),
         "loop_closures": r.stats.get("loop_closures"),

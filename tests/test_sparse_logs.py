@@ -6,7 +6,6 @@ maps were noise."""
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 
 from lidarslam import metrics
@@ -32,7 +31,7 @@ def test_a_sparse_log_is_tracked_by_default(shared_data, log):
     # One laser line, one scan, one reference pose: paired by order (the logs' stamps
     # are rebased), SE(2)-aligned.
     aligned = metrics.align(r.trajectory.poses, reference, "se2")
-    rmse = float(np.sqrt(np.mean(np.sum((aligned[:, :2] - reference[:, :2]) ** 2, axis=1))))
+    rmse = metrics._ate_of(aligned, reference)["ate_rmse"]
     print(f"\n{log}: ATE RMSE {rmse:.4f} m, {r.stats['wide_matches']} wide matches")
     assert r.stats["wide_searches"] > 0, "the sparse log was not recognised"
     assert rmse < SPARSE_LOGS[log][0], rmse

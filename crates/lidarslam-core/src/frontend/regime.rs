@@ -23,7 +23,7 @@ use crate::geometry::Pose2;
 
 /// Scans that moved over which the medians are taken: about forty seconds of a dense
 /// log, two hundred metres of a sparse one.
-pub(super) const HISTORY: usize = 200;
+const HISTORY: usize = 200;
 /// A log is sparse if this many median prediction errors exceed the retry window...
 const ERRORS_PER_WINDOW: f64 = 4.0;
 /// ...measured over at least this many scans that moved.
@@ -62,10 +62,11 @@ impl MotionHistory {
         if self.recent.is_empty() {
             return true;
         }
+        // Called for every scan tracked: a selection, not a sort.
         let median = |i: usize| {
             let mut v: Vec<f64> = self.recent.iter().map(|r| r[i]).collect();
-            v.sort_by(f64::total_cmp);
-            v[v.len() / 2]
+            let mid = v.len() / 2;
+            *v.select_nth_unstable_by(mid, f64::total_cmp).1
         };
         let retry = options.retry_window();
         median(2) > retry.linear

@@ -9,8 +9,8 @@
 //!    missed); the higher inlier fraction wins.
 //! 4. Still below it, or with the optimum on its window's edge (the truth may lie
 //!    beyond: a trust region's test), if `wide_window` reaches beyond the retry
-//!    window and the log is sparse (`regime.rs`; never on a dense log): branch and bound (Hess et al. 2016, Sec. V) on a coarse grid of the
-//!    submap, in the window halfway (in ratio) between the retry window and the wide
+//!    window and the log is sparse (`regime.rs`; never on a dense log): branch and
+//!    bound (Hess et al. 2016, Sec. V) on a coarse grid of the submap, in the window halfway (in ratio) between the retry window and the wide
 //!    one, then in the wide one; each optimum searched again as in step 2 around
 //!    itself, the refinement still held toward the prediction (where the scan cannot
 //!    see, as along a corridor, the prediction is all there is). A scan a metre and
