@@ -8,8 +8,12 @@ from __future__ import annotations
 
 from importlib import metadata as _metadata
 
+from typing import TYPE_CHECKING, Any
+
 from lidarslam.errors import InputError
-from lidarslam.types import Scan, Trajectory
+
+if TYPE_CHECKING:
+    from lidarslam.types import Scan, Trajectory
 
 try:
     __version__ = _metadata.version("lidarslam")
@@ -17,3 +21,13 @@ except _metadata.PackageNotFoundError:  # running from a source tree
     __version__ = "0.0.0+source"
 
 __all__ = ["InputError", "Scan", "Trajectory", "__version__"]
+
+
+def __getattr__(name: str) -> Any:
+    # Scan and Trajectory load numpy: lazily, so that the command line's entry point
+    # (lidarslam._entry) can take over Ctrl-C before anything slow is imported.
+    if name in ("Scan", "Trajectory"):
+        from lidarslam import types
+
+        return getattr(types, name)
+    raise AttributeError(f"module 'lidarslam' has no attribute {name!r}")

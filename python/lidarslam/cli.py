@@ -6,6 +6,7 @@ import dataclasses
 import functools
 import json
 import math
+import signal
 import sys
 import time
 from pathlib import Path
@@ -17,8 +18,10 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
+from lidarslam import interrupt
 from lidarslam.config import Config, dump_config, load_config
 from lidarslam.errors import InputError
+from lidarslam.output_folder import RUN_FILES, SIMULATE_FILES, SWEEP_FILES, output_folder
 
 app = typer.Typer(
     name="lidarslam",
@@ -42,12 +45,16 @@ def failure(e: BaseException) -> tuple[int, str] | None:
     ``NumericalError``): 1; anything else is a bug (the core's ``InternalError``, a Rust
     panic, ours): 1, with a request to report it. Always one line of cause, never a
     traceback."""
-    if isinstance(e, (typer.Exit, typer.Abort, SystemExit, GeneratorExit)):
+    if isinstance(e, typer.Abort):
+        return 1, "lidarslam: aborted"
+    if isinstance(e, (typer.Exit, SystemExit, GeneratorExit)):
         return None
     if type(e).__module__.split(".")[0] in ("click", "typer"):
         return None
     if isinstance(e, KeyboardInterrupt):
-        return 130, "lidarslam: interrupted"
+        signum = e.signum if isinstance(e, interrupt.Interrupted) else None
+        by = f" ({signal.Signals(signum).name})" if signum not in (None, signal.SIGINT) else ""
+        return interrupt.exit_status(e), f"lidarslam: interrupted{by}; no output was replaced"
     if isinstance(e, (InputError, ValueError, OSError)):
         return 2, f"lidarslam: error: {_first_line(e)}"
     if isinstance(e, ArithmeticError):
@@ -111,6 +118,16 @@ def _summary(title: str, rows: list[tuple[str, Any, str]]) -> None:
     out_console.print(t)
 
 
+def _check_returns(result: Any, source: str) -> None:
+    """A log whose every scan is empty has nothing to track or map: an error, not an
+    identity trajectory."""
+    n = len(result.trajectory)
+    if n and result.empty_scans == n:
+        raise InputError(
+            f"none of the {n} scans has a return within range (all NaN, 0, at or beyond range_max, or no beams)", source
+        )
+
+
 def _run_summary(m: dict[str, Any], out: Path) -> None:
     slam = m.get("slam") or {}
     rows = [
@@ -129,6 +146,8 @@ def _run_summary(m: dict[str, Any], out: Path) -> None:
         ("peak memory", m.get("peak_memory_mb"), "MiB"),
     ]
     _summary(f"lidarslam: {out}", rows)
+    for w in m.get("warnings") or []:
+        err_console.print(f"lidarslam: warning: {w}", highlight=False, markup=False, soft_wrap=True)
 
 
 def _with_sim_options(config: Config, world: str | None, heading: str | None, laps: int | None) -> Config:
@@ -154,16 +173,17 @@ def simulate(
     from lidarslam.io import write_carmen, write_tum
     from lidarslam.sim import simulate as run_sim
 
+    _check_seed(seed)
     cfg = _with_sim_options(load_config(config), world, heading, laps)
     t0 = time.perf_counter()
-    with err_console.status("ray casting"):
-        sim = run_sim(cfg, seed)
-    out.mkdir(parents=True, exist_ok=True)
-    for s in sim.scans:  # CARMEN: no return is written as the maximum range
-        s.ranges = s.ranges.copy()
-        s.ranges[~s.valid()] = s.range_max
-    write_carmen(out / "scans.log", sim.scans, sim.ground_truth)
-    write_tum(out / "ground_truth.tum", sim.ground_truth)
+    with output_folder(out, "simulate", SIMULATE_FILES) as folder:
+        with err_console.status("ray casting"):
+            sim = run_sim(cfg, seed)
+        for s in sim.scans:  # CARMEN: no return is written as the maximum range
+            s.ranges = s.ranges.copy()
+            s.ranges[~s.valid()] = s.range_max
+        write_carmen(folder / "scans.log", sim.scans, sim.ground_truth)
+        write_tum(folder / "ground_truth.tum", sim.ground_truth)
     _summary(
         f"lidarslam simulate: {out}",
         [
@@ -174,6 +194,14 @@ def simulate(
             ("wall time", time.perf_counter() - t0, "s"),
         ],
     )
+
+
+SEED_MAX = 2**63 - 1
+
+
+def _check_seed(seed: int) -> None:
+    if not 0 <= seed <= SEED_MAX:
+        raise InputError(f"--seed must be within [0, {SEED_MAX}], got {seed}")
 
 
 @dataclasses.dataclass
@@ -221,9 +249,11 @@ def _load_input(
     laser_offset: str | None = None,
     odometry: bool = False,
     angle_convention: str | None = None,
+    skipped: Any = None,
 ) -> _Input:
     """The scans of INPUT, its ground truth (or None), and the laser's mounting offset.
-    With ``odometry`` the scans carry the log's odometry (an error if it has none)."""
+    With ``odometry`` the scans carry the log's odometry (an error if it has none).
+    ``skipped`` (a lidarslam.io.skipped.Skipped) counts a CARMEN log's unreadable lines."""
     from lidarslam.io import read_bag, read_carmen, read_tum
 
     if not path.exists():
@@ -246,6 +276,8 @@ def _load_input(
                 soft_wrap=True,
             )
         return _Input(bag, None, str(path), offset, len(bag))
+    if topic is not None:
+        raise InputError("--topic applies to bags only (a CARMEN log has one laser stream per message type)", path)
     gt = None
     if path.is_dir():
         log = path / "scans.log"
@@ -254,7 +286,7 @@ def _load_input(
         if (path / "ground_truth.tum").exists():
             gt = read_tum(path / "ground_truth.tum")
         path = log
-    scans = list(read_carmen(path, angle_convention=_angle_convention("CARMEN log", angle_convention, path)))
+    scans = list(read_carmen(path, angle_convention=_angle_convention("CARMEN log", angle_convention, path), skipped=skipped))
     if odometry and not any(s.odometry is not None for s in scans):
         raise InputError("--odometry: the log has no odometry", path)
     return _Input(scans, gt, str(path), offset or (0.0, 0.0, 0.0), len(scans))
@@ -300,19 +332,27 @@ def run(
             "360/361 beams, for bags converted from CARMEN logs). CARMEN logs' FLASER lines: carmen (default) or uniform (pi/(n-1))."
         ),
     ] = None,
+    strict: Annotated[bool, typer.Option("--strict", help="Refuse a log's unreadable lines (default: skip and count them).")] = False,
     config: ConfigOpt = None,
 ) -> None:
     """Run SLAM on a log: writes trajectory.tum, map.pgm/.yaml/.png, graph.g2o (slam) and metrics.json into OUT."""
+    from lidarslam.io.skipped import Skipped
     from lidarslam.outputs import write_outputs
 
     cfg = load_config(config)
     matcher = matcher or cfg.run.matcher
-    inp = _load_input(input, topic, laser_offset, odometry, angle_convention)
-    result = _run_matcher(inp, matcher, cfg, matcher, odometry)
-    with err_console.status("writing the map"):
-        m = write_outputs(
-            out, result, inp.scans, cfg, ground_truth=inp.ground_truth, extra={"input": inp.source}, laser_offset=inp.laser_offset
-        )
+    skipped = Skipped(strict=strict)
+    with output_folder(out, "run", RUN_FILES) as folder:
+        inp = _load_input(input, topic, laser_offset, odometry, angle_convention, skipped)
+        result = _run_matcher(inp, matcher, cfg, matcher, odometry)
+        _check_returns(result, inp.source)
+        extra: dict[str, Any] = {"input": inp.source, "skipped_lines": skipped.count}
+        if skipped.summary():
+            extra["warnings"] = [skipped.summary()]
+        with err_console.status("writing the map"):
+            m = write_outputs(
+                folder, result, inp.scans, cfg, ground_truth=inp.ground_truth, extra=extra, laser_offset=inp.laser_offset
+            )
     _run_summary(m, out)
 
 
@@ -334,6 +374,8 @@ def eval_(
 
     if (ground_truth is None) == (relations is None):
         raise InputError("give exactly one of --ground-truth or --relations")
+    if max_dt is not None and not (math.isfinite(max_dt) and max_dt >= 0):
+        raise InputError(f"--max-dt must be a finite number of seconds >= 0, got {max_dt}")
     est = read_tum(traj)
     offset = _parse_offset(frame_offset, "--frame-offset")
     if offset is not None:
@@ -371,12 +413,13 @@ def sweep(
         except ValueError:
             raise InputError(f"--resolutions must be comma-separated numbers, got {resolutions!r}") from None
         cfg = dataclasses.replace(cfg, sweep=dataclasses.replace(cfg.sweep, cells_per_m=values))
-    out.mkdir(parents=True, exist_ok=True)
-    with _progress() as progress:
-        task = progress.add_task("sweep", total=scans_per_sweep(cfg))
-        rows = run_sweep(cfg, seed=seed, on_scan=lambda: progress.advance(task))
-    write_sweep_csv(out / "sweep.csv", rows)
-    plot_sweep(rows, out)
+    _check_seed(seed)
+    with output_folder(out, "sweep", SWEEP_FILES) as folder:
+        with _progress() as progress:
+            task = progress.add_task("sweep", total=scans_per_sweep(cfg))
+            rows = run_sweep(cfg, seed=seed, on_scan=lambda: progress.advance(task))
+        write_sweep_csv(folder / "sweep.csv", rows)
+        plot_sweep(rows, folder)
     t = Table(title=f"lidarslam sweep: {out}", header_style="bold")
     for c in ("resolution", "algorithm", "ΔE (m)", "ATE (m)", "ms/scan", "lost"):
         t.add_column(c, justify="right")
@@ -396,14 +439,18 @@ def demo(
     from lidarslam.outputs import write_outputs
     from lidarslam.sim import simulate as run_sim
 
+    _check_seed(seed)
     cfg = load_config(config)
     d = cfg.demo
     cfg = dataclasses.replace(cfg, sim=dataclasses.replace(cfg.sim, world=d.world, heading=d.heading, laps=d.laps))
-    with err_console.status(f"simulating the {d.world} world"):
-        sim = run_sim(cfg, seed)
-    inp = _Input(sim.scans, sim.ground_truth, "simulation", (0.0, 0.0, 0.0), len(sim.scans))
-    result = _run_matcher(inp, cfg.run.matcher, cfg, cfg.run.matcher)
-    m = write_outputs(out, result, sim.scans, cfg, ground_truth=sim.ground_truth, extra={"world": cfg.sim.world, "seed": seed})
+    with output_folder(out, "demo", RUN_FILES) as folder:
+        with err_console.status(f"simulating the {d.world} world"):
+            sim = run_sim(cfg, seed)
+        inp = _Input(sim.scans, sim.ground_truth, "simulation", (0.0, 0.0, 0.0), len(sim.scans))
+        result = _run_matcher(inp, cfg.run.matcher, cfg, cfg.run.matcher)
+        m = write_outputs(
+            folder, result, sim.scans, cfg, ground_truth=sim.ground_truth, extra={"world": cfg.sim.world, "seed": seed}
+        )
     _run_summary(m, out)
 
 
@@ -416,10 +463,12 @@ def optimize(
 ) -> None:
     """Optimize a pose graph (SE(2) Levenberg-Marquardt, first vertex fixed)."""
     from lidarslam import _core
-    from lidarslam.io._files import atomic_write, read_text
+    from lidarslam.io._files import atomic_write, check_output_file, read_text
 
     if not 0 <= iterations <= 1_000_000:
         raise InputError(f"--iterations must be within [0, 1000000], got {iterations}")
+    if out is not None:
+        check_output_file(out)
     text = read_text(graph)
     try:
         optimized, report = _core.optimize_g2o(text, iterations)
@@ -443,17 +492,38 @@ def config_cmd(config: ConfigOpt = None) -> None:
     print(dump_config(load_config(config)), end="")
 
 
+def _usage_error(e: BaseException) -> tuple[int, str] | None:
+    """A usage error of the command-line parser (a bad or missing option or argument):
+    its exit status and one line naming the command's help, or the help itself when no
+    command was given. None for anything else."""
+    if not (hasattr(e, "format_message") and hasattr(e, "exit_code")):
+        return None
+    ctx = getattr(e, "ctx", None)
+    if type(e).__name__ == "NoArgsIsHelpError":
+        return 0, e.format_message().rstrip("\n")
+    message = " ".join(e.format_message().split())
+    where = f" (see `{ctx.command_path} --help`)" if ctx is not None else ""
+    return e.exit_code, f"lidarslam: error: {message}{where}"
+
+
 def main(argv: list[str] | None = None) -> int:
     """Runs the command line; returns the exit status (bad input: 2, with a one-line message)."""
     try:
-        app(args=argv, prog_name="lidarslam")
+        code = app(args=argv, prog_name="lidarslam", standalone_mode=False)
     except SystemExit as e:
         return e.code if isinstance(e.code, int) else (0 if e.code is None else 2)
-    return 0
+    except BaseException as e:  # noqa: BLE001 - the parser's errors, outside any command
+        outcome = _usage_error(e) or failure(e)
+        if outcome is None:
+            raise
+        print(outcome[1], file=sys.stderr if outcome[0] else sys.stdout)
+        return outcome[0]
+    return code if isinstance(code, int) else 0
 
 
 def entry() -> None:
-    """Console-script entry point."""
+    """Console-script entry point (see lidarslam._entry, which installs the signal handlers first)."""
+    interrupt.install()
     sys.exit(main())
 
 

@@ -61,6 +61,13 @@ def associate(
     return i_est, j[i_est]
 
 
+def _shared_stamps(stamps: np.ndarray, picked: np.ndarray) -> int:
+    """How many of the poses ``picked`` share their stamp with another pose of ``stamps``."""
+    values, counts = np.unique(stamps, return_counts=True)
+    shared = values[counts > 1]
+    return int(np.isin(stamps[picked], shared).sum()) if len(shared) else 0
+
+
 def _matched(est: Trajectory, gt: Trajectory, max_dt: float) -> tuple[np.ndarray, np.ndarray]:
     i_est, i_gt = associate(est, gt, max_dt)
     if len(i_est) == 0:
@@ -68,6 +75,15 @@ def _matched(est: Trajectory, gt: Trajectory, max_dt: float) -> tuple[np.ndarray
             f"no estimated pose is within {max_dt} s of a ground-truth timestamp "
             f"(estimate {len(est)} poses, ground truth {len(gt)}); are both from the same log?"
         )
+    # Poses that share a stamp cannot be told apart by time: matching them would pair
+    # poses arbitrarily (a log with every stamp 0 pairs every estimate with one pose).
+    for what, traj, picked in (("estimated", est, i_est), ("ground-truth", gt, i_gt)):
+        n = _shared_stamps(traj.timestamps, np.unique(picked))
+        if n:
+            raise AssociationError(
+                f"matching by time is ambiguous: {n} matched {what} poses share their stamp with another "
+                "pose of the same trajectory (is every stamp of the log equal?)"
+            )
     return est.poses[i_est], gt.poses[i_gt]
 
 

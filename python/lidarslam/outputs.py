@@ -20,6 +20,7 @@ from lidarslam.plot import render_map_pixels_png
 from lidarslam.se2 import compose, inverse
 from lidarslam.types import Scan, Trajectory
 
+EMPTY_WARNING = 0.1  # more than this fraction of scans without a return is a warning
 EST_COLOR = (220, 40, 40)
 GT_COLOR = (30, 120, 230)
 
@@ -51,6 +52,22 @@ def aligned_ground_truth(est: Trajectory, gt: Trajectory, max_dt: float) -> np.n
     k_est, k_gt = i_est[0], i_gt[0]
     t = compose(est.poses[k_est], inverse(gt.poses[k_gt]))
     return compose(np.broadcast_to(t, gt.poses.shape), gt.poses)
+
+
+def _strictly_timed(traj: Trajectory) -> tuple[Trajectory, tuple[str, ...], str | None]:
+    """``traj`` for trajectory.tum, with the file's comments and a warning: a log whose
+    stamps are all equal cannot be matched by time, so its poses are numbered instead
+    (the common stamp plus the scan's index, in seconds), as the file's header says."""
+    t = traj.timestamps
+    if len(t) < 2 or np.any(t != t[0]):
+        return traj, (), None
+    t0 = float(t[0])
+    renumbered = Trajectory(t0 + np.arange(len(t), dtype=np.float64), traj.poses)
+    comment = (f"stamps: every scan of the log has the stamp {t0!r}; the stamps here are {t0!r} plus the "
+               "scan's index (0, 1, 2, ...), in seconds")
+    note = (f"every scan of the log has the same stamp ({t0!r}): trajectory.tum numbers its poses "
+            f"{t0!r} + 0, 1, 2, ... s instead (see its header); pair it with a ground truth by order, not by time")
+    return renumbered, (comment,), note
 
 
 def write_outputs(
@@ -116,7 +133,16 @@ def write_outputs(
         m["slam"] = result.stats
     if extra:
         m.update(extra)
-    write_tum(out / "trajectory.tum", traj.in_time_order())
+    m["warnings"] = list(m.get("warnings") or [])
+    empty = result.empty_scans
+    if len(traj) and empty > EMPTY_WARNING * len(traj):
+        m["warnings"].append(
+            f"{empty} of {len(traj)} scans ({100.0 * empty / len(traj):.0f}%) have no return within range: their poses are held"
+        )
+    ordered, comments, note = _strictly_timed(traj.in_time_order())
+    if note:
+        m.setdefault("warnings", []).append(note)
+    write_tum(out / "trajectory.tum", ordered, comments=comments)
     if result.graph_g2o is not None:
         with atomic_write(out / "graph.g2o") as f:
             f.write(result.graph_g2o)

@@ -69,9 +69,12 @@ def atomic_write(path: PathLike, *, binary: bool = False, gz: bool | None = None
             raw.flush()
             os.fsync(raw.fileno())
         os.replace(tmp, target)
-    except BaseException:
+    except BaseException as e:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
+        if isinstance(e, OSError) and (e.filename is None or Path(os.fsdecode(e.filename)) == tmp):
+            # A failed write names no file (or our temporary one): name the target.
+            raise OSError(e.errno, e.strerror or str(e), str(target)) from None
         raise
 
 
@@ -142,3 +145,20 @@ def iter_records(path: PathLike, names: tuple[str, ...]) -> Iterator[tuple[int, 
         if len(fields) != len(names):
             raise InputError(f"expected {len(names)} fields ({' '.join(names)}), got {len(fields)}", path, lineno)
         yield lineno, fields
+
+
+def check_output_file(path: PathLike, option: str = "--out") -> Path:
+    """Checks, before any work, that ``path`` can be written as a file: its folder
+    exists and it is not a folder or a dangling link."""
+    p = Path(path)
+    if str(path) == "":
+        raise InputError(f"{option} must name a file")
+    if p.is_dir():
+        raise InputError(f"{option} {p}: is a folder, not a file")
+    if p.is_symlink() and not p.exists():
+        raise InputError(f"{option} {p}: is a symbolic link to nothing ({os.readlink(p)})")
+    if not p.parent.is_dir():
+        raise InputError(f"{option} {p}: the folder {p.parent} does not exist")
+    if not os.access(p.parent, os.W_OK):
+        raise InputError(f"{option} {p}: the folder {p.parent} is not writable")
+    return p

@@ -17,7 +17,10 @@ Laser messages read (one line each, whitespace separated, ranges in metres):
   logger_ts``.
 
 Everything else (ODOM, PARAM, NEFF, TRUEPOS, RLASER, comments, blank lines) is
-skipped. ``Scan.timestamp`` is the ipc timestamp (third-from-last field). Ranges may
+skipped. A line that cannot be a CARMEN message at all (its first field is not an
+upper-case message name, or it holds NUL or other control bytes: a corrupt or
+truncated log) is skipped too but counted (:class:`~lidarslam.io.skipped.Skipped`),
+or refused with ``strict``. ``Scan.timestamp`` is the ipc timestamp (third-from-last field). Ranges may
 be ``nan`` (no return). A log carries one laser stream: by default the type of the
 first laser message in the file is yielded and other laser message types are only
 checked (logs often hold the same laser as both ROBOTLASER1 and RAWLASER1, and
@@ -27,6 +30,7 @@ RAWLASER2 is usually a rear laser).
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 
@@ -34,6 +38,7 @@ import numpy as np
 
 from lidarslam.errors import InputError
 from lidarslam.io._files import PathLike, atomic_write, check_readable, iter_lines
+from lidarslam.io.skipped import Skipped
 from lidarslam.types import Scan, Trajectory
 
 LASER_MESSAGES = ("FLASER", "ROBOTLASER1", "RAWLASER1", "RAWLASER2", "RAWLASER3", "RAWLASER4")
@@ -42,6 +47,8 @@ ANGLE_CONVENTIONS = ("carmen", "uniform")
 CARMEN_INCREMENTS = {180: math.pi / 180.0, 181: math.pi / 180.0, 360: math.pi / 360.0, 361: math.pi / 360.0}
 HEADER_PREFIX = "# lidarslam FLASER"
 HOST = "lidarslam"
+MESSAGE_NAME = re.compile(r"[A-Z][A-Z0-9_]*")
+CONTROL = re.compile(r"[\x00-\x08\x0b-\x1f\x7f]")
 
 
 @dataclass
@@ -166,6 +173,10 @@ def _parse_raw_or_robot(p: _LineParser) -> _Message:
         if fov == 0.0:
             raise p.fail("angular resolution and field of view are both 0")
         res = fov / (n - 1)
+    if res == 0.0 and n == 1 and fov == 0.0:
+        res = math.pi / 180.0  # one beam: its step is never used
+    if res == 0.0:
+        raise p.fail("angular resolution is 0 (every beam would point the same way)")
     ranges = p.ranges(9, n)
     k = 10 + n + nrem
     laser_pose = robot_pose = None
@@ -193,6 +204,8 @@ def _parse_header(path: PathLike, lineno: int, text: str) -> _Layout:
         raise InputError(f"lidarslam header lacks {', '.join(missing)}", path, lineno)
     if not (math.isfinite(values["angle_min"]) and math.isfinite(values["angle_increment"])):
         raise InputError("lidarslam header: angles must be finite", path, lineno)
+    if values["angle_increment"] == 0.0:
+        raise InputError("lidarslam header: angle_increment is 0 (every beam would point the same way)", path, lineno)
     return _Layout(
         values["angle_min"],
         values["angle_increment"],
@@ -202,18 +215,30 @@ def _parse_header(path: PathLike, lineno: int, text: str) -> _Layout:
 
 
 def _messages(
-    path: PathLike, angle_convention: str, max_range: float | None, message: str | None
+    path: PathLike,
+    angle_convention: str,
+    max_range: float | None,
+    message: str | None,
+    skipped: Skipped | None = None,
 ) -> Iterator[_Message]:
     layout: _Layout | None = None
     chosen = message
     found = False
+    skipped = skipped if skipped is not None else Skipped()
     for lineno, line in iter_lines(path):
         if line.startswith("#"):
             if line.startswith(HEADER_PREFIX):
                 layout = _parse_header(path, lineno, line)
             continue
+        if CONTROL.search(line):
+            skipped.skip(path, lineno, "the line holds NUL or other control bytes")
+            continue
         fields = line.split()
-        if not fields or fields[0] not in LASER_MESSAGES:
+        if not fields:
+            continue
+        if fields[0] not in LASER_MESSAGES:
+            if not MESSAGE_NAME.fullmatch(fields[0]):
+                skipped.skip(path, lineno, f"not a CARMEN message: {fields[0][:20]!r}")
             continue
         p = _LineParser(path, lineno, fields)
         if p.name == "FLASER":
@@ -246,6 +271,7 @@ def read_carmen(
     angle_convention: str = "carmen",
     max_range: float | None = None,
     message: str | None = None,
+    skipped: Skipped | None = None,
 ) -> Iterator[Scan]:
     """Stream the scans of a CARMEN log.
 
@@ -253,12 +279,13 @@ def read_carmen(
     (None = infinity); RAWLASER/ROBOTLASER1 scans use their own maximum range and a
     lidarslam header's range_max wins over ``max_range``. ``message`` selects the
     laser message type (default: the type of the first laser message in the log).
+    ``skipped`` counts the unreadable lines (or, if strict, refuses the first).
     The file and arguments are checked at once; a malformed laser line raises
     InputError (file and line) when the iteration reaches it, and so does a log
     without any selected laser message, at its end.
     """
     _check_args(path, angle_convention, message)
-    return (m.scan for m in _messages(path, angle_convention, max_range, message))
+    return (m.scan for m in _messages(path, angle_convention, max_range, message, skipped))
 
 
 def read_carmen_poses(path: PathLike, *, message: str | None = None) -> Trajectory:

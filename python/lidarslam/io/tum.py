@@ -24,11 +24,12 @@ def _fmt(v: float) -> str:
     return repr(float(v))
 
 
-def write_tum(path: PathLike, traj: Trajectory, *, header: bool = True) -> None:
+def write_tum(path: PathLike, traj: Trajectory, *, header: bool = True, comments: tuple[str, ...] = ()) -> None:
     """Write ``traj`` as a TUM file, atomically.
 
     Timestamps get 9 decimals; positions and quaternions are written exactly
-    (shortest round-trip form). Raises ValueError for non-finite values.
+    (shortest round-trip form). ``comments`` are written after the header, each as a
+    ``#`` line. Raises ValueError for non-finite values.
     """
     t = np.asarray(traj.timestamps, dtype=np.float64)
     p = np.asarray(traj.poses, dtype=np.float64).reshape(-1, 3)
@@ -40,6 +41,8 @@ def write_tum(path: PathLike, traj: Trajectory, *, header: bool = True) -> None:
     with atomic_write(path, gz=False) as f:
         if header:
             f.write(HEADER + "\n")
+        for c in comments:
+            f.write("# " + " ".join(c.split()) + "\n")
         for i in range(len(t)):
             f.write(
                 f"{t[i]:.9f} {_fmt(p[i, 0])} {_fmt(p[i, 1])} 0.0 0.0 0.0 "

@@ -106,7 +106,7 @@ def _scan_topic(topics: dict[str, Topic], topic: str | None, path: Path) -> str:
         raise InputError(f"no {SCAN_TYPE} topic in the bag (topics: {have})", path)
     if len(candidates) > 1:
         raise InputError(
-            f"several {SCAN_TYPE} topics ({', '.join(candidates)}); choose one with topic=", path
+            f"several {SCAN_TYPE} topics ({', '.join(candidates)}); choose one with --topic (read_bag: topic=)", path
         )
     return candidates[0]
 

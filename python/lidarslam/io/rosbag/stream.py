@@ -11,10 +11,12 @@ from __future__ import annotations
 
 import bisect
 import heapq
+import math
 from collections import deque
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 from lidarslam.errors import InputError
 from lidarslam.io.carmen import CARMEN_INCREMENTS
@@ -151,10 +153,32 @@ def _stream(b: _Backend, info: BagInfo) -> Iterator[Scan]:
     return _in_sequence(_stream_stamped(b, info))
 
 
+def _checked(decode: Callable[[Any], tuple[int, str, Scan]], info: BagInfo) -> Callable[[Any], tuple[int, str, Scan]]:
+    """``decode``, refusing a scan whose beam angles cannot be meant: a non-finite
+    ``angle_min`` or ``angle_increment``, or an increment of 0 (every beam the same way)."""
+    count = 0
+
+    def check(raw: Any) -> tuple[int, str, Scan]:
+        nonlocal count
+        count += 1
+        out = decode(raw)
+        scan = out[2]
+        inc, amin = scan.angle_increment, scan.angle_min
+        if not (math.isfinite(inc) and math.isfinite(amin)) or (inc == 0.0 and len(scan.ranges) > 1):
+            raise InputError(
+                f"{info.scan_topic}: message {count} has angle_min {amin!r} and angle_increment {inc!r} "
+                "(the beams' directions must be finite and distinct)",
+                info.path,
+            )
+        return out
+
+    return check
+
+
 def _stream_stamped(b: _Backend, info: BagInfo) -> Iterator[Scan]:
     """The scans in the bag's (time) order, with their odometry."""
     scan_topic, odom_topic = info.scan_topic, info.odometry_topic
-    decode = _scan_decoder(b, scan_topic)
+    decode = _checked(_scan_decoder(b, scan_topic), info)
     if odom_topic is None:
         for _topic, raw in b.messages({scan_topic}):
             yield decode(raw)[2]
