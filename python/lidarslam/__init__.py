@@ -6,28 +6,27 @@ The compiled core (``lidarslam._core``) is loaded lazily, so the pure-Python par
 
 from __future__ import annotations
 
-from importlib import metadata as _metadata
-
-from typing import TYPE_CHECKING, Any
-
-from lidarslam.errors import InputError
-
-if TYPE_CHECKING:
-    from lidarslam.types import Scan, Trajectory
-
-try:
-    __version__ = _metadata.version("lidarslam")
-except _metadata.PackageNotFoundError:  # running from a source tree
-    __version__ = "0.0.0+source"
-
 __all__ = ["InputError", "Scan", "Trajectory", "__version__"]
 
 
-def __getattr__(name: str) -> Any:
-    # Scan and Trajectory load numpy: lazily, so that the command line's entry point
-    # (lidarslam._entry) can take over Ctrl-C before anything slow is imported.
+def __getattr__(name: str):  # noqa: ANN202 - no typing import here (see below)
+    # Everything is loaded on first use: importing the package runs nothing, so the
+    # command line's entry point (lidarslam._entry) takes over Ctrl-C before anything
+    # slow is imported (numpy for Scan and Trajectory, importlib.metadata and typing
+    # for the version).
     if name in ("Scan", "Trajectory"):
         from lidarslam import types
 
         return getattr(types, name)
+    if name == "InputError":
+        from lidarslam.errors import InputError
+
+        return InputError
+    if name == "__version__":
+        from importlib import metadata
+
+        try:
+            return metadata.version("lidarslam")
+        except metadata.PackageNotFoundError:  # running from a source tree
+            return "0.0.0+source"
     raise AttributeError(f"module 'lidarslam' has no attribute {name!r}")

@@ -65,6 +65,15 @@ def failure(e: BaseException) -> tuple[int, str] | None:
     )
 
 
+class _Failed(BaseException):
+    """A command failed and said why; ``code`` is its exit status. Not an Exception, so
+    that it passes the parser's own handlers (which would turn it into a silent exit)."""
+
+    def __init__(self, code: int):
+        self.code = code
+        super().__init__(code)
+
+
 def command(name: str | None = None) -> Callable[[Callable[..., None]], Callable[..., None]]:
     """Registers a subcommand whose failures end in one line on stderr (see `failure`)."""
 
@@ -78,7 +87,7 @@ def command(name: str | None = None) -> Callable[[Callable[..., None]], Callable
                 if outcome is None:
                     raise
                 print(outcome[1], file=sys.stderr)
-                raise typer.Exit(outcome[0]) from None
+                raise _Failed(outcome[0]) from None
 
         return app.command(name)(wrapper)
 
@@ -510,6 +519,8 @@ def main(argv: list[str] | None = None) -> int:
     """Runs the command line; returns the exit status (bad input: 2, with a one-line message)."""
     try:
         code = app(args=argv, prog_name="lidarslam", standalone_mode=False)
+    except _Failed as e:
+        return e.code
     except SystemExit as e:
         return e.code if isinstance(e.code, int) else (0 if e.code is None else 2)
     except BaseException as e:  # noqa: BLE001 - the parser's errors, outside any command
@@ -518,6 +529,8 @@ def main(argv: list[str] | None = None) -> int:
             raise
         print(outcome[1], file=sys.stderr if outcome[0] else sys.stdout)
         return outcome[0]
+    if code == 130:  # the parser turns a Ctrl-C while it parses into a silent exit 130
+        print("lidarslam: interrupted", file=sys.stderr)
     return code if isinstance(code, int) else 0
 
 

@@ -1,11 +1,12 @@
 """Ctrl-C, SIGTERM and SIGHUP end a command the same way: an exception that unwinds it,
 so that every output folder being written is discarded (``output_folder``) and the
-previous outputs stay whole; the exit status is 128 + the signal's number."""
+previous outputs stay whole; the exit status is 128 + the signal's number.
+
+Imported first by the console script (lidarslam._entry): it imports nothing slow."""
 
 from __future__ import annotations
 
 import signal
-from types import FrameType
 
 HANDLED = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
@@ -18,7 +19,7 @@ class Interrupted(KeyboardInterrupt):
         super().__init__(signal.Signals(signum).name)
 
 
-def _raise(signum: int, frame: FrameType | None) -> None:
+def _raise(signum: int, frame: object) -> None:
     raise Interrupted(signum)
 
 
