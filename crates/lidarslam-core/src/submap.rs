@@ -25,15 +25,15 @@ crate::options! {
     /// Submaps: a probability grid to match against and the fused points for ICP.
     pub struct SubmapOptions {
         /// Grid cell size, metres.
-        pub cell_m: f64 = 0.05 => positive;
+        pub cell_m: f64 = 0.05 => within(MIN_CELL_M, MAX_CELL_M);
         /// Blur of the grid's hits (the kernel's standard deviation), metres.
-        pub sigma_m: f64 = 0.05 => non_negative;
+        pub sigma_m: f64 = 0.05 => within(0.0, 1.0);
         /// Grid value of unknown cells (and of everything outside the grid).
         pub unknown: f64 = 0.1 => fraction;
         /// Grid value of a hit (at least `unknown`).
         pub hit: f64 = 1.0 => fraction;
         /// Free border the grid keeps around its hits, metres.
-        pub margin_m: f64 = 1.0 => non_negative;
+        pub margin_m: f64 = 1.0 => within(0.0, 10.0);
         /// Fused points keep one point per voxel of this size, metres.
         pub voxel_m: f64 = 0.05 => positive;
         /// Neighbours fitted per line for point-to-line ICP.
@@ -44,15 +44,18 @@ crate::options! {
         /// for ICP, not the grid (nor the grids rebuilt for loop closure, nor the map). A
         /// grid covers every return it holds, so long outdoor returns would make each one
         /// hundreds of megabytes, while ICP gains most from exactly those far, sparse walls.
-        pub grid_range_m: f64 = 30.0 => positive;
+        pub grid_range_m: f64 = 30.0 => within(MIN_CELL_M, 200.0);
     }
     check Self::check_values;
 }
 
 impl SubmapOptions {
-    /// Checks what one field's check cannot: a hit is worth at least an unknown cell.
+    /// Checks what one field's check cannot: a hit is worth at least an unknown cell, and
+    /// the grid around one scan stays within
+    /// [`MAX_SCAN_GRID_CELLS`](crate::options::MAX_SCAN_GRID_CELLS).
     fn check_values(&self, section: &str) -> crate::Result<()> {
-        crate::options::apply_check(
+        use crate::options::{apply_check, MAX_SCAN_GRID_CELLS};
+        apply_check(
             &self.hit,
             |hit: &f64| {
                 if *hit >= self.unknown {
@@ -63,6 +66,23 @@ impl SubmapOptions {
             },
             section,
             "hit",
+        )?;
+        let side = 2.0 * (self.grid_range_m + self.margin_m) / self.cell_m;
+        apply_check(
+            &self.grid_range_m,
+            |_: &f64| {
+                if side * side <= MAX_SCAN_GRID_CELLS {
+                    Ok(())
+                } else {
+                    Err(format!(
+                        "with cell_m = {} and margin_m = {}, a grid of {side:.0} x {side:.0} \
+                         cells around one scan (at most {MAX_SCAN_GRID_CELLS:.3e} cells)",
+                        self.cell_m, self.margin_m
+                    ))
+                }
+            },
+            section,
+            "grid_range_m",
         )
     }
 

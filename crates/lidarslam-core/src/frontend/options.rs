@@ -37,7 +37,7 @@ crate::options! {
         /// fallback (only when ICP from the prediction scores below `icp_min_score`).
         pub correlative: Correlative = Correlative::Always;
         /// Correlative search window around the prediction, metres (each way)...
-        pub window_m: f64 = 0.15 => non_negative;
+        pub window_m: f64 = 0.15 => within(0.0, MAX_WINDOW_M);
         /// ...and degrees (each way).
         pub window_deg: Angle = Angle::degrees(10.0) => angle_up_to(180.0);
         /// The correlative search uses only returns within this range, metres (ICP uses all).
@@ -50,7 +50,7 @@ crate::options! {
         /// 1 = always).
         pub retry_below_score: f64 = 0.9 => non_negative;
         /// Retry window, metres (each way)...
-        pub retry_window_m: f64 = 0.3 => non_negative;
+        pub retry_window_m: f64 = 0.3 => within(0.0, MAX_WINDOW_M);
         /// ...and degrees (each way).
         pub retry_window_deg: Angle = Angle::degrees(25.0) => angle_up_to(180.0);
         /// Wide window of the ladder's last search (branch and bound on a coarse grid,
@@ -58,11 +58,11 @@ crate::options! {
         /// It runs only where the log is sparse (`frontend/regime.rs`: scans far apart,
         /// or a prediction that misses by a sizeable part of the retry window), never on
         /// a dense log, where a far match is a look-alike.
-        pub wide_window_m: f64 = 3.5 => non_negative;
+        pub wide_window_m: f64 = 3.5 => within(0.0, MAX_WINDOW_M);
         /// ...and degrees (each way).
         pub wide_window_deg: Angle = Angle::degrees(90.0) => angle_up_to(180.0);
         /// Cell size of the wide searches' coarse grid, metres.
-        pub wide_cell_m: f64 = 0.1 => positive;
+        pub wide_cell_m: f64 = 0.1 => within(MIN_CELL_M, MAX_CELL_M);
         /// The wide searches' motion prior: how many independent observations a scan's
         /// points count as (its cost is a Gaussian's negative log divided by this, in
         /// units of the fit, a mean over the points). Smaller holds the match nearer the
@@ -80,7 +80,7 @@ crate::options! {
         /// ...or this much time, seconds.
         pub max_interval_s: f64 = 5.0 => non_negative_or_inf;
         /// Nodes per submap.
-        pub scans_per_submap: usize = 40 => count_within(2, 100_000);
+        pub scans_per_submap: usize = 40 => count_within(2, 1000);
         /// Submaps: grids, fused points, range.
         pub submap: SubmapOptions = SubmapOptions::default();
         /// ICP refinement of each scan against its submap, held toward the prediction.
@@ -93,9 +93,35 @@ crate::options! {
             ..IcpOptions::default()
         };
     }
+    check Self::check_windows;
 }
 
 impl FrontendOptions {
+    /// Each correlative window (exhaustive, every scan) must stay within
+    /// [`MAX_CANDIDATES_PER_POINT`](crate::options::MAX_CANDIDATES_PER_POINT) candidates
+    /// per point on the submaps' grid, its angular step taken at their grid range: each
+    /// field's bound alone still allows a product that would take minutes per scan.
+    fn check_windows(&self, section: &str) -> crate::Result<()> {
+        use crate::matching::search::candidates_per_point;
+        use crate::options::{apply_check, MAX_CANDIDATES_PER_POINT};
+        let (cell, range) = (self.submap.cell_m, self.submap.grid_range_m);
+        for (key, window) in [("window_m", self.window()), ("retry_window_m", self.retry_window())] {
+            let n = candidates_per_point(&window, cell, range);
+            let check = |_: &f64| {
+                if n <= MAX_CANDIDATES_PER_POINT {
+                    Ok(())
+                } else {
+                    Err(format!(
+                        "with its angle, {n:.3e} candidates per point on cells of {cell} m \
+                         (at most {MAX_CANDIDATES_PER_POINT:.3e}): a smaller window"
+                    ))
+                }
+            };
+            apply_check(&window.linear, check, section, key)?;
+        }
+        Ok(())
+    }
+
     /// The correlative search window.
     pub fn window(&self) -> SearchWindow {
         SearchWindow {

@@ -15,15 +15,15 @@ crate::options! {
         pub every: usize = 10 => count_within(1, 1_000_000);
         /// Submaps whose anchor is farther than this from the node (metres) are not searched
         /// (plus what a grown window adds).
-        pub max_distance_m: f64 = 12.0 => non_negative;
+        pub max_distance_m: f64 = 12.0 => within(0.0, 1000.0);
         /// Search window around the current estimate, metres (each way)...
-        pub window_m: f64 = 2.0 => non_negative;
+        pub window_m: f64 = 2.0 => within(0.0, MAX_WINDOW_M);
         /// ...and degrees (each way).
         pub window_deg: Angle = Angle::degrees(30.0) => angle_up_to(180.0);
         /// The widest window, metres: used when the frontend's score says tracking is weak,
         /// and the limit of the window's growth with the distance travelled without a
         /// closure...
-        pub wide_window_m: f64 = 5.0 => non_negative;
+        pub wide_window_m: f64 = 5.0 => within(0.0, MAX_WINDOW_M);
         /// ...and degrees.
         pub wide_window_deg: Angle = Angle::degrees(45.0) => angle_up_to(180.0);
         /// Growth of the window (metres of window per metre travelled since the last
@@ -54,7 +54,7 @@ crate::options! {
         /// tracking: not searched against it.
         pub min_node_gap: usize = 60;
         /// At most this many (the nearest) submaps are searched per node...
-        pub max_candidates: usize = 3 => count_within(0, 1000);
+        pub max_candidates: usize = 3 => count_within(0, 100);
         /// ...no two of them fewer than this many submaps apart (1 = the nearest, whatever
         /// their age).
         pub candidate_spacing: usize = 1;
@@ -111,7 +111,7 @@ crate::options! {
         /// ...once this many nodes have passed without an accepted closure.
         pub after: usize = 100;
         /// Cell of the coarse grid, metres.
-        pub cell_m: f64 = 0.2 => positive;
+        pub cell_m: f64 = 0.2 => within(MIN_CELL_M, MAX_CELL_M);
         /// Pyramid depth of the coarse grids (blocks of up to 2^(depth-1) cells).
         pub pyramid_depth: usize = 6 => count_within(1, 16);
         /// Heading window, degrees each way (180 = every heading).
@@ -119,7 +119,7 @@ crate::options! {
         /// The heading window is searched in sectors at most this wide, each for its own
         /// best: one best over all headings can be a look-alike that fails verification
         /// while the truth, a little lower on the coarse grid, lies at another heading.
-        pub sector_deg: Angle = Angle::degrees(45.0) => angle_positive_up_to(360.0);
+        pub sector_deg: Angle = Angle::degrees(45.0) => angle_within(1.0, 360.0);
         /// Minimum coarse score of a candidate (it is then verified as a local closure).
         pub min_score: f64 = 0.6 => fraction;
         /// At most this many of the sectors' best coarse candidates are verified.
@@ -131,12 +131,12 @@ crate::options! {
         /// cover nearly the same place.
         pub spacing_m: f64 = 8.0 => non_negative;
         /// At most this many submaps per search (the nearest, spaced).
-        pub max_candidates: usize = 48 => count_within(0, 10_000);
+        pub max_candidates: usize = 48 => count_within(0, 1000);
         /// The node is looked for near the submap's own path (its nodes' positions), where
         /// a revisit passes: in the box of the path grown by this many metres, cut to the
         /// submap's extent, searched as the square centred on that box whose side is the
         /// box's longer one (0 = over the submap's whole extent).
-        pub path_margin_m: f64 = 5.0 => non_negative;
+        pub path_margin_m: f64 = 5.0 => within(0.0, 100.0);
         /// The minimum branch-and-bound score of a coarse candidate verified with the
         /// node's own scan, below the local search's: a node that comes back to a place
         /// sees it from the edge of what the old pass saw, and the closure waits for a
@@ -146,9 +146,9 @@ crate::options! {
         pub verify_min_icp_score: f64 = 0.7 => fraction;
         /// The query is the node's scan fused with this many nodes before it (their
         /// tracked poses): a few metres of travel tell places apart better than one scan.
-        pub query_nodes: usize = 20 => count_within(0, 10_000);
+        pub query_nodes: usize = 20 => count_within(0, 1000);
         /// At most about this many query points are scored (every n-th of the query).
-        pub query_points: usize = 100 => count_within(1, 1_000_000);
+        pub query_points: usize = 100 => count_within(1, 10_000);
         /// Also search the submaps of this many places that look most like the node's
         /// surroundings, beyond the local reach, however far the estimate puts them
         /// (rotation-invariant place signatures, see `place.rs`; 0 = off). Each is

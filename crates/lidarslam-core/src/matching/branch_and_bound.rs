@@ -51,6 +51,10 @@ use crate::matching::{MatchResult, ScanMatcher};
 /// Pyramid depth Cartographer uses by default (blocks of up to 64 cells).
 pub const DEFAULT_DEPTH: usize = 7;
 
+/// Most root nodes of one search (step 3), all stored at once: 2^22 nodes of 56 bytes
+/// are 224 MiB. The default loop-closure window has about 15 000.
+pub const MAX_ROOTS: f64 = (1u64 << 22) as f64;
+
 /// What branch and bound matches against: a grid and its pyramid, built once per submap.
 #[derive(Clone, Debug)]
 pub struct BranchAndBoundTarget {
@@ -294,10 +298,29 @@ impl ScanMatcher for BranchAndBoundMatcher {
             (_, LevelView::Values(v)) => search::score(v, &s.cells, dx, dy),
             (_, LevelView::Codes(v)) => search::score(v, &s.cells, dx, dy),
         };
-        // Step 3: roots.
+        // Step 3: roots. They are all stored and scored whatever the grid, so they are
+        // what bounds the search's memory and its least work.
         let stride = 1i64 << top;
-        let mut stack: Vec<Node> = Vec::new();
+        let per_axis = (2 * w + 1 + stride - 1) / stride;
+        let roots = (per_axis * per_axis) as f64 * scans.len() as f64;
+        if roots > MAX_ROOTS {
+            return Err(crate::Error::TooLarge {
+                what: format!(
+                    "a branch-and-bound search of {per_axis} x {per_axis} x {} roots (at most \
+                     {MAX_ROOTS}: a smaller window, a coarser cell or a deeper pyramid)",
+                    scans.len()
+                ),
+            });
+        }
+        search::check_work(roots * scan.len() as f64, || {
+            format!(
+                "a branch-and-bound search of {roots} roots x {} points",
+                scan.len()
+            )
+        })?;
+        let mut stack: Vec<Node> = Vec::with_capacity(roots as usize);
         for (i, s) in scans.iter().enumerate() {
+            crate::interrupt::check()?;
             for dy in (-w..=w).step_by(stride as usize) {
                 for dx in (-w..=w).step_by(stride as usize) {
                     let c = Candidate {
@@ -322,7 +345,13 @@ impl ScanMatcher for BranchAndBoundMatcher {
         } else {
             f64::NEG_INFINITY
         };
+        let mut popped = 0u32;
         while let Some(node) = stack.pop() {
+            // A stop request is honoured every 1024 nodes (well under a millisecond).
+            popped = popped.wrapping_add(1);
+            if popped % 1024 == 0 {
+                crate::interrupt::check()?;
+            }
             if node.first.score < prune_floor || best.is_some_and(|b| !node.can_beat(&b)) {
                 continue;
             }

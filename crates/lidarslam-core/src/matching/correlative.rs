@@ -174,9 +174,19 @@ impl ScanMatcher for CorrelativeMatcher {
         let w = space.linear_steps;
         // Each task rotates its own angle's scan (step 3) and searches it.
         let wt = space.angular_steps;
+        let candidates = space.translations() as f64 * (2 * wt + 1) as f64;
+        search::check_work(candidates * scan.len() as f64, || {
+            format!(
+                "a correlative search of {} translations x {} angles x {} points",
+                space.translations(),
+                2 * wt + 1,
+                scan.len()
+            )
+        })?;
         let per_angle: Vec<Result<Candidate>> = (-wt..=wt)
             .into_par_iter()
             .map(|k| {
+                crate::interrupt::check()?;
                 Ok(best_at_angle(
                     &view,
                     &search::rotate(target, scan, &space, k)?,

@@ -55,10 +55,57 @@ impl Default for SearchWindow {
 
 /// Most points a scan may have: sums of that many lattice values stay exact in `f64`.
 pub const MAX_POINTS: usize = 1 << 26;
-/// Most translations per angle, `(2 w_x + 1)^2`.
-const MAX_TRANSLATIONS: u64 = 1 << 32;
-/// Most stored cells over all rotated scans (angles x points).
-const MAX_ROTATED_CELLS: u64 = 1 << 27;
+/// Most translations per angle, `(2 w_x + 1)^2`: the exhaustive search keeps one `f64`
+/// sum per translation of an angle in flight (2^24: 128 MiB per thread).
+pub const MAX_TRANSLATIONS: u64 = 1 << 24;
+/// Most stored cells over all rotated scans (angles x points; branch and bound keeps
+/// them all, 16 bytes each: 2^25 is 512 MiB).
+pub const MAX_ROTATED_CELLS: u64 = 1 << 25;
+/// The work budget of one search, in grid lookups: the exhaustive search does
+/// candidates x points of them, and branch and bound at least roots x points (what no
+/// pruning avoids). 2^36 lookups take a minute or more of one core, far beyond any
+/// search the system runs by default (the frontend's retry window: under 10^9).
+pub const MAX_SEARCH_WORK: f64 = (1u64 << 36) as f64;
+
+/// Equation (8) for the translations: `w_x = ceil(W_x / r)` cells each way.
+fn linear_steps(linear: f64, resolution: f64) -> f64 {
+    // The epsilon keeps e.g. 0.3 m at 20 cells/m at 6 steps, not 7.
+    (linear * resolution - 1e-9).ceil().max(0.0)
+}
+
+/// Equation (8) for the angles: `w_θ = ceil(W_θ / δθ)` steps each way.
+fn angular_steps(angular: f64, step: f64) -> f64 {
+    if step.is_finite() && step > 0.0 {
+        (angular.min(PI) / step - 1e-9).ceil().max(0.0)
+    } else {
+        0.0
+    }
+}
+
+/// Candidates of a window per point of the scan, `(2 w_x + 1)^2 (2 w_θ + 1)`, for a grid
+/// of `cell_size` metres and a scan reaching `max_range` metres (for option checks: the
+/// real count depends on the scan).
+pub fn candidates_per_point(window: &SearchWindow, cell_size: f64, max_range: f64) -> f64 {
+    let side = 2.0 * linear_steps(window.linear, 1.0 / cell_size) + 1.0;
+    let angles = 2.0 * angular_steps(window.angular, angular_step(cell_size, max_range)) + 1.0;
+    side * side * angles
+}
+
+/// Refuses a search of `lookups` grid lookups beyond [`MAX_SEARCH_WORK`]; `what`
+/// describes its sizes for the error.
+pub fn check_work(lookups: f64, what: impl FnOnce() -> String) -> Result<()> {
+    if lookups <= MAX_SEARCH_WORK {
+        Ok(())
+    } else {
+        Err(Error::TooLarge {
+            what: format!(
+                "{} ({lookups:.3e} grid lookups, at most {MAX_SEARCH_WORK:.3e}: a smaller \
+                 window or a coarser cell)",
+                what()
+            ),
+        })
+    }
+}
 
 /// Equation (7): the angular step that moves a point at `max_range` metres by about
 /// one cell of `cell_size` metres; pi when the scan is too short to need more than one angle.
@@ -211,24 +258,24 @@ pub fn prepare_space(
     let cell = 1.0 / resolution;
     let d_max = scan.iter().map(|p| p[0].hypot(p[1])).fold(0.0, f64::max);
     let step = angular_step(cell, d_max);
-    // Equation (8); the epsilon keeps e.g. 0.3 m at 20 cells/m at 6 steps, not 7.
-    let wx = (linear * resolution - 1e-9).ceil().max(0.0);
+    // Equation (8).
+    let wx = linear_steps(linear, resolution);
     let side = 2.0 * wx + 1.0;
     if side * side > MAX_TRANSLATIONS as f64 {
         return Err(Error::TooLarge {
-            what: format!("a search of {side} x {side} translations per angle"),
+            what: format!(
+                "a search of {side} x {side} translations per angle (at most \
+                 {MAX_TRANSLATIONS})"
+            ),
         });
     }
-    let wt = if step.is_finite() && step > 0.0 {
-        (angular / step - 1e-9).ceil().max(0.0)
-    } else {
-        0.0
-    };
+    let wt = angular_steps(angular, step);
     let angles = 2.0 * wt + 1.0;
     if angles * scan.len() as f64 > MAX_ROTATED_CELLS as f64 {
         return Err(Error::TooLarge {
             what: format!(
-                "{angles} angles x {} points (a finer angular step than sensible)",
+                "{angles} angles x {} points (at most {MAX_ROTATED_CELLS} rotated points: \
+                 a finer angular step than sensible)",
                 scan.len()
             ),
         });
@@ -270,7 +317,13 @@ pub fn for_each_candidate(
 ) -> Result<SearchSpace> {
     let space = prepare_space(grid, scan, initial, window)?;
     let (view, w) = (grid.view(), space.linear_steps);
+    let angles = 2 * space.angular_steps + 1;
+    check_work(
+        space.translations() as f64 * angles as f64 * scan.len() as f64,
+        || format!("an exhaustive search of {} translations x {angles} angles", space.translations()),
+    )?;
     for k in -space.angular_steps..=space.angular_steps {
+        crate::interrupt::check()?;
         let cells = rotate(grid, scan, &space, k)?.cells;
         for dy in -w..=w {
             for dx in -w..=w {

@@ -90,3 +90,26 @@ pub fn angle_positive_up_to(max_deg: f64) -> impl Fn(&Angle) -> Check<String> {
         }
     }
 }
+
+/// A finite number within [`lo`, `hi`]: a size or a window whose work or memory grows
+/// with it, bounded where larger values stop making sense (see each field's check).
+pub fn within(lo: f64, hi: f64) -> impl Fn(&f64) -> Check<String> {
+    move |v| {
+        if (lo..=hi).contains(v) {
+            Ok(())
+        } else {
+            Err(format!("must be within [{lo}, {hi}]"))
+        }
+    }
+}
+
+/// An angle within [`lo_deg`, `hi_deg`] degrees.
+pub fn angle_within(lo_deg: f64, hi_deg: f64) -> impl Fn(&Angle) -> Check<String> {
+    move |a| {
+        if (lo_deg..=hi_deg).contains(&a.deg()) {
+            Ok(())
+        } else {
+            Err(format!("must be within [{lo_deg}, {hi_deg}] degrees"))
+        }
+    }
+}

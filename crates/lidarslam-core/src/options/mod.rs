@@ -11,10 +11,12 @@
 //! within [0, 1]`.
 
 mod angle;
+mod bounds;
 mod checks;
 mod text;
 
 pub use angle::Angle;
+pub use bounds::*;
 pub use checks::*;
 pub use text::{from_toml_str, from_toml_table, to_toml};
 

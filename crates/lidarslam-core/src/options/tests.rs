@@ -78,7 +78,7 @@ fn a_value_out_of_range_is_rejected_with_its_key_path() {
     );
     assert_eq!(
         message("[frontend.submap]\ncell_m = 0.0\n"),
-        "[slam.frontend.submap] cell_m = 0.0: must be a finite number > 0"
+        "[slam.frontend.submap] cell_m = 0.0: must be within [0.01, 10]"
     );
     assert_eq!(
         message("[frontend.icp]\nprior_fade = -1.0\n"),
@@ -86,7 +86,7 @@ fn a_value_out_of_range_is_rejected_with_its_key_path() {
     );
     assert_eq!(
         message("[frontend]\nscans_per_submap = 1\n"),
-        "[slam.frontend] scans_per_submap = 1: must be within [2, 100000]"
+        "[slam.frontend] scans_per_submap = 1: must be within [2, 1000]"
     );
     // Checked by the system itself, too, for options built in code.
     let mut o = SlamOptions::default();
@@ -126,7 +126,7 @@ fn limits_that_used_to_run_still_do_and_values_that_hang_or_fail_later_do_not() 
     // A zero sector would make the global search's sector count unbounded.
     assert_eq!(
         message("[loop_closure.global]\nsector_deg = 0.0\n"),
-        "[slam.loop_closure.global] sector_deg = 0.0: must be within (0, 360] degrees"
+        "[slam.loop_closure.global] sector_deg = 0.0: must be within [1, 360] degrees"
     );
     // A zero sigma would give the graph an infinite information.
     assert!(message("[pose_graph]\nclosure_sigma_deg = 0\n")
@@ -136,4 +136,66 @@ fn limits_that_used_to_run_still_do_and_values_that_hang_or_fail_later_do_not() 
         message("[frontend.submap]\nunknown = 0.5\nhit = 0.4\n"),
         "[slam.frontend.submap] hit = 0.4: must be >= unknown (0.5)"
     );
+}
+
+#[test]
+fn the_defaults_and_the_shipped_configuration_validate() {
+    SlamOptions::default().validate("slam").unwrap();
+    let text = include_str!("../../../../config/default.toml");
+    let table: toml::Table = toml::from_str(text).unwrap();
+    let o: SlamOptions = from_toml_table(table["slam"].as_table().unwrap(), "slam").unwrap();
+    assert_eq!(o, SlamOptions::default());
+}
+
+#[test]
+fn options_that_imply_unbounded_work_or_memory_are_rejected_with_their_bound() {
+    // The report of issue 19: 24 GB allocated, then killed.
+    assert_eq!(
+        message("[frontend]\nwindow_m = 1000\nwindow_deg = 180\n"),
+        "[slam.frontend] window_m = 1000.0: must be within [0, 20]"
+    );
+    let cases = [
+        ("[frontend]\nretry_window_m = 25\n", "[slam.frontend] retry_window_m = 25.0: must be within [0, 20]"),
+        ("[frontend]\nwide_window_m = 21\n", "[slam.frontend] wide_window_m = 21.0: must be within [0, 20]"),
+        ("[frontend]\nwide_cell_m = 0.001\n", "[slam.frontend] wide_cell_m = 0.001: must be within [0.01, 10]"),
+        ("[frontend.submap]\ncell_m = 0.005\n", "[slam.frontend.submap] cell_m = 0.005: must be within [0.01, 10]"),
+        ("[frontend.submap]\nsigma_m = 5\n", "[slam.frontend.submap] sigma_m = 5.0: must be within [0, 1]"),
+        ("[frontend.submap]\nmargin_m = 50\n", "[slam.frontend.submap] margin_m = 50.0: must be within [0, 10]"),
+        ("[frontend.submap]\ngrid_range_m = 1e6\n", "[slam.frontend.submap] grid_range_m = 1000000.0: must be within [0.01, 200]"),
+        ("[frontend.icp]\nmax_iterations = 5000\n", "[slam.frontend.icp] max_iterations = 5000: must be within [0, 1000]"),
+        ("[loop_closure.icp]\nmax_iterations = 5000\n", "[slam.loop_closure.icp] max_iterations = 5000: must be within [0, 1000]"),
+        ("[pose_graph]\niterations = 100000\n", "[slam.pose_graph] iterations = 100000: must be within [0, 1000]"),
+        ("[pose_graph]\nfinal_iterations = 100000\n", "[slam.pose_graph] final_iterations = 100000: must be within [0, 1000]"),
+        ("[pose_graph]\noutlier_rounds = 50\n", "[slam.pose_graph] outlier_rounds = 50: must be within [0, 20]"),
+        ("[loop_closure]\nwindow_m = 100\n", "[slam.loop_closure] window_m = 100.0: must be within [0, 20]"),
+        ("[loop_closure]\nwide_window_m = 100\n", "[slam.loop_closure] wide_window_m = 100.0: must be within [0, 20]"),
+        ("[loop_closure]\nmax_distance_m = 1e9\n", "[slam.loop_closure] max_distance_m = 1000000000.0: must be within [0, 1000]"),
+        ("[loop_closure]\nmax_candidates = 500\n", "[slam.loop_closure] max_candidates = 500: must be within [0, 100]"),
+        ("[loop_closure.global]\ncell_m = 0.001\n", "[slam.loop_closure.global] cell_m = 0.001: must be within [0.01, 10]"),
+        ("[loop_closure.global]\nsector_deg = 0.001\n", "[slam.loop_closure.global] sector_deg = 0.001: must be within [1, 360] degrees"),
+        ("[loop_closure.global]\nmax_candidates = 5000\n", "[slam.loop_closure.global] max_candidates = 5000: must be within [0, 1000]"),
+        ("[loop_closure.global]\npath_margin_m = 1000\n", "[slam.loop_closure.global] path_margin_m = 1000.0: must be within [0, 100]"),
+        ("[loop_closure.global]\nquery_nodes = 5000\n", "[slam.loop_closure.global] query_nodes = 5000: must be within [0, 1000]"),
+        ("[loop_closure.global]\nquery_points = 100000\n", "[slam.loop_closure.global] query_points = 100000: must be within [1, 10000]"),
+    ];
+    for (text, want) in cases {
+        assert_eq!(message(text), want, "{text}");
+    }
+    // Products that each field's bound allows: checked by the struct.
+    let m = message("[frontend]\nwindow_m = 20\nwindow_deg = 180\n");
+    assert!(
+        m.starts_with("[slam.frontend] window_m = 20.0: with its angle, ")
+            && m.contains("candidates per point on cells of 0.05 m (at most 1.678e7)"),
+        "{m}"
+    );
+    let m = message("[frontend]\nretry_window_m = 5\nretry_window_deg = 90\n");
+    assert!(m.starts_with("[slam.frontend] retry_window_m = 5.0: with its angle"), "{m}");
+    let m = message("[frontend.submap]\ncell_m = 0.01\ngrid_range_m = 200\n");
+    assert!(
+        m.starts_with("[slam.frontend.submap] grid_range_m = 200.0: with cell_m = 0.01 and margin_m = 1, a grid of 40200 x 40200 cells"),
+        "{m}"
+    );
+    // The bounds themselves are allowed, where their products are.
+    slam("[frontend]\nwindow_m = 20\nwindow_deg = 0\nwide_window_m = 20\n[loop_closure]\nwide_window_m = 20\n").unwrap();
+    slam("[frontend.submap]\ncell_m = 0.01\n").unwrap();
 }

@@ -39,7 +39,7 @@ crate::options! {
         /// rest of the graph, and the graph is optimized again (0 = off)...
         pub closure_outlier: f64 = 3.0 => non_negative;
         /// ...for at most this many rounds.
-        pub outlier_rounds: usize = 3 => count_within(0, 100);
+        pub outlier_rounds: usize = 3 => count_within(0, 20);
         /// Re-optimize after this many new nodes, if closures arrived meanwhile.
         pub optimize_every: usize = 50;
         /// A periodic optimization runs in the background; its poses enter the graph this
@@ -47,9 +47,9 @@ crate::options! {
         /// that the result does not depend on timing).
         pub apply_lag: usize = 2 => count_within(1, 1000);
         /// Levenberg-Marquardt iterations of a periodic optimization...
-        pub iterations: usize = 10 => count_within(0, 100_000);
+        pub iterations: usize = 10 => count_within(0, 1000);
         /// ...and of the final optimization.
-        pub final_iterations: usize = 50 => count_within(0, 100_000);
+        pub final_iterations: usize = 50 => count_within(0, 1000);
         /// For tests and benchmarks only: a drift injected into every tracking constraint,
         /// degrees of turn per metre travelled (a gyro-like bias; the submaps stay true,
         /// the chain between them bends, as drift bends a long loop)...

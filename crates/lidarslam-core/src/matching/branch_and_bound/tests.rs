@@ -429,3 +429,29 @@ fn prior_equals_exhaustive_of_score_minus_cost() {
         "the prior changed the optimum in only {moved} cases"
     );
 }
+
+#[test]
+fn a_search_with_too_many_roots_is_refused_before_it_starts() {
+    use crate::grid::probability::ProbabilityGrid;
+    // 1 cm cells, a 20 m window at every heading: 63^2 roots per angle x 6285 angles.
+    let g = GridGeometry::new([-2.0, -2.0], 100.0, 400, 400).unwrap();
+    let grid = ProbabilityGrid::new(g, ProbabilityOptions::default()).unwrap();
+    let target = BranchAndBoundTarget::new(grid, DEFAULT_DEPTH).unwrap();
+    let scan: Vec<[f64; 2]> = (0..100)
+        .map(|i| {
+            let a = i as f64 * std::f64::consts::TAU / 100.0;
+            [10.0 * a.cos(), 10.0 * a.sin()]
+        })
+        .collect();
+    let window = SearchWindow {
+        linear: 20.0,
+        angular: std::f64::consts::PI,
+    };
+    let (_, bnb) = crate::testing::matchers(window, 0.5);
+    let err = bnb.match_scan(&target, &scan, &Pose2::IDENTITY).unwrap_err();
+    assert!(
+        err.to_string()
+            .starts_with("too large: a branch-and-bound search of 63 x 63 x 6285 roots (at most 4194304"),
+        "{err}"
+    );
+}

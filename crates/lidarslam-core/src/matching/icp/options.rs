@@ -32,7 +32,7 @@ crate::options! {
         /// Pairs farther apart than this (metres) are not used.
         pub max_correspondence_m: f64 = 0.5 => positive;
         /// Largest number of Gauss-Newton iterations.
-        pub max_iterations: usize = 50 => count_within(0, 100_000);
+        pub max_iterations: usize = 50 => count_within(0, 1000);
         /// Convergence: translation step below this (metres)...
         pub translation_tolerance_m: f64 = 1e-5 => positive;
         /// ...and rotation step below this (radians).

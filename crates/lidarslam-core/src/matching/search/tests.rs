@@ -211,3 +211,40 @@ fn bad_inputs_are_errors() {
     .is_err());
     assert!(check_min_score(f64::NAN).is_err());
 }
+
+#[test]
+fn a_search_beyond_the_work_budget_is_refused_before_it_starts() {
+    use crate::matching::ScanMatcher;
+    // 0.1 m cells, a 400-point scan 20 m out: a 20 m window at every heading is
+    // 401^2 translations x about 1260 angles x 400 points, 8e10 lookups.
+    let g = GridGeometry::new([-20.0, -20.0], 10.0, 400, 400).unwrap();
+    let grid = ProbabilityGrid::new(g, ProbabilityOptions::default()).unwrap();
+    let scan: Vec<[f64; 2]> = (0..400)
+        .map(|i| {
+            let a = i as f64 * std::f64::consts::TAU / 400.0;
+            [20.0 * a.cos(), 20.0 * a.sin()]
+        })
+        .collect();
+    let window = SearchWindow {
+        linear: 20.0,
+        angular: std::f64::consts::PI,
+    };
+    let (exhaustive, _) = crate::testing::matchers(window, 0.5);
+    let err = exhaustive.match_scan(&grid, &scan, &Pose2::IDENTITY).unwrap_err();
+    let text = err.to_string();
+    assert!(
+        matches!(err, Error::TooLarge { .. })
+            && text.starts_with("too large: a correlative search of 160801 translations x")
+            && text.contains("at most 6.872e10"),
+        "{text}"
+    );
+    let err = best_candidate(&grid, &scan, &Pose2::IDENTITY, &window).unwrap_err();
+    assert!(matches!(err, Error::TooLarge { .. }), "{err}");
+    // Per angle: the translations' sums alone would need too much memory.
+    let wide = SearchWindow {
+        linear: 500.0,
+        angular: 0.0,
+    };
+    let err = prepare_space(&grid, &scan, &Pose2::IDENTITY, &wide).unwrap_err();
+    assert!(err.to_string().contains("translations per angle (at most 16777216)"), "{err}");
+}
