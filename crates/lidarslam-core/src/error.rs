@@ -37,6 +37,9 @@ pub enum Error {
     /// A linear solve failed where it should not (e.g. a matrix that is not positive definite).
     #[error("numerical failure: {what}")]
     Numerical { what: String },
+    /// The work stopped because a stop was requested (`interrupt::request`, e.g. on Ctrl-C).
+    #[error("interrupted")]
+    Interrupted,
     /// A bug: something that must not happen did (e.g. a background thread panicked).
     #[error("internal error: {what}")]
     Internal { what: String },

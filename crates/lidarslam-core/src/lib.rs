@@ -10,6 +10,7 @@ pub mod error;
 pub mod frontend;
 pub mod geometry;
 pub mod grid;
+pub mod interrupt;
 pub mod loop_closure;
 pub mod map_store;
 pub mod matching;

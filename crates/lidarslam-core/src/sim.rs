@@ -429,11 +429,13 @@ pub fn scan_many<C: RayCaster>(
     }
     out.par_chunks_mut(angles.len())
         .zip(poses.par_iter())
-        .for_each(|(row, pose)| {
+        .try_for_each(|(row, pose)| {
+            crate::interrupt::check()?;
             for (r, a) in row.iter_mut().zip(angles) {
                 *r = caster.cast([pose.x, pose.y], pose.theta + a, max_range);
             }
-        });
+            Ok::<(), Error>(())
+        })?;
     Ok(out)
 }
 

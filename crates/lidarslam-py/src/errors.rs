@@ -1,9 +1,11 @@
 //! The core's errors as Python exceptions, one class per kind: bad input (a `ValueError`),
 //! I/O (`OSError`), numerical failure (`ArithmeticError`) and internal error (a bug,
-//! `RuntimeError`). The command line maps bad input to exit status 2 and the others to 1.
+//! `RuntimeError`); a stop on request is a `KeyboardInterrupt`. The command line maps bad input to exit status 2 and the others to 1.
 
 use pyo3::create_exception;
-use pyo3::exceptions::{PyArithmeticError, PyOSError, PyRuntimeError, PyValueError};
+use pyo3::exceptions::{
+    PyArithmeticError, PyKeyboardInterrupt, PyOSError, PyRuntimeError, PyValueError,
+};
 use pyo3::PyErr;
 
 use lidarslam_core::Error;
@@ -47,5 +49,7 @@ pub(crate) fn core_error(e: Error) -> PyErr {
         Error::Io { .. } => IoError::new_err(message),
         Error::Numerical { .. } => NumericalError::new_err(message),
         Error::Internal { .. } => InternalError::new_err(message),
+        // A stop requested (by a signal, see `interruptible.rs`): what Ctrl-C raises.
+        Error::Interrupted => PyKeyboardInterrupt::new_err(message),
     }
 }

@@ -6,7 +6,7 @@ use pyo3::types::PyDict;
 use lidarslam_core::pose_graph::g2o;
 use lidarslam_core::Error;
 
-use crate::errors::core_error;
+use crate::interruptible;
 
 /// Optimizes a g2o 2D pose graph (text); the first vertex (or the file's FIX) is held fixed.
 /// Returns (optimized g2o text, report dict). A parse error names the line.
@@ -18,15 +18,14 @@ pub(crate) fn optimize_g2o<'py>(
     max_iterations: usize,
 ) -> PyResult<(String, Bound<'py, PyDict>)> {
     use lidarslam_core::pose_graph::levenberg_marquardt::{LevenbergMarquardt, LmOptions};
-    let (out, report, vertices, edges) = py
-        .detach(|| -> Result<_, Error> {
+    let (out, report, vertices, edges) =
+        interruptible::run(py, || -> Result<_, Error> {
             let mut g = g2o::parse(text)?;
             let mut lm = LevenbergMarquardt::new(LmOptions::with_iterations(max_iterations))?;
             let report = lm.optimize(&mut g.graph)?;
             let (v, e) = (g.graph.nodes().len(), g.graph.edges().len());
             Ok((g2o::write(&g.graph, Some(&g.ids))?, report, v, e))
-        })
-        .map_err(core_error)?;
+        })?;
     let d = PyDict::new(py);
     d.set_item("vertices", vertices)?;
     d.set_item("edges", edges)?;

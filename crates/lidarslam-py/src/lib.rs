@@ -7,6 +7,7 @@
 mod convert;
 mod errors;
 mod graphs;
+mod interruptible;
 mod maps;
 mod matching;
 mod sim;

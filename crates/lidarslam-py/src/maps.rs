@@ -8,7 +8,7 @@ use lidarslam_core::grid::occupancy::{map_geometry, map_pixels, OccupancyGrid};
 use lidarslam_core::{Error, Pose2};
 
 use crate::convert::rows;
-use crate::errors::core_error;
+use crate::interruptible;
 
 /// Poses, points, and each scan's range of points.
 type MapScans = (Vec<Pose2>, Vec<[f64; 2]>, Vec<std::ops::Range<usize>>);
@@ -64,17 +64,16 @@ pub(crate) fn occupancy_map<'py>(
     p_clamp: f64,
 ) -> PyResult<MapArray<'py, f32>> {
     let (poses, points, ranges) = map_scans(&poses, &points, &offsets)?;
-    let (probs, geometry) = py
-        .detach(|| -> Result<_, Error> {
+    let (probs, geometry) = interruptible::run(py, || -> Result<_, Error> {
             let scans: Vec<&[[f64; 2]]> = ranges.iter().map(|r| &points[r.clone()]).collect();
             let geometry = map_geometry(&poses, &scans, resolution, margin)?;
             let mut grid = OccupancyGrid::new(geometry, p_hit, p_miss, p_clamp)?;
             for (pose, scan) in poses.iter().zip(&scans) {
+                lidarslam_core::interrupt::check()?;
                 grid.insert(pose, scan)?;
             }
             Ok((grid.probabilities(), geometry))
-        })
-        .map_err(core_error)?;
+        })?;
     let arr = PyArray1::from_vec(py, probs).reshape([geometry.height, geometry.width])?;
     Ok((arr, (geometry.origin[0], geometry.origin[1])))
 }
@@ -98,12 +97,10 @@ pub(crate) fn occupancy_pixels<'py>(
     p_clamp: f64,
 ) -> PyResult<MapArray<'py, u8>> {
     let (poses, points, ranges) = map_scans(&poses, &points, &offsets)?;
-    let (pixels, geometry) = py
-        .detach(|| {
-            let scans: Vec<&[[f64; 2]]> = ranges.iter().map(|r| &points[r.clone()]).collect();
-            map_pixels(&poses, &scans, resolution, margin, p_hit, p_miss, p_clamp)
-        })
-        .map_err(core_error)?;
+    let (pixels, geometry) = interruptible::run(py, || {
+        let scans: Vec<&[[f64; 2]]> = ranges.iter().map(|r| &points[r.clone()]).collect();
+        map_pixels(&poses, &scans, resolution, margin, p_hit, p_miss, p_clamp)
+    })?;
     drop(points);
     let arr = PyArray1::from_vec(py, pixels).reshape([geometry.height, geometry.width])?;
     Ok((arr, (geometry.origin[0], geometry.origin[1])))

@@ -8,6 +8,7 @@ use lidarslam_core::Pose2;
 
 use crate::convert::rows;
 use crate::errors::core_error;
+use crate::interruptible;
 
 /// Ranges seen from each pose: shape (K, B), `inf` for no return. `resolution` None = exact
 /// geometry, else the world rasterized at that many cells per metre.
@@ -33,13 +34,11 @@ pub(crate) fn cast_rays<'py>(
         .collect();
     let angles = angles.as_array().to_vec();
     let (k, b) = (poses.len(), angles.len());
-    let out = py
-        .detach(|| match resolution {
-            None => scan_many(&world, &poses, &angles, max_range),
-            Some(res) => world
-                .rasterize(res)
-                .and_then(|g| scan_many(&g, &poses, &angles, max_range)),
-        })
-        .map_err(core_error)?;
+    let out = interruptible::run(py, || match resolution {
+        None => scan_many(&world, &poses, &angles, max_range),
+        Some(res) => world
+            .rasterize(res)
+            .and_then(|g| scan_many(&g, &poses, &angles, max_range)),
+    })?;
     PyArray1::from_vec(py, out).reshape([k, b])
 }

@@ -10,6 +10,7 @@ use lidarslam_core::pose_graph::g2o;
 
 use crate::convert::{pose_of, py_value, rows, toml_table};
 use crate::errors::core_error;
+use crate::interruptible;
 
 /// The `[slam]` options from a table of overrides (nested dicts, TOML's keys; None =
 /// the defaults), checked: an unknown key, a wrong type or a bad value raises
@@ -77,16 +78,14 @@ impl Slam {
         let pts = rows::<2>("points", &points)?;
         let odometry = odometry.map(|o| pose_of("odometry", o)).transpose()?;
         let inner = &mut self.inner;
-        let p = py
-            .detach(|| inner.add_scan_with_odometry(stamp, &pts, odometry))
-            .map_err(core_error)?;
+        let p = interruptible::run(py, || inner.add_scan_with_odometry(stamp, &pts, odometry))?;
         Ok((p.x, p.y, p.theta))
     }
 
     /// The final optimization; call after the last scan.
     fn finish(&mut self, py: Python<'_>) -> PyResult<()> {
         let inner = &mut self.inner;
-        py.detach(|| inner.finish()).map_err(core_error)
+        interruptible::run(py, || inner.finish())
     }
 
     /// (stamps (N,), poses (N, 3)): one optimized pose per scan added.

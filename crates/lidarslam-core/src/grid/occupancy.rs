@@ -288,6 +288,8 @@ pub fn map_pixels(
         let rows = band_rows.min(h - row0);
         let mut band = OccupancyGrid::band(geometry, row0, rows, p_hit, p_miss, p_clamp)?;
         for ((pose, scan), &(lo, hi)) in poses.iter().zip(points).zip(&spans) {
+            // A stop request is honoured between scans (each band traces every scan).
+            crate::interrupt::check()?;
             if hi >= row0 as i64 && lo < (row0 + rows) as i64 {
                 band.insert(pose, scan)?;
             }

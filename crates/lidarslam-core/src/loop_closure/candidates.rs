@@ -232,9 +232,14 @@ impl LoopCloser {
         // on in candidate order (the same graph whatever the thread count and timing).
         let run = move || {
             let t0 = Instant::now();
+            // Taken here, on the thread the work starts on: the Slam dropped or a stop
+            // requested, the candidates not yet searched are skipped.
+            let cancel = crate::pipeline::executor::Cancel::current();
             let found: Found = work
                 .par_iter()
-                .map(|(target, initial, kind)| match kind {
+                .map(|(target, initial, kind)| {
+                    cancel.check()?;
+                    match kind {
                     LoopJob::Local { bnb, window, fused } => {
                         let bnb = built(bnb, target)?;
                         let (options, scan) = if *fused {
@@ -250,6 +255,7 @@ impl LoopCloser {
                     LoopJob::Place { bnb, centre } => {
                         let fine = built(bnb, target)?;
                         place_search(&lc, target, fine, &query, &points, centre, place::window())
+                    }
                     }
                 })
                 .collect();

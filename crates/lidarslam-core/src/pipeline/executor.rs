@@ -2,10 +2,45 @@
 //! result waited for at a point the caller fixes (never "when ready"), so that what the
 //! work delivers enters the system at the same place for any timing and thread count.
 //! With one thread the work runs at once, on the caller's thread.
+//!
+//! Work that is still pending when its executor is dropped (the `Slam` deleted
+//! mid-run) is cancelled: nothing will wait for it, so it should not go on burning a
+//! core. Work polls [`Cancel::check`] at its loop points, which also honours a stop
+//! request (`crate::interrupt`).
 
+use std::cell::RefCell;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{Receiver, Sender};
+use std::sync::Arc;
 
 use crate::error::Result;
+
+thread_local! {
+    /// The cancellation flag of the work running on this (background) thread.
+    static CURRENT: RefCell<Option<Arc<AtomicBool>>> = const { RefCell::new(None) };
+}
+
+/// What work polls to know it should stop: its executor dropped, or a stop requested.
+/// Taken by the work on the thread it starts on ([`Cancel::current`]), then shared with
+/// the threads it fans out to.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Cancel(Option<Arc<AtomicBool>>);
+
+impl Cancel {
+    /// The flag of the work running on this thread (none outside background work).
+    pub(crate) fn current() -> Cancel {
+        Cancel(CURRENT.with(|c| c.borrow().clone()))
+    }
+
+    /// `Err(Interrupted)` once the work's executor is gone or a stop is requested.
+    pub(crate) fn check(&self) -> Result<()> {
+        crate::interrupt::check()?;
+        match &self.0 {
+            Some(flag) if flag.load(Ordering::Relaxed) => Err(crate::Error::Interrupted),
+            _ => Ok(()),
+        }
+    }
+}
 
 /// Work for the background thread.
 type Job = Box<dyn FnOnce() + Send>;
@@ -71,6 +106,14 @@ fn panic_message(panic: &(dyn std::any::Any + Send)) -> String {
 #[derive(Default)]
 pub(crate) struct Background {
     worker: Option<Sender<Job>>,
+    /// Set when the executor is dropped: its pending work is then cancelled.
+    cancelled: Arc<AtomicBool>,
+}
+
+impl Drop for Background {
+    fn drop(&mut self) {
+        self.cancelled.store(true, Ordering::Relaxed);
+    }
 }
 
 impl Background {
@@ -98,11 +141,15 @@ impl Background {
             return run_here(work);
         };
         let (tx, rx) = std::sync::mpsc::sync_channel(1);
+        let cancelled = self.cancelled.clone();
         // The thread lives as long as `worker` and catches the work's panics, so the send
         // cannot fail; if it did, the work would be dropped with its sender and `wait`
         // would report that the thread has ended.
         let _ = worker.send(Box::new(move || {
-            let _ = tx.send(std::panic::catch_unwind(std::panic::AssertUnwindSafe(work)));
+            CURRENT.with(|c| *c.borrow_mut() = Some(cancelled));
+            let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(work));
+            CURRENT.with(|c| *c.borrow_mut() = None);
+            let _ = tx.send(result);
         }));
         Pending::Running(std::sync::Mutex::new(rx))
     }
@@ -145,5 +192,30 @@ mod tests {
             b.submit(|| 1).wait()
         });
         assert_eq!(v, Ok(1));
+    }
+
+    #[test]
+    fn pending_work_is_cancelled_when_its_executor_is_dropped() {
+        let (started_tx, started_rx) = std::sync::mpsc::channel();
+        let (done_tx, done_rx) = std::sync::mpsc::channel();
+        pool(2).install(move || {
+            let mut b = Background::default();
+            let _pending = b.submit(move || {
+                let cancel = Cancel::current();
+                let _ = started_tx.send(());
+                // Stands for a long search polling at its loop points.
+                let t0 = std::time::Instant::now();
+                while cancel.check().is_ok() && t0.elapsed().as_secs() < 60 {
+                    std::thread::sleep(std::time::Duration::from_millis(1));
+                }
+                let _ = done_tx.send(cancel.check());
+            });
+            started_rx.recv().unwrap();
+            drop(b);
+        });
+        let r = done_rx.recv_timeout(std::time::Duration::from_secs(30));
+        assert_eq!(r, Ok(Err(crate::Error::Interrupted)));
+        // Outside background work nothing cancels.
+        assert_eq!(Cancel::current().check(), Ok(()));
     }
 }

@@ -17,7 +17,7 @@
 //! Files: `executor.rs` (the background thread), `optimization.rs` (when the graph is
 //! optimized), `options.rs` (the system's options), `stats.rs` (the counters).
 
-mod executor;
+pub(crate) mod executor;
 mod optimization;
 mod options;
 mod stats;

@@ -224,6 +224,7 @@ impl LevenbergMarquardt {
         let mut x_new = x.clone();
         let mut termination = Termination::MaxIterations;
         while report.iterations < opts.max_iterations {
+            crate::interrupt::check()?;
             report.iterations += 1;
             for (d, s) in damping.iter_mut().zip(&scale) {
                 *d = lambda * s;
