@@ -9,22 +9,30 @@ use lidarslam_core::Error;
 use crate::interruptible;
 
 /// Optimizes a g2o 2D pose graph (text); the first vertex (or the file's FIX) is held fixed.
-/// Returns (optimized g2o text, report dict). A parse error names the line.
+/// Returns (optimized g2o text, report dict). A parse error names the line. Lines of
+/// unknown types are skipped and reported (`skipped_lines`, `first_skipped` as
+/// "line N: TAG" or None), or with `strict` are a parse error.
 #[pyfunction]
-#[pyo3(signature = (text, max_iterations=100))]
+#[pyo3(signature = (text, max_iterations=100, strict=false))]
 pub(crate) fn optimize_g2o<'py>(
     py: Python<'py>,
     text: &str,
     max_iterations: usize,
+    strict: bool,
 ) -> PyResult<(String, Bound<'py, PyDict>)> {
     use lidarslam_core::pose_graph::levenberg_marquardt::{LevenbergMarquardt, LmOptions};
-    let (out, report, vertices, edges) =
+    let (out, report, vertices, edges, skipped) =
         interruptible::run(py, || -> Result<_, Error> {
-            let mut g = g2o::parse(text)?;
+            let mut g = if strict {
+                g2o::parse_strict(text)?
+            } else {
+                g2o::parse(text)?
+            };
             let mut lm = LevenbergMarquardt::new(LmOptions::with_iterations(max_iterations))?;
             let report = lm.optimize(&mut g.graph)?;
             let (v, e) = (g.graph.nodes().len(), g.graph.edges().len());
-            Ok((g2o::write(&g.graph, Some(&g.ids))?, report, v, e))
+            let skipped = (g.skipped_lines, g.first_skipped.take());
+            Ok((g2o::write(&g.graph, Some(&g.ids))?, report, v, e, skipped))
         })?;
     let d = PyDict::new(py);
     d.set_item("vertices", vertices)?;
@@ -34,5 +42,10 @@ pub(crate) fn optimize_g2o<'py>(
     d.set_item("iterations", report.iterations)?;
     d.set_item("converged", report.converged)?;
     d.set_item("seconds", report.seconds)?;
+    d.set_item("skipped_lines", skipped.0)?;
+    d.set_item(
+        "first_skipped",
+        skipped.1.map(|(line, tag)| format!("line {line}: {tag}")),
+    )?;
     Ok((out, d))
 }

@@ -10,7 +10,11 @@
 //! FIX        id [id ...]
 //! ```
 //!
-//! Any other line type is skipped (and counted). Ids are arbitrary non-negative integers:
+//! Any other line type is skipped and counted ([`G2oGraph::skipped_lines`], the first in
+//! [`G2oGraph::first_skipped`]), or is an error with [`parse_strict`]. A file with no
+//! `VERTEX_SE2`/`EDGE_SE2` (or TORO) line at all is an error, not an empty graph (a 3D
+//! file's `VERTEX_SE3:QUAT` lines are named as such), and so is an edge from a vertex to
+//! itself (it constrains nothing: a typo for another id). Ids are arbitrary non-negative integers:
 //! nodes get dense indices in the order of their vertex lines, and [`G2oGraph::ids`] keeps
 //! the original ids for writing back. A file with edges but no vertex lines (such as
 //! `manhattan.g2o`) gets one node per id seen in the edges, in increasing id order, placed
@@ -39,6 +43,8 @@ pub struct G2oGraph {
     pub initialized_from_edges: bool,
     /// Lines of unknown types that were skipped.
     pub skipped_lines: usize,
+    /// The first of them: its 1-based line number and its tag.
+    pub first_skipped: Option<(usize, String)>,
 }
 
 impl G2oGraph {
@@ -126,6 +132,12 @@ fn parse_record(line: usize, tag: &str, f: &[&str]) -> Result<Option<Record>> {
         "EDGE_SE2" | "EDGE2" => {
             expect_fields(line, tag, f, 11)?;
             let (from, to) = (id(line, f[0])?, id(line, f[1])?);
+            if from == to {
+                return Err(parse_error(
+                    line,
+                    format!("{tag} from vertex {from} to itself (a self-loop constrains nothing)"),
+                ));
+            }
             let measurement = Pose2::new(
                 number(line, f[2], "dx")?,
                 number(line, f[3], "dy")?,
@@ -164,10 +176,26 @@ fn parse_record(line: usize, tag: &str, f: &[&str]) -> Result<Option<Record>> {
     }
 }
 
-/// Parses g2o / TORO text.
+/// Parses g2o / TORO text; lines of unknown types are skipped and counted.
 pub fn parse(text: &str) -> Result<G2oGraph> {
+    parse_with(text, false)
+}
+
+/// Parses g2o / TORO text; a line of an unknown type is an error naming it.
+pub fn parse_strict(text: &str) -> Result<G2oGraph> {
+    parse_with(text, true)
+}
+
+/// Is `tag` one of a 3D graph's (g2o's SE3 vertices and edges)?
+fn is_3d(tag: &str) -> bool {
+    tag.starts_with("VERTEX_SE3") || tag.starts_with("EDGE_SE3") || tag == "VERTEX3" || tag == "EDGE3"
+}
+
+fn parse_with(text: &str, strict: bool) -> Result<G2oGraph> {
     let mut records = Vec::new();
     let mut skipped_lines = 0;
+    let mut first_skipped: Option<(usize, String)> = None;
+    let mut first_3d: Option<(usize, String)> = None;
     for (k, raw) in text.lines().enumerate() {
         let content = raw.split('#').next().unwrap_or("");
         let mut tokens = content.split_whitespace();
@@ -175,8 +203,27 @@ pub fn parse(text: &str) -> Result<G2oGraph> {
         let fields: Vec<&str> = tokens.collect();
         match parse_record(k + 1, tag, &fields)? {
             Some(r) => records.push(r),
-            None => skipped_lines += 1,
+            None => {
+                if strict {
+                    return Err(parse_error(k + 1, format!("unknown line type `{tag}`")));
+                }
+                if is_3d(tag) && first_3d.is_none() {
+                    first_3d = Some((k + 1, tag.to_string()));
+                }
+                skipped_lines += 1;
+                first_skipped.get_or_insert_with(|| (k + 1, tag.to_string()));
+            }
         }
+    }
+    if !records
+        .iter()
+        .any(|r| matches!(r, Record::Vertex { .. } | Record::Edge { .. }))
+    {
+        const NONE: &str = "no 2D pose graph: no VERTEX_SE2 or EDGE_SE2 line";
+        return Err(match first_3d {
+            Some((line, tag)) => parse_error(line, format!("{tag}: {NONE} (3D graphs are not supported)")),
+            None => parse_error(text.lines().count().max(1), NONE),
+        });
     }
 
     // Node ids: from vertex lines if there are any, else from the edges.
@@ -258,6 +305,7 @@ pub fn parse(text: &str) -> Result<G2oGraph> {
         ids,
         initialized_from_edges: from_edges,
         skipped_lines,
+        first_skipped,
     })
 }
 
@@ -337,130 +385,4 @@ pub fn write_file(path: &Path, graph: &PoseGraph, ids: Option<&[u64]>) -> Result
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    const SMALL: &str = "# a comment\n\
-        VERTEX_SE2 10 0 0 0\n\
-        VERTEX_SE2 20 1 0 0.1   # trailing comment\n\
-        VERTEX_XY 99 3 4\n\
-        \n\
-        VERTEX_SE2 30 2 0.5 0.2\n\
-        EDGE_SE2 10 20 1 0 0.1 100 0 0 100 0 1000\n\
-        EDGE_SE2 20 30 1 0.4 0.1 100 1 2 100 3 1000\n\
-        EDGE_SE2_XY 10 99 3 4 1 0 1\n\
-        FIX 20\n";
-
-    #[test]
-    fn parses_ids_fix_and_skips() {
-        let g = parse(SMALL).unwrap();
-        assert_eq!(g.ids, vec![10, 20, 30]);
-        assert_eq!(g.index_of(30), Some(2));
-        assert_eq!(g.skipped_lines, 2);
-        assert!(!g.initialized_from_edges);
-        assert_eq!(g.graph.nodes()[2], Pose2::new(2.0, 0.5, 0.2));
-        assert_eq!(g.graph.edges().len(), 2);
-        let e = &g.graph.edges()[1];
-        assert_eq!((e.from, e.to), (1, 2));
-        assert_eq!(
-            e.information,
-            [[100.0, 1.0, 2.0], [1.0, 100.0, 3.0], [2.0, 3.0, 1000.0]]
-        );
-        assert_eq!(g.graph.fixed().iter().copied().collect::<Vec<_>>(), vec![1]);
-    }
-
-    #[test]
-    fn toro_information_order() {
-        // TORO: I11 I12 I22 I33 I13 I23
-        let g =
-            parse("VERTEX2 0 0 0 0\nVERTEX2 1 1 0 0\nEDGE2 0 1 1 0 0 10 1 20 30 2 3\n").unwrap();
-        assert_eq!(
-            g.graph.edges()[0].information,
-            [[10.0, 1.0, 2.0], [1.0, 20.0, 3.0], [2.0, 3.0, 30.0]]
-        );
-    }
-
-    #[test]
-    fn round_trip_is_exact() {
-        let mut g = parse(SMALL).unwrap();
-        // Awkward values: shortest-repr formatting must still round trip.
-        g.graph.nodes_mut()[1] = Pose2::new(0.1 + 0.2, -1.0e-300, std::f64::consts::PI / 3.0);
-        let text = write(&g.graph, Some(&g.ids)).unwrap();
-        let back = parse(&text).unwrap();
-        assert_eq!(back.ids, g.ids);
-        assert_eq!(back.graph, g.graph);
-        assert_eq!(write(&back.graph, Some(&back.ids)).unwrap(), text);
-    }
-
-    #[test]
-    fn errors_carry_the_line() {
-        let cases = [
-            (
-                "VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 0 x 0\n",
-                2,
-                "not a number",
-            ),
-            (
-                "VERTEX_SE2 0 0 0 0\n\n# c\nVERTEX_SE2 1 0 0\n",
-                4,
-                "needs 4 fields",
-            ),
-            (
-                "VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 1 0 0\nEDGE_SE2 0 7 1 0 0 1 0 0 1 0 1\n",
-                3,
-                "unknown vertex 7",
-            ),
-            (
-                "VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 1 0 0\nEDGE_SE2 0 1 1 0 0 1 0 0 1 0 -1\n",
-                3,
-                "positive definite",
-            ),
-            (
-                "VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 1 0 0\nEDGE_SE2 0 1 1 0 0 1 2 0 1 0 1\n",
-                3,
-                "positive definite",
-            ),
-            ("VERTEX_SE2 -3 0 0 0\n", 1, "non-negative integer"),
-            (
-                "VERTEX_SE2 0 0 0 0\nVERTEX_SE2 0 1 0 0\n",
-                2,
-                "defined twice",
-            ),
-            ("VERTEX_SE2 0 0 0 nan\n", 1, "not finite"),
-            ("VERTEX_SE2 0 0 0 0\nFIX 4\n", 2, "unknown vertex 4"),
-            ("EDGE_SE2 0 1 1 0 0 1 0 0 1 0\n", 1, "needs 11 fields"),
-        ];
-        for (text, line, what) in cases {
-            match parse(text) {
-                Err(Error::Parse { line: l, reason }) => {
-                    assert_eq!(l, line, "{text:?}: {reason}");
-                    assert!(reason.contains(what), "{text:?}: {reason}");
-                }
-                other => panic!("{text:?}: expected a parse error, got {other:?}"),
-            }
-        }
-    }
-
-    #[test]
-    fn edges_only_composes_the_chain_then_a_tree() {
-        // Ids 5, 6, 7 chained; 9 only reachable through a loop edge from 5; 8 is isolated from
-        // the chain (6 -> 8 is absent, 8 -> 9 exists).
-        let text = "EDGE_SE2 5 6 1 0 1.5707963267948966 1 0 0 1 0 1\n\
-                    EDGE_SE2 6 7 1 0 0 1 0 0 1 0 1\n\
-                    EDGE_SE2 9 5 0 2 0 1 0 0 1 0 1\n\
-                    EDGE_SE2 8 9 1 0 0 1 0 0 1 0 1\n";
-        let g = parse(text).unwrap();
-        assert!(g.initialized_from_edges);
-        assert_eq!(g.ids, vec![5, 6, 7, 8, 9]);
-        let p = g.graph.nodes();
-        let close = |a: &Pose2, b: Pose2| (a.x - b.x).abs() < 1e-12 && (a.y - b.y).abs() < 1e-12;
-        assert_eq!(p[0], Pose2::IDENTITY);
-        assert!(close(&p[1], Pose2::new(1.0, 0.0, 0.0)));
-        assert!(close(&p[2], Pose2::new(1.0, 1.0, 0.0)));
-        // 9 -> 5 measures (0, 2, 0): node 9 = inverse -> (0, -2); 8 = 9 * inverse(1, 0, 0).
-        assert!(close(&p[4], Pose2::new(0.0, -2.0, 0.0)));
-        assert!(close(&p[3], Pose2::new(-1.0, -2.0, 0.0)));
-        // The composition satisfies every edge exactly.
-        assert!(g.graph.chi2() < 1e-20);
-    }
-}
+mod tests;
