@@ -73,8 +73,14 @@ fn a_requested_stop_interrupts_searches_optimization_and_ray_casting() {
     interrupt::request();
     assert!(interrupt::requested());
     let id = Pose2::IDENTITY;
-    assert_eq!(exhaustive.match_scan(&grid, &scan, &id).unwrap_err(), Error::Interrupted);
-    assert_eq!(bnb.match_scan(&target, &scan, &id).unwrap_err(), Error::Interrupted);
+    assert_eq!(
+        exhaustive.match_scan(&grid, &scan, &id).unwrap_err(),
+        Error::Interrupted
+    );
+    assert_eq!(
+        bnb.match_scan(&target, &scan, &id).unwrap_err(),
+        Error::Interrupted
+    );
     let mut lm = LevenbergMarquardt::new(LmOptions::with_iterations(50)).unwrap();
     assert_eq!(lm.optimize(&mut pg).unwrap_err(), Error::Interrupted);
     assert_eq!(
@@ -114,5 +120,9 @@ fn a_stop_requested_from_another_thread_ends_a_long_search_promptly() {
     interrupt::clear();
     assert_eq!(r.unwrap_err(), Error::Interrupted);
     // Generous for a loaded machine.
-    assert!(done - requested < Duration::from_secs(5), "{:?}", done - requested);
+    assert!(
+        done - requested < Duration::from_secs(5),
+        "{:?}",
+        done - requested
+    );
 }

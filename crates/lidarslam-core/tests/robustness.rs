@@ -51,7 +51,8 @@ fn pose() -> impl Strategy<Value = Pose2> {
 }
 
 fn window() -> impl Strategy<Value = SearchWindow> {
-    (value(0.0, 0.4), value(0.0, 0.4)).prop_map(|(linear, angular)| SearchWindow { linear, angular })
+    (value(0.0, 0.4), value(0.0, 0.4))
+        .prop_map(|(linear, angular)| SearchWindow { linear, angular })
 }
 
 /// A 10 m x 10 m grid at 10 cells per metre with a few walls.

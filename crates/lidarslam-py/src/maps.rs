@@ -65,15 +65,15 @@ pub(crate) fn occupancy_map<'py>(
 ) -> PyResult<MapArray<'py, f32>> {
     let (poses, points, ranges) = map_scans(&poses, &points, &offsets)?;
     let (probs, geometry) = interruptible::run(py, || -> Result<_, Error> {
-            let scans: Vec<&[[f64; 2]]> = ranges.iter().map(|r| &points[r.clone()]).collect();
-            let geometry = map_geometry(&poses, &scans, resolution, margin)?;
-            let mut grid = OccupancyGrid::new(geometry, p_hit, p_miss, p_clamp)?;
-            for (pose, scan) in poses.iter().zip(&scans) {
-                lidarslam_core::interrupt::check()?;
-                grid.insert(pose, scan)?;
-            }
-            Ok((grid.probabilities(), geometry))
-        })?;
+        let scans: Vec<&[[f64; 2]]> = ranges.iter().map(|r| &points[r.clone()]).collect();
+        let geometry = map_geometry(&poses, &scans, resolution, margin)?;
+        let mut grid = OccupancyGrid::new(geometry, p_hit, p_miss, p_clamp)?;
+        for (pose, scan) in poses.iter().zip(&scans) {
+            lidarslam_core::interrupt::check()?;
+            grid.insert(pose, scan)?;
+        }
+        Ok((grid.probabilities(), geometry))
+    })?;
     let arr = PyArray1::from_vec(py, probs).reshape([geometry.height, geometry.width])?;
     Ok((arr, (geometry.origin[0], geometry.origin[1])))
 }

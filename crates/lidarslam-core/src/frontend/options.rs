@@ -105,7 +105,10 @@ impl FrontendOptions {
         use crate::matching::search::candidates_per_point;
         use crate::options::{apply_check, MAX_CANDIDATES_PER_POINT};
         let (cell, range) = (self.submap.cell_m, self.submap.grid_range_m);
-        for (key, window) in [("window_m", self.window()), ("retry_window_m", self.retry_window())] {
+        for (key, window) in [
+            ("window_m", self.window()),
+            ("retry_window_m", self.retry_window()),
+        ] {
             let n = candidates_per_point(&window, cell, range);
             let check = |_: &f64| {
                 if n <= MAX_CANDIDATES_PER_POINT {

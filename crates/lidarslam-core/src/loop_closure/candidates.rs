@@ -240,22 +240,30 @@ impl LoopCloser {
                 .map(|(target, initial, kind)| {
                     cancel.check()?;
                     match kind {
-                    LoopJob::Local { bnb, window, fused } => {
-                        let bnb = built(bnb, target)?;
-                        let (options, scan) = if *fused {
-                            (&relaxed, &fused_points)
-                        } else {
-                            (&lc, &points)
-                        };
-                        search(options, target, bnb, scan, initial, *window)
-                    }
-                    LoopJob::Global { path } => {
-                        global_search(&lc, target, &query, &points, initial.theta, path)
-                    }
-                    LoopJob::Place { bnb, centre } => {
-                        let fine = built(bnb, target)?;
-                        place_search(&lc, target, fine, &query, &points, centre, place::window())
-                    }
+                        LoopJob::Local { bnb, window, fused } => {
+                            let bnb = built(bnb, target)?;
+                            let (options, scan) = if *fused {
+                                (&relaxed, &fused_points)
+                            } else {
+                                (&lc, &points)
+                            };
+                            search(options, target, bnb, scan, initial, *window)
+                        }
+                        LoopJob::Global { path } => {
+                            global_search(&lc, target, &query, &points, initial.theta, path)
+                        }
+                        LoopJob::Place { bnb, centre } => {
+                            let fine = built(bnb, target)?;
+                            place_search(
+                                &lc,
+                                target,
+                                fine,
+                                &query,
+                                &points,
+                                centre,
+                                place::window(),
+                            )
+                        }
                     }
                 })
                 .collect();

@@ -320,7 +320,12 @@ pub fn for_each_candidate(
     let angles = 2 * space.angular_steps + 1;
     check_work(
         space.translations() as f64 * angles as f64 * scan.len() as f64,
-        || format!("an exhaustive search of {} translations x {angles} angles", space.translations()),
+        || {
+            format!(
+                "an exhaustive search of {} translations x {angles} angles",
+                space.translations()
+            )
+        },
     )?;
     for k in -space.angular_steps..=space.angular_steps {
         crate::interrupt::check()?;

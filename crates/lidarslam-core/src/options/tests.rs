@@ -155,28 +155,94 @@ fn options_that_imply_unbounded_work_or_memory_are_rejected_with_their_bound() {
         "[slam.frontend] window_m = 1000.0: must be within [0, 20]"
     );
     let cases = [
-        ("[frontend]\nretry_window_m = 25\n", "[slam.frontend] retry_window_m = 25.0: must be within [0, 20]"),
-        ("[frontend]\nwide_window_m = 21\n", "[slam.frontend] wide_window_m = 21.0: must be within [0, 20]"),
-        ("[frontend]\nwide_cell_m = 0.001\n", "[slam.frontend] wide_cell_m = 0.001: must be within [0.01, 10]"),
-        ("[frontend.submap]\ncell_m = 0.005\n", "[slam.frontend.submap] cell_m = 0.005: must be within [0.01, 10]"),
-        ("[frontend.submap]\nsigma_m = 5\n", "[slam.frontend.submap] sigma_m = 5.0: must be within [0, 1]"),
-        ("[frontend.submap]\nmargin_m = 50\n", "[slam.frontend.submap] margin_m = 50.0: must be within [0, 10]"),
-        ("[frontend.submap]\ngrid_range_m = 1e6\n", "[slam.frontend.submap] grid_range_m = 1000000.0: must be within [0.01, 200]"),
-        ("[frontend.icp]\nmax_iterations = 5000\n", "[slam.frontend.icp] max_iterations = 5000: must be within [0, 1000]"),
-        ("[loop_closure.icp]\nmax_iterations = 5000\n", "[slam.loop_closure.icp] max_iterations = 5000: must be within [0, 1000]"),
-        ("[pose_graph]\niterations = 100000\n", "[slam.pose_graph] iterations = 100000: must be within [0, 1000]"),
-        ("[pose_graph]\nfinal_iterations = 100000\n", "[slam.pose_graph] final_iterations = 100000: must be within [0, 1000]"),
-        ("[pose_graph]\noutlier_rounds = 50\n", "[slam.pose_graph] outlier_rounds = 50: must be within [0, 20]"),
-        ("[loop_closure]\nwindow_m = 100\n", "[slam.loop_closure] window_m = 100.0: must be within [0, 20]"),
-        ("[loop_closure]\nwide_window_m = 100\n", "[slam.loop_closure] wide_window_m = 100.0: must be within [0, 20]"),
-        ("[loop_closure]\nmax_distance_m = 1e9\n", "[slam.loop_closure] max_distance_m = 1000000000.0: must be within [0, 1000]"),
-        ("[loop_closure]\nmax_candidates = 500\n", "[slam.loop_closure] max_candidates = 500: must be within [0, 100]"),
-        ("[loop_closure.global]\ncell_m = 0.001\n", "[slam.loop_closure.global] cell_m = 0.001: must be within [0.01, 10]"),
-        ("[loop_closure.global]\nsector_deg = 0.001\n", "[slam.loop_closure.global] sector_deg = 0.001: must be within [1, 360] degrees"),
-        ("[loop_closure.global]\nmax_candidates = 5000\n", "[slam.loop_closure.global] max_candidates = 5000: must be within [0, 1000]"),
-        ("[loop_closure.global]\npath_margin_m = 1000\n", "[slam.loop_closure.global] path_margin_m = 1000.0: must be within [0, 100]"),
-        ("[loop_closure.global]\nquery_nodes = 5000\n", "[slam.loop_closure.global] query_nodes = 5000: must be within [0, 1000]"),
-        ("[loop_closure.global]\nquery_points = 100000\n", "[slam.loop_closure.global] query_points = 100000: must be within [1, 10000]"),
+        (
+            "[frontend]\nretry_window_m = 25\n",
+            "[slam.frontend] retry_window_m = 25.0: must be within [0, 20]",
+        ),
+        (
+            "[frontend]\nwide_window_m = 21\n",
+            "[slam.frontend] wide_window_m = 21.0: must be within [0, 20]",
+        ),
+        (
+            "[frontend]\nwide_cell_m = 0.001\n",
+            "[slam.frontend] wide_cell_m = 0.001: must be within [0.01, 10]",
+        ),
+        (
+            "[frontend.submap]\ncell_m = 0.005\n",
+            "[slam.frontend.submap] cell_m = 0.005: must be within [0.01, 10]",
+        ),
+        (
+            "[frontend.submap]\nsigma_m = 5\n",
+            "[slam.frontend.submap] sigma_m = 5.0: must be within [0, 1]",
+        ),
+        (
+            "[frontend.submap]\nmargin_m = 50\n",
+            "[slam.frontend.submap] margin_m = 50.0: must be within [0, 10]",
+        ),
+        (
+            "[frontend.submap]\ngrid_range_m = 1e6\n",
+            "[slam.frontend.submap] grid_range_m = 1000000.0: must be within [0.01, 200]",
+        ),
+        (
+            "[frontend.icp]\nmax_iterations = 5000\n",
+            "[slam.frontend.icp] max_iterations = 5000: must be within [0, 1000]",
+        ),
+        (
+            "[loop_closure.icp]\nmax_iterations = 5000\n",
+            "[slam.loop_closure.icp] max_iterations = 5000: must be within [0, 1000]",
+        ),
+        (
+            "[pose_graph]\niterations = 100000\n",
+            "[slam.pose_graph] iterations = 100000: must be within [0, 1000]",
+        ),
+        (
+            "[pose_graph]\nfinal_iterations = 100000\n",
+            "[slam.pose_graph] final_iterations = 100000: must be within [0, 1000]",
+        ),
+        (
+            "[pose_graph]\noutlier_rounds = 50\n",
+            "[slam.pose_graph] outlier_rounds = 50: must be within [0, 20]",
+        ),
+        (
+            "[loop_closure]\nwindow_m = 100\n",
+            "[slam.loop_closure] window_m = 100.0: must be within [0, 20]",
+        ),
+        (
+            "[loop_closure]\nwide_window_m = 100\n",
+            "[slam.loop_closure] wide_window_m = 100.0: must be within [0, 20]",
+        ),
+        (
+            "[loop_closure]\nmax_distance_m = 1e9\n",
+            "[slam.loop_closure] max_distance_m = 1000000000.0: must be within [0, 1000]",
+        ),
+        (
+            "[loop_closure]\nmax_candidates = 500\n",
+            "[slam.loop_closure] max_candidates = 500: must be within [0, 100]",
+        ),
+        (
+            "[loop_closure.global]\ncell_m = 0.001\n",
+            "[slam.loop_closure.global] cell_m = 0.001: must be within [0.01, 10]",
+        ),
+        (
+            "[loop_closure.global]\nsector_deg = 0.001\n",
+            "[slam.loop_closure.global] sector_deg = 0.001: must be within [1, 360] degrees",
+        ),
+        (
+            "[loop_closure.global]\nmax_candidates = 5000\n",
+            "[slam.loop_closure.global] max_candidates = 5000: must be within [0, 1000]",
+        ),
+        (
+            "[loop_closure.global]\npath_margin_m = 1000\n",
+            "[slam.loop_closure.global] path_margin_m = 1000.0: must be within [0, 100]",
+        ),
+        (
+            "[loop_closure.global]\nquery_nodes = 5000\n",
+            "[slam.loop_closure.global] query_nodes = 5000: must be within [0, 1000]",
+        ),
+        (
+            "[loop_closure.global]\nquery_points = 100000\n",
+            "[slam.loop_closure.global] query_points = 100000: must be within [1, 10000]",
+        ),
     ];
     for (text, want) in cases {
         assert_eq!(message(text), want, "{text}");
@@ -189,7 +255,10 @@ fn options_that_imply_unbounded_work_or_memory_are_rejected_with_their_bound() {
         "{m}"
     );
     let m = message("[frontend]\nretry_window_m = 5\nretry_window_deg = 90\n");
-    assert!(m.starts_with("[slam.frontend] retry_window_m = 5.0: with its angle"), "{m}");
+    assert!(
+        m.starts_with("[slam.frontend] retry_window_m = 5.0: with its angle"),
+        "{m}"
+    );
     let m = message("[frontend.submap]\ncell_m = 0.01\ngrid_range_m = 200\n");
     assert!(
         m.starts_with("[slam.frontend.submap] grid_range_m = 200.0: with cell_m = 0.01 and margin_m = 1, a grid of 40200 x 40200 cells"),

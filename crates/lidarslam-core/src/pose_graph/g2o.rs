@@ -188,7 +188,10 @@ pub fn parse_strict(text: &str) -> Result<G2oGraph> {
 
 /// Is `tag` one of a 3D graph's (g2o's SE3 vertices and edges)?
 fn is_3d(tag: &str) -> bool {
-    tag.starts_with("VERTEX_SE3") || tag.starts_with("EDGE_SE3") || tag == "VERTEX3" || tag == "EDGE3"
+    tag.starts_with("VERTEX_SE3")
+        || tag.starts_with("EDGE_SE3")
+        || tag == "VERTEX3"
+        || tag == "EDGE3"
 }
 
 fn parse_with(text: &str, strict: bool) -> Result<G2oGraph> {
@@ -221,7 +224,9 @@ fn parse_with(text: &str, strict: bool) -> Result<G2oGraph> {
     {
         const NONE: &str = "no 2D pose graph: no VERTEX_SE2 or EDGE_SE2 line";
         return Err(match first_3d {
-            Some((line, tag)) => parse_error(line, format!("{tag}: {NONE} (3D graphs are not supported)")),
+            Some((line, tag)) => {
+                parse_error(line, format!("{tag}: {NONE} (3D graphs are not supported)"))
+            }
             None => parse_error(text.lines().count().max(1), NONE),
         });
     }

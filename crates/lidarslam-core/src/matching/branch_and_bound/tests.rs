@@ -448,10 +448,13 @@ fn a_search_with_too_many_roots_is_refused_before_it_starts() {
         angular: std::f64::consts::PI,
     };
     let (_, bnb) = crate::testing::matchers(window, 0.5);
-    let err = bnb.match_scan(&target, &scan, &Pose2::IDENTITY).unwrap_err();
+    let err = bnb
+        .match_scan(&target, &scan, &Pose2::IDENTITY)
+        .unwrap_err();
     assert!(
-        err.to_string()
-            .starts_with("too large: a branch-and-bound search of 63 x 63 x 6285 roots (at most 4194304"),
+        err.to_string().starts_with(
+            "too large: a branch-and-bound search of 63 x 63 x 6285 roots (at most 4194304"
+        ),
         "{err}"
     );
 }

@@ -230,7 +230,9 @@ fn a_search_beyond_the_work_budget_is_refused_before_it_starts() {
         angular: std::f64::consts::PI,
     };
     let (exhaustive, _) = crate::testing::matchers(window, 0.5);
-    let err = exhaustive.match_scan(&grid, &scan, &Pose2::IDENTITY).unwrap_err();
+    let err = exhaustive
+        .match_scan(&grid, &scan, &Pose2::IDENTITY)
+        .unwrap_err();
     let text = err.to_string();
     assert!(
         matches!(err, Error::TooLarge { .. })
@@ -246,5 +248,9 @@ fn a_search_beyond_the_work_budget_is_refused_before_it_starts() {
         angular: 0.0,
     };
     let err = prepare_space(&grid, &scan, &Pose2::IDENTITY, &wide).unwrap_err();
-    assert!(err.to_string().contains("translations per angle (at most 16777216)"), "{err}");
+    assert!(
+        err.to_string()
+            .contains("translations per angle (at most 16777216)"),
+        "{err}"
+    );
 }

@@ -34,8 +34,7 @@ fn parses_ids_fix_and_skips() {
 #[test]
 fn toro_information_order() {
     // TORO: I11 I12 I22 I33 I13 I23
-    let g =
-        parse("VERTEX2 0 0 0 0\nVERTEX2 1 1 0 0\nEDGE2 0 1 1 0 0 10 1 20 30 2 3\n").unwrap();
+    let g = parse("VERTEX2 0 0 0 0\nVERTEX2 1 1 0 0\nEDGE2 0 1 1 0 0 10 1 20 30 2 3\n").unwrap();
     assert_eq!(
         g.graph.edges()[0].information,
         [[10.0, 1.0, 2.0], [1.0, 20.0, 3.0], [2.0, 3.0, 30.0]]
@@ -130,7 +129,10 @@ fn edges_only_composes_the_chain_then_a_tree() {
 fn no_2d_graph_is_an_error_not_an_empty_graph() {
     for text in ["", "\n\n", "# only a comment\n", "FOO 1 2 3\n"] {
         let e = parse(text).unwrap_err().to_string();
-        assert!(e.ends_with("no 2D pose graph: no VERTEX_SE2 or EDGE_SE2 line"), "{text:?}: {e}");
+        assert!(
+            e.ends_with("no 2D pose graph: no VERTEX_SE2 or EDGE_SE2 line"),
+            "{text:?}: {e}"
+        );
     }
     let e = parse("# 3D\nVERTEX_SE3:QUAT 0 0 0 0 0 0 0 1\nEDGE_SE3:QUAT 0 1 0 0 0 0 0 0 1\n")
         .unwrap_err()
