@@ -1,0 +1,68 @@
+"""Ctrl-C and SIGTERM stop a long core call promptly (issue 19).
+
+Python runs signal handlers only on its main thread, between bytecodes; the binding
+runs long core calls on a worker thread and polls for signals meanwhile
+(crates/lidarslam-py/src/interruptible.rs). Each test starts a child process whose
+core call would take minutes, signals it once the call has started, and expects it
+to end with a KeyboardInterrupt within a bound generous for a loaded machine.
+"""
+
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="POSIX signals")
+
+# Ray casting against 20000 segments from 20000 poses, 500 beams each: about 2e11
+# ray-segment tests, minutes on one core; the core checks for a stop once per pose.
+CHILD = """
+import signal, sys
+import numpy as np
+from lidarslam import _core
+if sys.argv[1] == "term":
+    def stop(*_):
+        raise KeyboardInterrupt("SIGTERM")
+    signal.signal(signal.SIGTERM, stop)
+rng = np.random.default_rng(0)
+segments = rng.uniform(-50, 50, (20000, 4))
+circles = np.zeros((0, 3))
+poses = np.zeros((20000, 3))
+angles = np.linspace(-3.1, 3.1, 500)
+print("started", flush=True)
+try:
+    _core.cast_rays(segments, circles, poses, angles, 100.0)
+except KeyboardInterrupt:
+    print("interrupted", flush=True)
+    sys.exit(3)
+print("finished", flush=True)
+"""
+
+BOUND_S = 20.0
+
+
+def _interrupt(kind: str, sig: int) -> tuple[int, str, float]:
+    child = subprocess.Popen(
+        [sys.executable, "-c", CHILD, kind], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    try:
+        assert child.stdout is not None
+        assert child.stdout.readline().strip() == "started"
+        time.sleep(1.0)  # well inside the call
+        t0 = time.monotonic()
+        child.send_signal(sig)
+        out, err = child.communicate(timeout=BOUND_S)
+        return child.returncode, out + err, time.monotonic() - t0
+    finally:
+        if child.poll() is None:
+            child.kill()
+            child.wait()
+
+
+@pytest.mark.parametrize(("kind", "sig"), [("int", signal.SIGINT), ("term", signal.SIGTERM)])
+def test_a_signal_stops_a_long_core_call(kind: str, sig: int) -> None:
+    code, output, seconds = _interrupt(kind, sig)
+    assert code == 3 and "interrupted" in output and "finished" not in output, output
+    assert seconds < BOUND_S
