@@ -60,7 +60,7 @@ def test_overrides_and_errors(tmp_path):
         ("[slam.frontend.icp]\nprior_fade = -1\n", r"c.toml: \[slam.frontend.icp\] prior_fade = -1.0: must be a finite number >= 0"),
         ("[slam.frontend]\nwindow_m = 'wide'\n", r"c.toml: \[slam.frontend\] window_m: invalid type"),
         ("[slam]\nloop_every = 5\n", r"c.toml: \[slam\] loop_every: unknown key .*moved to nested tables"),
-        ("[map]\ncell_m = 0\n", r"c.toml: \[map\] cell_m = 0.0: must be > 0"),
+        ("[map]\ncell_m = 0\n", r"c.toml: \[map\] cell_m = 0.0: must be within \[0.001, 100\] metres"),
     ):
         p.write_text(text)
         with pytest.raises(InputError, match=message):

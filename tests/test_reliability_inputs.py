@@ -212,3 +212,72 @@ def test_eval_max_dt_zero_matches_equal_stamps(tmp_path, capsys):
     code, out, err = run_cli(capsys, "eval", str(t), "--ground-truth", str(t), "--max-dt", "0", "--json")
     assert code == 0, err
     assert '"matched": 2' in out
+
+
+G2O = "VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 1 0 0\nEDGE_SE2 0 1 1 0 0 1 0 0 1 0 1\n"
+
+
+@pytest.mark.parametrize(
+    "text, words",
+    [
+        ("", ["no 2D pose graph"]),
+        ("# only\n# comments\n", ["no 2D pose graph"]),
+        ("VERTEX_SE3:QUAT 0 0 0 0 0 0 0 1\n", ["3D"]),
+        ("FOO 1 2\nBAR 3\n", ["no 2D pose graph"]),
+        (G2O + "EDGE_SE2 1 1 0 0 0 1 0 0 1 0 1\n", ["line 4", "self"]),
+    ],
+    ids=["empty", "comments", "3d", "unknown-tags-only", "self-loop"],
+)
+def test_optimize_refuses_a_file_without_a_2d_graph(tmp_path, capsys, text, words):
+    g = tmp_path / "g.g2o"
+    g.write_text(text)
+    code, _, err = run_cli(capsys, "optimize", str(g))
+    one_line_error(code, err, str(g), *words)
+
+
+def test_optimize_counts_unknown_lines_or_refuses_them(tmp_path, capsys):
+    g = tmp_path / "g.g2o"
+    g.write_text(G2O + "FOO 1 2\nBAR\n")
+    code, out, err = run_cli(capsys, "optimize", str(g), "--json")
+    assert code == 0, err
+    assert '"skipped_lines": 2' in out and "warning" in err and "line 4: FOO" in err, (out, err)
+    code, _, err = run_cli(capsys, "optimize", str(g), "--strict")
+    one_line_error(code, err, str(g), "line 4", "FOO")
+
+
+@pytest.mark.parametrize(
+    "toml, words",
+    [
+        ("[slam.frontend]\nwindow_m = 1000\nwindow_deg = 180\n", ["[slam.frontend] window_m", "within [0, 20]"]),
+        ("[slam.frontend]\nwindow_m = 20\nwindow_deg = 180\n", ["[slam.frontend]"]),
+        ("[slam.frontend.submap]\ncell_m = 0.0001\n", ["cell_m"]),
+        ("[lidar]\nbeams = 100000000\n", ["[lidar] beams"]),
+        ("[sim]\nlaps = 100000000\n", ["[sim] laps"]),
+        ("[study_icp]\ntop_bins = -1\n", ["[study_icp] top_bins"]),  # was an OverflowError, exit 1
+        ("[map]\nmargin = 1e12\n", ["[map] margin"]),  # was refused only after the whole run
+        ("[run]\nmax_dt = nan\n", ["[run] max_dt"]),  # was accepted
+        ("[pattern]\nsearch_distance = 1e12\n", ["[pattern] search_distance"]),  # was refused by the core, no file named
+    ],
+    ids=["window", "window-product", "cell", "beams", "laps", "top-bins", "margin", "max-dt", "search-distance"],
+)
+def test_options_that_make_a_run_unbounded_are_refused_up_front(tmp_path, capsys, scans, toml, words):
+    # These once allocated gigabytes (window 1000 m: 24 GB, killed) or never finished.
+    c = tmp_path / "c.toml"
+    c.write_text(toml)
+    log = log_with(tmp_path, scans)
+    cmd = ["simulate"] if toml.startswith(("[lidar]", "[sim]")) else ["run", str(log)]
+    code, _, err = run_cli(capsys, *cmd, "--config", str(c), "--out", str(tmp_path / "out"))
+    one_line_error(code, err, str(c), *words)
+    assert not (tmp_path / "out").exists()
+
+
+def test_every_default_passes_its_check():
+    import dataclasses
+
+    from lidarslam.config import check_section, slam_settings
+
+    c = Config()
+    for f in dataclasses.fields(c):
+        if f.name != "slam":
+            check_section(f.name, getattr(c, f.name))
+    assert slam_settings(c)["frontend"]["window_m"] == 0.15

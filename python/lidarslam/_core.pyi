@@ -55,7 +55,12 @@ def occupancy_pixels(
     p_miss: float,
     p_clamp: float,
 ) -> tuple[npt.NDArray[np.uint8], tuple[float, float]]: ...
-def optimize_g2o(text: str, max_iterations: int = 100) -> tuple[str, dict[str, float | int | bool]]: ...
+def optimize_g2o(
+    text: str, max_iterations: int = 100, strict: bool = False
+) -> tuple[str, dict[str, float | int | bool | str | None]]:
+    """Optimizes a g2o 2D pose graph; (optimized text, report). The report's
+    ``skipped_lines`` counts lines with unknown tags (``first_skipped``: "line N: TAG"
+    or None); ``strict`` makes them a parse error. Interruptible (KeyboardInterrupt)."""
 def release_free_memory() -> bool: ...
 
 class IcpTarget:

@@ -383,8 +383,8 @@ def eval_(
 
     if (ground_truth is None) == (relations is None):
         raise InputError("give exactly one of --ground-truth or --relations")
-    if max_dt is not None and not (math.isfinite(max_dt) and max_dt >= 0):
-        raise InputError(f"--max-dt must be a finite number of seconds >= 0, got {max_dt}")
+    if max_dt is not None and not max_dt >= 0:  # inf: no limit
+        raise InputError(f"--max-dt must be a number of seconds >= 0 (inf: no limit), got {max_dt}")
     est = read_tum(traj)
     offset = _parse_offset(frame_offset, "--frame-offset")
     if offset is not None:
@@ -469,6 +469,7 @@ def optimize(
     out: Annotated[Optional[Path], typer.Option(help="Write the optimized graph here (g2o).")] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
     iterations: Annotated[int, typer.Option(help="Largest number of Levenberg-Marquardt iterations.")] = 100,
+    strict: Annotated[bool, typer.Option("--strict", help="Refuse lines with unknown tags (default: skip and count them).")] = False,
 ) -> None:
     """Optimize a pose graph (SE(2) Levenberg-Marquardt, first vertex fixed)."""
     from lidarslam import _core
@@ -480,12 +481,14 @@ def optimize(
         check_output_file(out)
     text = read_text(graph)
     try:
-        optimized, report = _core.optimize_g2o(text, iterations)
+        optimized, report = _core.optimize_g2o(text, iterations, strict)
     except ValueError as e:
         raise InputError(str(e), graph) from None
     except _core.NumericalError as e:
         raise _core.NumericalError(f"{graph}: {e}") from None
-    report = {k: report[k] for k in ("vertices", "edges", "initial_chi2", "final_chi2", "iterations", "seconds")}
+    skipped, first = report["skipped_lines"], report["first_skipped"]
+    keys = ("vertices", "edges", "initial_chi2", "final_chi2", "iterations", "converged", "seconds", "skipped_lines")
+    report = {k: report[k] for k in keys}
     if out is not None:
         with atomic_write(out) as f:
             f.write(optimized)
@@ -493,6 +496,13 @@ def optimize(
         print(json.dumps(report))
     else:
         _summary(f"lidarslam optimize: {graph}", [(k, v, "") for k, v in report.items()])
+    if skipped:
+        lines = "line" if skipped == 1 else "lines"
+        err_console.print(
+            f"lidarslam: warning: {graph}: skipped {skipped} {lines} with unknown tags (first: {first}); "
+            "--strict makes this an error",
+            highlight=False, markup=False, soft_wrap=True,
+        )
 
 
 @command("config")

@@ -76,6 +76,10 @@ class PatternConfig:
     cells_per_m: float = 50.0  # cells per metre of the 0/1 matrices
     search_distance: float = 0.15  # farthest motion tried between two scans, metres (per axis)
 
+    def check(self) -> None:
+        _check_resolution("cells_per_m", self.cells_per_m)
+        _check_search_distance("search_distance", self.search_distance)
+
 
 @dataclass
 class StudyIcpConfig:
@@ -83,6 +87,10 @@ class StudyIcpConfig:
 
     bins_per_m: float = 50.0  # histogram bins per metre (bin width = 1 / bins_per_m)
     top_bins: int = 5  # number of most frequent vectors averaged (the study: five)
+
+    def check(self) -> None:
+        _check_resolution("bins_per_m", self.bins_per_m)
+        _require(1 <= self.top_bins <= 10_000, "top_bins", self.top_bins, "must be within [1, 10000]")
 
 
 @dataclass
@@ -96,12 +104,13 @@ class MapConfig:
     margin: float = 1.0  # free border around the mapped area, metres
 
     def check(self) -> None:
-        _require(self.cell_m > 0 and math.isfinite(self.cell_m), "cell_m", self.cell_m, "must be > 0")
+        # A cell below a millimetre or above a hundred metres is no map of a building.
+        _require(0.001 <= self.cell_m <= 100, "cell_m", self.cell_m, "must be within [0.001, 100] metres")
         # The occupancy grid's own ranges (log-odds: a hit raises a cell, a miss lowers it).
         _require(0.5 < self.p_hit < 1, "p_hit", self.p_hit, "must be within (0.5, 1)")
         _require(0 < self.p_miss < 0.5, "p_miss", self.p_miss, "must be within (0, 0.5)")
         _require(0.5 < self.p_clamp < 1, "p_clamp", self.p_clamp, "must be within (0.5, 1)")
-        _require(self.margin >= 0 and math.isfinite(self.margin), "margin", self.margin, "must be >= 0")
+        _require(0 <= self.margin <= 1000, "margin", self.margin, "must be within [0, 1000] metres")
 
 
 @dataclass
@@ -111,6 +120,12 @@ class RunConfig:
     matcher: str = "slam"  # slam (full SLAM) | pattern | study-icp (the study's scan-to-scan matchers)
     max_dt: float = 0.02  # seconds: poses further apart than this in time are not associated
 
+    def check(self) -> None:
+        from lidarslam.pipeline import MATCHERS
+
+        _require(self.matcher in MATCHERS, "matcher", self.matcher, f"must be one of {', '.join(MATCHERS)}")
+        _require(self.max_dt >= 0, "max_dt", self.max_dt, "must be >= 0 (inf: no limit)")
+
 
 @dataclass
 class DemoConfig:
@@ -119,6 +134,11 @@ class DemoConfig:
     world: str = "office"  # the simulated world of the demo
     heading: str = "follow"  # the robot turns along its path (the full SLAM estimates rotation)
     laps: int = 1  # times the path is driven (its rooms and ring corridor already close loops)
+
+    def check(self) -> None:
+        _check_world(self.world)
+        _require(self.heading in ("fixed", "follow"), "heading", self.heading, "must be fixed or follow")
+        _require(1 <= self.laps <= 10_000, "laps", self.laps, "must be within [1, 10000]")
 
 
 @dataclass
@@ -134,6 +154,22 @@ class SweepConfig:
     search_distance: float = 0.15  # the pattern match's search distance in the experiment, metres
     window_cells: int = 0  # if > 0, the search window is this many cells at every resolution instead
     lost_threshold: float = 1.0  # metres: a run whose position error ever exceeds this has lost track
+
+    def check(self) -> None:
+        from lidarslam.pipeline import STUDY_MATCHERS
+
+        _check_world(self.world)
+        _require(len(self.cells_per_m) > 0, "cells_per_m", self.cells_per_m, "must name at least one resolution")
+        for v in self.cells_per_m:
+            _check_resolution("cells_per_m", v)
+        _require(len(self.algorithms) > 0, "algorithms", self.algorithms, "must name at least one algorithm")
+        for a in self.algorithms:
+            _require(a in STUDY_MATCHERS, "algorithms", a, f"must be one of {', '.join(STUDY_MATCHERS)}")
+        _require(1 <= self.beams <= 100_000, "beams", self.beams, "must be within [1, 100000]")
+        _require(0 <= self.noise_std < math.inf, "noise_std", self.noise_std, "must be a finite number >= 0")
+        _check_search_distance("search_distance", self.search_distance)
+        _require(0 <= self.window_cells <= 10_000, "window_cells", self.window_cells, "must be within [0, 10000]")
+        _require(0 < self.lost_threshold, "lost_threshold", self.lost_threshold, "must be > 0 (inf: never lost)")
 
 
 @dataclass
@@ -157,6 +193,23 @@ class _CheckError(ValueError):
 def _require(ok: bool, key: str, value: Any, reason: str) -> None:
     if not ok:
         raise _CheckError(key, f"{key} = {value!r}: {reason}")
+
+
+def _check_resolution(key: str, v: float) -> None:
+    # The study's matchers rasterize each scan at this many cells per metre: beyond
+    # 10000 (0.1 mm cells) the grids of a 10 m scan outgrow memory.
+    _require(0 < v <= 10_000, key, v, "must be within (0, 10000] per metre")
+
+
+def _check_search_distance(key: str, v: float) -> None:
+    # Searched exhaustively in both axes: at most 10 m each way.
+    _require(0 <= v <= 10, key, v, "must be within [0, 10] metres")
+
+
+def _check_world(name: str) -> None:
+    from lidarslam.sim.world import WORLDS
+
+    _require(name in WORLDS, "world", name, f"must be one of {', '.join(WORLDS)}")
 
 
 def _merge(base: dict[str, Any], changes: dict[str, Any]) -> dict[str, Any]:
