@@ -62,6 +62,7 @@ def optimize_g2o(
     ``skipped_lines`` counts lines with unknown tags (``first_skipped``: "line N: TAG"
     or None); ``strict`` makes them a parse error. Interruptible (KeyboardInterrupt)."""
 def release_free_memory() -> bool: ...
+def request_interrupt() -> None: ...
 
 class IcpTarget:
     """A point-to-line ICP target: k-d tree and one line normal per point, built once."""

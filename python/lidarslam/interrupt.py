@@ -25,13 +25,48 @@ def _raise(signum: int, frame: object) -> None:
 
 def install() -> None:
     """Makes SIGINT, SIGTERM and SIGHUP raise :class:`Interrupted` (main thread only;
-    a signal that is ignored, e.g. SIGHUP under nohup, stays ignored)."""
+    a signal that is ignored, e.g. SIGHUP under nohup, stays ignored), and starts the
+    watcher that stops the core's work when one arrives (:func:`_watch`)."""
     for s in HANDLED:
         try:
             if signal.getsignal(s) is not signal.SIG_IGN:
                 signal.signal(s, _raise)
         except (ValueError, OSError):  # not the main thread, or no such signal here
             pass
+    _watch()
+
+
+def _watch() -> None:
+    """Python runs a signal's handler on the main thread between bytecodes, so while the
+    main thread is inside a core call (a scan being tracked) the handler waits. Python's
+    C-level handler does write the signal to the wakeup fd at once: a thread blocked on
+    it asks the core to stop (``_core.request_interrupt``), the call returns, and the
+    handler's exception unwinds the command."""
+    import os
+    import sys
+    import threading
+
+    try:
+        r, w = os.pipe()
+        os.set_blocking(w, False)
+        signal.set_wakeup_fd(w, warn_on_full_buffer=False)
+    except (ValueError, OSError):  # not the main thread
+        return
+
+    def watch() -> None:
+        while True:
+            try:
+                data = os.read(r, 64)
+            except OSError:
+                return
+            if not data:
+                return
+            if any(b in (int(s) for s in HANDLED) for b in data):
+                core = sys.modules.get("lidarslam._core")
+                if core is not None:  # (not loaded yet: no core work to stop)
+                    core.request_interrupt()
+
+    threading.Thread(target=watch, name="lidarslam-signal-watcher", daemon=True).start()
 
 
 def exit_status(e: KeyboardInterrupt) -> int:

@@ -98,8 +98,13 @@ class OutputFolder:
         shutil.rmtree(old, ignore_errors=True)
 
     def abort(self) -> None:
-        """Removes the new files; the target is left as it was."""
-        shutil.rmtree(self.path, ignore_errors=True)
+        """Removes the new files; the target is left as it was. A second Ctrl-C waits
+        until they are gone."""
+        blocked = _block(TERMINATING)
+        try:
+            shutil.rmtree(self.path, ignore_errors=True)
+        finally:
+            _unblock(blocked)
 
     def output_error(self, e: OSError) -> InputError:
         """``e`` (raised while writing a file into :attr:`path`) naming the file as the user knows it."""

@@ -60,10 +60,35 @@ where
             }
         }
         match py.detach(|| worker.join()) {
-            Ok(result) => result.map_err(core_error),
+            Ok(result) => result.map_err(|e| raised(py, e)),
             Err(_) => Err(InternalError::new_err(
                 "a core call panicked (a bug in lidarslam: please report it)",
             )),
         }
     })
+}
+
+/// The Python exception of a core error. For `Error::Interrupted` (a stop requested by
+/// a signal watcher, see [`request_interrupt`], while the work ran) the request is
+/// withdrawn and the pending signal handler runs here, so that its exception (e.g. the
+/// command line's for SIGTERM) is the one raised, once, now: not a KeyboardInterrupt
+/// first and the handler's exception again later, in the middle of the cleanup.
+pub(crate) fn raised(py: Python<'_>, e: Error) -> PyErr {
+    if matches!(e, Error::Interrupted) {
+        interrupt::clear();
+        if let Err(handler) = py.check_signals() {
+            return handler;
+        }
+    }
+    core_error(e)
+}
+
+/// Asks the core's long work to stop (it returns `KeyboardInterrupt`, or the exception
+/// of the pending signal handler). For a signal watcher: a thread woken by Python's
+/// `signal.set_wakeup_fd` while the main thread is inside a core call (lidarslam's
+/// command line installs one), so that even calls not run through [`run`] (a `Slam`'s
+/// `add_scan`, called once per scan) stop promptly.
+#[pyfunction]
+pub(crate) fn request_interrupt() {
+    interrupt::request();
 }

@@ -34,6 +34,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(maps::occupancy_pixels, m)?)?;
     m.add_function(wrap_pyfunction!(graphs::optimize_g2o, m)?)?;
     m.add_function(wrap_pyfunction!(maps::release_free_memory, m)?)?;
+    m.add_function(wrap_pyfunction!(interruptible::request_interrupt, m)?)?;
     m.add_class::<matching::PyIcpTarget>()?;
     m.add_function(wrap_pyfunction!(matching::icp_match, m)?)?;
     Ok(())

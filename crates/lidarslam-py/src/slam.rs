@@ -81,9 +81,11 @@ impl Slam {
         // Not through `interruptible::run`: a scan takes about a millisecond, and the
         // worker thread would add 40-90 us to each (measured: 4-9 %); Python sees a
         // Ctrl-C between two calls anyway.
+        // Not through `interruptible::run` (a thread per scan costs more than a dense
+        // log's match); a signal watcher's `request_interrupt` stops it instead.
         let p = py
             .detach(|| inner.add_scan_with_odometry(stamp, &pts, odometry))
-            .map_err(core_error)?;
+            .map_err(|e| crate::interruptible::raised(py, e))?;
         Ok((p.x, p.y, p.theta))
     }
 
