@@ -101,7 +101,7 @@ def test_bad_input_file_is_one_line_and_exit_2(tmp_path):
         (["run", "{sim}", "--config", "{tmp}/bad_slam.toml"], "bad_slam.toml: [slam.frontend] correlative: unknown variant `sometimes`"),
         (["run", "{sim}", "--config", "{tmp}/bad_bar.toml"], "bad_bar.toml: [slam.loop_closure.global] verify_min_score = 1.5: must be within [0, 1]"),
         (["run", "{sim}", "--config", "{tmp}/bad_key.toml"], "bad_key.toml: [slam.loop_closure] dummy: unknown key"),
-        (["run", "{sim}", "--config", "{tmp}/bad_map.toml"], "bad_map.toml: [map] cell_m = 0.0: must be > 0"),
+        (["run", "{sim}", "--config", "{tmp}/bad_map.toml"], "bad_map.toml: [map] cell_m = 0.0: must be within [0.001, 100] metres"),
         (["simulate", "--laps", "100000000", "--out", "{tmp}/s"], "[sim] laps = 100000000: must be within [1, 10000]"),
         (["simulate", "--laps", "10000", "--world", "office", "--out", "{tmp}/s"], "the drive would make about"),
         (["simulate", "--config", "{tmp}/big_lidar.toml", "--out", "{tmp}/s"], "big_lidar.toml: [lidar] beams = 100000000: must be within [1, 100000]"),

@@ -125,17 +125,17 @@ def test_carmen_angle_convention(ros1_bag: Path):
 def test_run_notes_a_converted_carmen_layout(tmp_path: Path, monkeypatch, capsys):
     """`run` on a bag whose 180 beams are spread over pi/179 (a converted FLASER log)
     says how to read them at CARMEN's 1 deg; not when the convention is given."""
-    from lidarslam import cli
+    from lidarslam import cli_input
 
     spread = [dict(SCANS[0], n=180, inc=math.pi / 179), dict(SCANS[1], n=180, inc=math.pi / 179)]
     monkeypatch.setattr(tiny_bags, "SCANS", spread)
     bag = write_ros1(tmp_path / "converted.bag")
     assert bag_info(bag).spread_like_a_converted_carmen_log
-    cli._load_input(bag)
+    cli_input.load_input(bag)
     note = capsys.readouterr().err
     assert "converted.bag's scans have 180 beams 1.0056 deg apart" in note and "--angle-convention carmen" in note
     for given in ("message", "carmen"):
-        cli._load_input(bag, angle_convention=given)
+        cli_input.load_input(bag, angle_convention=given)
         assert capsys.readouterr().err == ""
 
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import json
-import math
 import signal
 import sys
 import time
@@ -20,6 +19,7 @@ from rich.table import Table
 
 from lidarslam import interrupt
 from lidarslam.config import Config, dump_config, load_config
+from lidarslam.cli_input import Input, check_returns, load_input, parse_offset
 from lidarslam.errors import InputError
 from lidarslam.output_folder import RUN_FILES, SIMULATE_FILES, SWEEP_FILES, output_folder
 
@@ -127,14 +127,8 @@ def _summary(title: str, rows: list[tuple[str, Any, str]]) -> None:
     out_console.print(t)
 
 
-def _check_returns(result: Any, source: str) -> None:
-    """A log whose every scan is empty has nothing to track or map: an error, not an
-    identity trajectory."""
-    n = len(result.trajectory)
-    if n and result.empty_scans == n:
-        raise InputError(
-            f"none of the {n} scans has a return within range (all NaN, 0, at or beyond range_max, or no beams)", source
-        )
+def _note(text: str) -> None:
+    err_console.print(text, highlight=False, markup=False, soft_wrap=True)
 
 
 def _run_summary(m: dict[str, Any], out: Path) -> None:
@@ -156,7 +150,7 @@ def _run_summary(m: dict[str, Any], out: Path) -> None:
     ]
     _summary(f"lidarslam: {out}", rows)
     for w in m.get("warnings") or []:
-        err_console.print(f"lidarslam: warning: {w}", highlight=False, markup=False, soft_wrap=True)
+        _note(f"lidarslam: warning: {w}")
 
 
 def _with_sim_options(config: Config, world: str | None, heading: str | None, laps: int | None) -> Config:
@@ -213,95 +207,7 @@ def _check_seed(seed: int) -> None:
         raise InputError(f"--seed must be within [0, {SEED_MAX}], got {seed}")
 
 
-@dataclasses.dataclass
-class _Input:
-    scans: Any  # a list, or a re-iterable bag reader
-    ground_truth: Any
-    source: str
-    laser_offset: tuple[float, float, float]
-    count: int
-
-
-def _parse_offset(text: str | None, option: str = "--laser-offset") -> tuple[float, float, float] | None:
-    if text is None:
-        return None
-    try:
-        x, y, yaw = (float(v) for v in text.split(","))
-    except ValueError:
-        raise InputError(f"{option} must be x,y,yaw (metres, metres, radians), got {text!r}") from None
-    if not all(math.isfinite(v) for v in (x, y, yaw)):
-        raise InputError(f"{option} must be finite, got {text!r}")
-    return (x, y, yaw)
-
-
-def _angle_conventions() -> dict[str, tuple[str, ...]]:
-    """Each input kind's beam-angle conventions, its default first (the readers' own)."""
-    from lidarslam.io.carmen import ANGLE_CONVENTIONS
-    from lidarslam.io.rosbag import BAG_ANGLE_CONVENTIONS
-
-    return {"bag": BAG_ANGLE_CONVENTIONS, "CARMEN log": ANGLE_CONVENTIONS}
-
-
-def _angle_convention(kind: str, given: str | None, path: Path) -> str:
-    """The beam-angle convention for an input of ``kind`` (its first is the default)."""
-    known = _angle_conventions()[kind]
-    if given is None:
-        return known[0]
-    if given not in known:
-        raise InputError(f"--angle-convention {given!r} does not apply to a {kind} (choose {' or '.join(known)})", path)
-    return given
-
-
-def _load_input(
-    path: Path,
-    topic: str | None = None,
-    laser_offset: str | None = None,
-    odometry: bool = False,
-    angle_convention: str | None = None,
-    skipped: Any = None,
-) -> _Input:
-    """The scans of INPUT, its ground truth (or None), and the laser's mounting offset.
-    With ``odometry`` the scans carry the log's odometry (an error if it has none).
-    ``skipped`` (a lidarslam.io.skipped.Skipped) counts a CARMEN log's unreadable lines."""
-    from lidarslam.io import read_bag, read_carmen, read_tum
-
-    if not path.exists():
-        raise InputError("no such file or folder", path)
-    offset = _parse_offset(laser_offset)
-    is_ros2 = path.is_dir() and (path / "metadata.yaml").exists()
-    if path.suffix.lower() in (".bag", ".db3", ".mcap") or is_ros2:
-        convention = _angle_convention("bag", angle_convention, path)
-        bag = read_bag(path, topic=topic, odometry=odometry, angle_convention=convention)
-        if odometry and bag.info.odometry_topic is None:
-            raise InputError("--odometry: the bag has no nav_msgs/Odometry topic", path)
-        if offset is None:
-            offset = bag.info.laser_offset or (0.0, 0.0, 0.0)
-        if angle_convention is None and bag.info.spread_like_a_converted_carmen_log:
-            n, _, inc = bag.info.first_layout or (0, 0.0, 0.0)
-            err_console.print(
-                f"note: {path.name}'s scans have {n} beams {math.degrees(inc):.4f} deg apart; if the bag was converted from "
-                f"a CARMEN log (read at {180 / n:g} deg steps by CARMEN), --angle-convention carmen reads it that way",
-                highlight=False,
-                soft_wrap=True,
-            )
-        return _Input(bag, None, str(path), offset, len(bag))
-    if topic is not None:
-        raise InputError("--topic applies to bags only (a CARMEN log has one laser stream per message type)", path)
-    gt = None
-    if path.is_dir():
-        log = path / "scans.log"
-        if not log.exists():
-            raise InputError("folder has no scans.log (expected a `lidarslam simulate` output folder or a ROS2 bag)", path)
-        if (path / "ground_truth.tum").exists():
-            gt = read_tum(path / "ground_truth.tum")
-        path = log
-    scans = list(read_carmen(path, angle_convention=_angle_convention("CARMEN log", angle_convention, path), skipped=skipped))
-    if odometry and not any(s.odometry is not None for s in scans):
-        raise InputError("--odometry: the log has no odometry", path)
-    return _Input(scans, gt, str(path), offset or (0.0, 0.0, 0.0), len(scans))
-
-
-def _run_matcher(inp: _Input, matcher: str, cfg: Config, label: str, odometry: bool = False):
+def _run_matcher(inp: Input, matcher: str, cfg: Config, label: str, odometry: bool = False):
     from lidarslam.pipeline import MATCHERS, map_range, run_slam, track
 
     if matcher not in MATCHERS:
@@ -352,9 +258,9 @@ def run(
     matcher = matcher or cfg.run.matcher
     skipped = Skipped(strict=strict)
     with output_folder(out, "run", RUN_FILES) as folder:
-        inp = _load_input(input, topic, laser_offset, odometry, angle_convention, skipped)
+        inp = load_input(input, topic, laser_offset, odometry, angle_convention, skipped, note=_note)
         result = _run_matcher(inp, matcher, cfg, matcher, odometry)
-        _check_returns(result, inp.source)
+        check_returns(result, inp.source)
         extra: dict[str, Any] = {"input": inp.source, "skipped_lines": skipped.count}
         if skipped.summary():
             extra["warnings"] = [skipped.summary()]
@@ -386,7 +292,7 @@ def eval_(
     if max_dt is not None and not max_dt >= 0:  # inf: no limit
         raise InputError(f"--max-dt must be a number of seconds >= 0 (inf: no limit), got {max_dt}")
     est = read_tum(traj)
-    offset = _parse_offset(frame_offset, "--frame-offset")
+    offset = parse_offset(frame_offset, "--frame-offset")
     if offset is not None:
         est = metrics.at_offset(est, offset)
     if ground_truth is not None:
@@ -455,7 +361,7 @@ def demo(
     with output_folder(out, "demo", RUN_FILES) as folder:
         with err_console.status(f"simulating the {d.world} world"):
             sim = run_sim(cfg, seed)
-        inp = _Input(sim.scans, sim.ground_truth, "simulation", (0.0, 0.0, 0.0), len(sim.scans))
+        inp = Input(sim.scans, sim.ground_truth, "simulation", (0.0, 0.0, 0.0), len(sim.scans))
         result = _run_matcher(inp, cfg.run.matcher, cfg, cfg.run.matcher)
         m = write_outputs(
             folder, result, sim.scans, cfg, ground_truth=sim.ground_truth, extra={"world": cfg.sim.world, "seed": seed}
