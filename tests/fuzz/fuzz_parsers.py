@@ -2,11 +2,13 @@
 
     python tests/fuzz/fuzz_parsers.py TARGET [libFuzzer flags, e.g. -max_total_time=600]
 
-TARGET is one of carmen, carmen_gz, tum, relations, g2o (tests/fuzz/targets.py). The
-seed corpus is tests/fuzz/seeds/TARGET/ (read only: new inputs go to a fresh folder). A crash (an exception other than the
-format's InputError) stops the run and libFuzzer writes the input as crash-<hash>;
-keep it in tests/fuzz/regressions/TARGET/ (tests/test_fuzz.py replays every file
-there). tests/test_fuzz.py also runs each target for a few seconds."""
+TARGET is one of carmen, carmen_gz, tum, relations, g2o, g2o_lines
+(tests/fuzz/targets.py; g2o_lines builds g2o lines from the bytes, since the Rust
+parser gives no coverage). The seed corpus is tests/fuzz/seeds/TARGET/ (read only:
+new inputs go to a fresh folder). A crash (an exception other than the format's
+InputError) stops the run and libFuzzer writes the input as crash-<hash>; keep it in
+tests/fuzz/regressions/TARGET/ (tests/test_fuzz.py replays every file there).
+tests/test_fuzz.py also runs each target for a few seconds."""
 
 from __future__ import annotations
 
