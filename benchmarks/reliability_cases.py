@@ -165,7 +165,7 @@ def eval_cases(rng: random.Random) -> list[Case]:
     for v in ("-1", "nan", "inf", "abc"):
         cases.append(Case("trajectories (eval)", f"--max-dt {v}", ["eval", "{d}/e.tum", "--ground-truth", "{d}/e.tum", "--max-dt", v],
                           _write("e.tum", TUM), ("error",) if v != "inf" else ("ok",)))
-    bad_rel = {"empty": "", "six fields": "0 1 0 0 0 0\n", "nan": "0 1 nan 0 0 0 0\n", "words": "a b c d e f g\n"}
+    bad_rel = {"empty": "", "seven fields": "0 1 0 0 0 0 0\n", "nan": "0 1 nan 0 0 0 0 0\n", "words": "a b c d e f g h\n"}
     for name, text in bad_rel.items():
         cases.append(Case("relations (eval)", name, ["eval", "{d}/e.tum", "--relations", "{d}/r.rel"],
                           lambda d, t=text: (_write("e.tum", TUM)(d), _write("r.rel", t)(d)), ("error",)))

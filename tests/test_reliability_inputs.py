@@ -159,6 +159,10 @@ def test_eval_refuses_to_match_poses_that_share_a_stamp(tmp_path, capsys):
     one_line_error(code, err, "ambiguous", "ground-truth")
     code, _, err = run_cli(capsys, "eval", str(gt), "--ground-truth", str(est))
     one_line_error(code, err, "ambiguous", "3 matched estimated poses")
+    rel = tmp_path / "r.relations"
+    rel.write_text("0.0 0.0 0 0 0 0 0 0\n")
+    code, _, err = run_cli(capsys, "eval", str(gt), "--relations", str(rel))
+    one_line_error(code, err, "ambiguous")
 
 
 def test_unreadable_lines_are_counted_or_refused(tmp_path, capsys, scans):

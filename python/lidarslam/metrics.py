@@ -243,6 +243,12 @@ def relations_error(est: Trajectory, rel: Relations, max_dt: float = 0.01) -> di
             f"none of the {len(rel)} relations has both timestamps within {max_dt} s of a "
             "trajectory timestamp; relations are stamped with the log's original scan times"
         )
+    shared = _shared_stamps(est.timestamps, np.unique(np.concatenate([j1[ok], j2[ok]])))
+    if shared:
+        raise AssociationError(
+            f"matching by time is ambiguous: {shared} matched poses share their stamp with another pose of the "
+            "trajectory (is every stamp of the log equal?)"
+        )
     est_rel = relative(est.poses[j1[ok]], est.poses[j2[ok]])
     trans = np.hypot(est_rel[:, 0] - rel.x[ok], est_rel[:, 1] - rel.y[ok])
     rot = np.degrees(np.abs(wrap_angle(est_rel[:, 2] - rel.yaw[ok])))
