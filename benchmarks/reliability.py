@@ -57,6 +57,10 @@ class Result:
 
 def _limits(file_size: int | None):
     def apply() -> None:
+        # As from a terminal: SIGHUP and SIGINT not inherited as ignored (under nohup, or
+        # a background job of a shell, they are, and stay so in lidarslam, as they should).
+        for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+            signal.signal(s, signal.SIG_DFL)
         resource.setrlimit(resource.RLIMIT_AS, (MEMORY_LIMIT, MEMORY_LIMIT))
         if file_size is not None:
             signal.signal(signal.SIGXFSZ, signal.SIG_IGN)

@@ -1,17 +1,18 @@
 """The `lidarslam` console script. Terminating signals are taken over first, before
 the command line's imports (typer, rich, numpy), so that Ctrl-C during start-up ends
-in one line, not a traceback."""
+in one line, not a traceback. (Python's own start-up, before this module runs, is
+outside its reach: a Ctrl-C in those first milliseconds still gets Python's traceback.)"""
 
 from __future__ import annotations
 
 import sys
 
-from lidarslam import interrupt
-
 
 def entry() -> None:
-    interrupt.install()
+    from lidarslam import interrupt
+
     try:
+        interrupt.install()
         from lidarslam.cli import main
     except KeyboardInterrupt as e:
         print("lidarslam: interrupted", file=sys.stderr)
