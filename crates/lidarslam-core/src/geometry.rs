@@ -131,6 +131,13 @@ mod tests {
     }
 
     proptest! {
+        // A fixed seed: every run tries the same poses (tests are exact and seeded).
+        #![proptest_config(ProptestConfig {
+            rng_seed: proptest::test_runner::RngSeed::Fixed(7),
+            failure_persistence: None,
+            ..ProptestConfig::default()
+        })]
+
         #[test]
         fn inverse_is_identity(a in pose()) {
             prop_assert!(close(&a.compose(&a.inverse()), &Pose2::IDENTITY, 1e-9));

@@ -64,8 +64,22 @@ fn grid() -> ProbabilityGrid {
     grid
 }
 
+/// `cases` cases from a fixed seed, so that every run tries the same inputs (the
+/// project's tests are exact and seeded; `PROPTEST_RNG_SEED` is ignored, to explore other
+/// seeds change SEED here), with no failure files written into the source tree.
+fn seeded(cases: u32) -> ProptestConfig {
+    ProptestConfig {
+        cases,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(SEED),
+        failure_persistence: None,
+        ..ProptestConfig::default()
+    }
+}
+
+const SEED: u64 = 19;
+
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 128, ..ProptestConfig::default() })]
+    #![proptest_config(seeded(128))]
 
     #[test]
     fn searches_never_panic(scan in prop_oneof![points(24), prop::collection::vec([-30.0f64..30.0, -30.0f64..30.0], 0..24)], initial in pose(), window in window(), min_score in value(0.0, 1.0)) {
@@ -162,7 +176,7 @@ proptest! {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 32, ..ProptestConfig::default() })]
+    #![proptest_config(seeded(32))]
 
     #[test]
     fn the_slam_never_panics(scans in prop::collection::vec(
@@ -176,4 +190,30 @@ proptest! {
         let _ = slam.finish();
         let _ = slam.trajectory();
     }
+}
+
+/// Found by `the_slam_never_panics`: a log whose first scan is empty (a lidar warming
+/// up) panicked on the next scan, which had no submap to be matched against.
+#[test]
+fn a_log_that_starts_with_empty_scans_is_tracked() {
+    let mut slam = Slam::new(SlamOptions::default()).unwrap();
+    let wall: Vec<[f64; 2]> = (0..200)
+        .map(|i| {
+            let a = i as f64 * std::f64::consts::TAU / 200.0;
+            [4.0 * a.cos() + 0.5 * (3.0 * a).cos(), 3.0 * a.sin()]
+        })
+        .collect();
+    slam.add_scan(0.0, &[]).unwrap();
+    slam.add_scan(0.1, &[]).unwrap();
+    for k in 0..5 {
+        let moved: Vec<[f64; 2]> = wall
+            .iter()
+            .map(|p| [p[0] - 0.02 * k as f64, p[1]])
+            .collect();
+        slam.add_scan(0.2 + 0.1 * k as f64, &moved).unwrap();
+    }
+    slam.finish().unwrap();
+    let t = slam.trajectory();
+    assert_eq!(t.len(), 7);
+    assert!((t[6].1.x - 0.08).abs() < 0.02, "{:?}", t[6].1);
 }

@@ -191,6 +191,9 @@ impl Frontend {
         let (local, score) = match predicted {
             None => (Pose2::IDENTITY, 1.0),
             Some(predicted) if points.is_empty() => (predicted, 0.0),
+            // Nothing to match against yet (every earlier scan was empty): this scan
+            // starts the map where the prediction puts it.
+            Some(predicted) if self.active.is_empty() => (predicted, 1.0),
             Some(predicted) => {
                 let t0 = std::time::Instant::now();
                 let track::Track {

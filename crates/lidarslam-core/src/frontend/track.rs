@@ -63,7 +63,9 @@ impl Frontend {
     ) -> Result<Track> {
         let o = self.options;
         let sparse = self.motion.sparse(&o);
-        let target = self.active[0];
+        let target = *self.active.first().ok_or(crate::Error::Internal {
+            what: "tracking without an active submap".into(),
+        })?;
         let submap = self.map.submap_mut(target);
         let anchor = submap.anchor_local;
         let initial = anchor.between(predicted);
