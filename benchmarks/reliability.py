@@ -85,7 +85,10 @@ def classify(code: int | None, err: str, case: rc.Case) -> tuple[str, str]:
     lines = [line for line in err.strip().splitlines() if line.strip()]
     last = lines[-1] if lines else ""
     if "Traceback (most recent call last)" in err:
-        return "traceback", next((line for line in reversed(lines) if line and not line.startswith(" ")), last)
+        what = next((line for line in reversed(lines) if line and not line.startswith(" ")), last)
+        if "lidarslam" not in err:  # e.g. Ctrl-C in the interpreter's first milliseconds
+            what += " (in Python's own start-up: no lidarslam code in the traceback)"
+        return "traceback", what
     if "panicked" in err:
         return "panic", next(line for line in lines if "panicked" in line)
     if code is None:
