@@ -1,6 +1,6 @@
 """The parsers' fuzz targets (tests/fuzz/): every kept crash input and seed replays
-without an unexpected exception, and each target runs under atheris for a few seconds
-(a short run for CI; RELIABILITY.md says how long the longer runs were)."""
+without an unexpected exception, and each target runs under atheris for a short,
+seeded run (a few seconds, for CI; RELIABILITY.md says how long the longer runs were)."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ sys.path.insert(0, str(FUZZ))
 
 from targets import TARGETS  # noqa: E402
 
-CI_SECONDS = 4  # per target
+CI_RUNS = 2000  # inputs per target, from a fixed seed: the same inputs every run
 
 
 def kept_inputs() -> list[tuple[str, Path]]:
@@ -39,7 +39,7 @@ def test_a_short_fuzz_run_finds_no_crash(name, tmp_path):
     pytest.importorskip("atheris", reason="atheris has wheels for x86-64 Linux only")
     (tmp_path / "corpus").mkdir()
     p = subprocess.run(
-        [sys.executable, str(FUZZ / "fuzz_parsers.py"), name, f"-max_total_time={CI_SECONDS}",
+        [sys.executable, str(FUZZ / "fuzz_parsers.py"), name, "-seed=1", f"-runs={CI_RUNS}",
          f"-artifact_prefix={tmp_path}/", str(tmp_path / "corpus"), str(FUZZ / "seeds" / name)],
         capture_output=True, text=True, timeout=300, env={**os.environ, "LIDARSLAM_FUZZ_TMP": str(tmp_path)},
     )

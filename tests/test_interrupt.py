@@ -68,22 +68,32 @@ def test_a_signal_stops_a_long_core_call(kind: str, sig: int) -> None:
     assert seconds < BOUND_S
 
 
+
+ADD_SCAN_CHILD = """
+import numpy as np
+from lidarslam import _core
+a = np.linspace(0, 2 * np.pi, 360, endpoint=False)
+room = np.stack([4 * np.cos(a) + 0.3 * np.cos(5 * a), 3 * np.sin(a)], axis=1)
+slam = _core.Slam()
+for k in range(3):
+    slam.add_scan(0.1 * k, room + [0.01 * k, 0.0])
+_core.request_interrupt()
+try:
+    slam.add_scan(0.3, room + [0.03, 0.0])
+    print("not interrupted")
+except KeyboardInterrupt:
+    print("interrupted")
+fresh = _core.Slam()  # the request was withdrawn: new work runs
+for k in range(3):
+    fresh.add_scan(0.1 * k, room + [0.01 * k, 0.0])
+print("fresh ok")
+"""
+
+
 def test_a_requested_stop_interrupts_add_scan_once():
     # add_scan runs without the polling worker (a thread per scan would cost more than
     # a dense log's match): the command line's signal watcher calls request_interrupt
-    # instead. The request stops the next search, raises once, and is withdrawn.
-    import numpy as np
-
-    from lidarslam import _core
-
-    a = np.linspace(0, 2 * np.pi, 360, endpoint=False)
-    room = np.stack([4 * np.cos(a) + 0.3 * np.cos(5 * a), 3 * np.sin(a)], axis=1)
-    slam = _core.Slam()
-    for k in range(3):
-        slam.add_scan(0.1 * k, room + [0.01 * k, 0.0])
-    _core.request_interrupt()
-    with pytest.raises(KeyboardInterrupt):
-        slam.add_scan(0.3, room + [0.03, 0.0])
-    fresh = _core.Slam()  # the request was withdrawn: new work runs
-    for k in range(3):
-        fresh.add_scan(0.1 * k, room + [0.01 * k, 0.0])
+    # instead. The request stops the next search, raises once, and is withdrawn. In a
+    # child process: the request is the process's.
+    p = subprocess.run([sys.executable, "-c", ADD_SCAN_CHILD], capture_output=True, text=True, timeout=120)
+    assert p.stdout.split() == ["interrupted", "fresh", "ok"], (p.stdout, p.stderr)

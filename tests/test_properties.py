@@ -37,8 +37,8 @@ def parsed_or_refused(parse, path: Path) -> None:
     try:
         parse(path)
     except InputError as e:
-        assert str(e).startswith(str(path)), e  # names the file
-        assert "\n" not in str(e).strip() or "FLASER" in str(e)
+        assert str(e).startswith(str(path)), e  # names the file, in one line
+        assert "\n" not in str(e).strip(), e
 
 
 def write(tmp_path: Path, name: str, text: str) -> Path:

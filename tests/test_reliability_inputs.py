@@ -141,9 +141,9 @@ def test_equal_stamps_are_renumbered_and_said_so(tmp_path, capsys, scans):
     log = log_with(tmp_path, scans, edit=zero)
     code, _, err = run_cli(capsys, "run", str(log), "--out", str(tmp_path / "out"), "--matcher", "pattern")
     assert code == 0, err
-    assert "warning: every scan of the log has the same stamp (0.0)" in err, err
+    assert "warning: the log's 120 scans have only 1 distinct stamps" in err, err
     text = (tmp_path / "out" / "trajectory.tum").read_text().splitlines()
-    assert text[1].startswith("# stamps: every scan of the log has the stamp 0.0")
+    assert text[1].startswith("# stamps: the log's 120 scans have only 1 distinct stamps")
     t = read_tum(tmp_path / "out" / "trajectory.tum").timestamps
     assert np.array_equal(t, np.arange(120.0))
 

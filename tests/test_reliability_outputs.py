@@ -93,7 +93,8 @@ def test_a_run_interrupted_while_writing_leaves_one_complete_set(sim, previous, 
     _, err = child.communicate(timeout=60)
     assert "Traceback" not in err, err
     which = assert_old_or_new(out, old)
-    assert (which == "old") == (child.returncode == 128 + sig), (which, child.returncode, err)
+    # Interrupted: either set (the signal may land after the swap); finished: the new one.
+    assert child.returncode == 128 + sig or (child.returncode == 0 and which == "new"), (which, child.returncode, err)
     assert leftovers(out.parent) == []
 
 

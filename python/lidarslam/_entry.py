@@ -17,4 +17,6 @@ def entry() -> None:
     except KeyboardInterrupt as e:
         print("lidarslam: interrupted", file=sys.stderr)
         sys.exit(interrupt.exit_status(e))
-    sys.exit(main())
+    code = main()
+    interrupt.uninstall()
+    sys.exit(code)

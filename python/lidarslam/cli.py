@@ -18,7 +18,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from lidarslam import interrupt
-from lidarslam.config import Config, dump_config, load_config
+from lidarslam.config import Config, check_section, dump_config, load_config
 from lidarslam.cli_input import Input, check_returns, load_input, parse_offset
 from lidarslam.errors import InputError
 from lidarslam.output_folder import RUN_FILES, SIMULATE_FILES, SWEEP_FILES, output_folder
@@ -54,7 +54,7 @@ def failure(e: BaseException) -> tuple[int, str] | None:
     if isinstance(e, KeyboardInterrupt):
         signum = e.signum if isinstance(e, interrupt.Interrupted) else None
         by = f" ({signal.Signals(signum).name})" if signum not in (None, signal.SIGINT) else ""
-        return interrupt.exit_status(e), f"lidarslam: interrupted{by}; no output was replaced"
+        return interrupt.exit_status(e), f"lidarslam: interrupted{by}"
     if isinstance(e, (InputError, ValueError, OSError)):
         return 2, f"lidarslam: error: {_first_line(e)}"
     if isinstance(e, ArithmeticError):
@@ -328,6 +328,10 @@ def sweep(
         except ValueError:
             raise InputError(f"--resolutions must be comma-separated numbers, got {resolutions!r}") from None
         cfg = dataclasses.replace(cfg, sweep=dataclasses.replace(cfg.sweep, cells_per_m=values))
+        try:
+            check_section("sweep", cfg.sweep)
+        except ValueError as e:
+            raise InputError(f"--resolutions: {e}") from None
     _check_seed(seed)
     with output_folder(out, "sweep", SWEEP_FILES) as folder:
         with _progress() as progress:
@@ -445,16 +449,15 @@ def main(argv: list[str] | None = None) -> int:
             raise
         print(outcome[1], file=sys.stderr if outcome[0] else sys.stdout)
         return outcome[0]
-    if code == 130:  # the parser turns a Ctrl-C while it parses into a silent exit 130
-        print("lidarslam: interrupted", file=sys.stderr)
+    if code == 130:  # the parser turns a signal while it parses into a silent exit 130
+        signum = interrupt.last_signal or signal.SIGINT
+        by = f" ({signal.Signals(signum).name})" if signum != signal.SIGINT else ""
+        print(f"lidarslam: interrupted{by}", file=sys.stderr)
+        return 128 + int(signum)
     return code if isinstance(code, int) else 0
 
 
-def entry() -> None:
-    """Console-script entry point (see lidarslam._entry, which installs the signal handlers first)."""
-    interrupt.install()
-    sys.exit(main())
+if __name__ == "__main__":  # `python -m lidarslam.cli`, as `python -m lidarslam`
+    from lidarslam._entry import entry
 
-
-if __name__ == "__main__":
     entry()

@@ -107,7 +107,6 @@ def load_input(
     return Input(scans, gt, str(path), offset or (0.0, 0.0, 0.0), len(scans))
 
 
-
 def check_returns(result: Any, source: str) -> None:
     """A log whose every scan is empty has nothing to track or map: an error, not an
     identity trajectory."""

@@ -6,7 +6,9 @@ Imported first by the console script (lidarslam._entry): it imports nothing slow
 
 from __future__ import annotations
 
+import contextlib
 import signal
+from collections.abc import Iterator
 
 HANDLED = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
@@ -19,8 +21,43 @@ class Interrupted(KeyboardInterrupt):
         super().__init__(signal.Signals(signum).name)
 
 
+last_signal: int | None = None  # the latest signal :func:`install`'s handlers saw
+
+
 def _raise(signum: int, frame: object) -> None:
+    global last_signal
+    last_signal = signum
     raise Interrupted(signum)
+
+
+@contextlib.contextmanager
+def deferred() -> Iterator[None]:
+    """A section no terminating signal interrupts: a signal arriving meanwhile is
+    recorded and delivered (to the handler that was in place) once the section is over.
+    Python runs handlers on the main thread at any bytecode, so blocking the signal
+    with pthread_sigmask would not do: another thread would receive it. Outside the main
+    thread this defers nothing."""
+    pending: list[int] = []
+    previous: dict[signal.Signals, object] = {}
+    try:
+        for s in HANDLED:
+            h = signal.getsignal(s)
+            if h not in (signal.SIG_IGN, None):
+                previous[s] = h
+                signal.signal(s, lambda signum, frame: pending.append(signum))
+    except ValueError:  # not the main thread
+        pass
+    try:
+        yield
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+        if pending:
+            h = previous[signal.Signals(pending[0])]
+            if callable(h):
+                h(pending[0], None)
+            else:  # SIG_DFL: the default action, now
+                signal.raise_signal(pending[0])
 
 
 def install() -> None:
@@ -34,6 +71,18 @@ def install() -> None:
         except (ValueError, OSError):  # not the main thread, or no such signal here
             pass
     _watch()
+
+
+def uninstall() -> None:
+    """Back to the default actions, once the command is over: a signal arriving during
+    the interpreter's exit ends it without a traceback."""
+    try:
+        signal.set_wakeup_fd(-1)
+        for s in HANDLED:
+            if signal.getsignal(s) is _raise:
+                signal.signal(s, signal.SIG_DFL)
+    except (ValueError, OSError):
+        pass
 
 
 def _watch() -> None:

@@ -4,8 +4,8 @@ Every file of a run goes into a fresh hidden folder beside the target
 (``.NAME.<hex>.tmp``), which replaces the target only once every file is complete.
 An interruption (Ctrl-C, SIGTERM, SIGHUP, a full disk, an error) at any point leaves
 the previous complete set of files or the new one, never a mix, and no stray
-temporary file. The swap itself is two renames with the terminating signals blocked
-in between.
+temporary file. The swap itself (two renames, then the old folder's removal) defers
+any terminating signal until it is done.
 
 The target is checked before any work starts: it must be a folder (or not exist yet)
 that holds nothing but what this kind of command writes, since the whole folder is
@@ -19,10 +19,10 @@ import errno
 import os
 import secrets
 import shutil
-import signal
 from collections.abc import Iterator
 from pathlib import Path
 
+from lidarslam import interrupt
 from lidarslam.errors import InputError
 
 RUN_FILES = frozenset(
@@ -30,7 +30,6 @@ RUN_FILES = frozenset(
 )
 SIMULATE_FILES = frozenset({"scans.log", "ground_truth.tum"})
 SWEEP_FILES = frozenset({"sweep.csv", "precision_vs_resolution.png", "runtime_vs_resolution.png"})
-TERMINATING = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
 
 def _describe(e: OSError) -> str:
@@ -49,6 +48,8 @@ class OutputFolder:
             raise InputError(f"{option} must name a folder to write (not the current directory)")
         if target.is_symlink() and not target.exists():
             raise InputError(f"{option} {target}: is a symbolic link to nothing ({os.readlink(target)})")
+        if target.is_symlink():  # the folder it points to is the one replaced
+            target = self.target = Path(os.path.realpath(target))
         if target.exists():
             if not target.is_dir():
                 raise InputError(f"{option} {target}: exists and is not a folder")
@@ -79,57 +80,42 @@ class OutputFolder:
         raise OSError(errno.EEXIST, f"no free temporary name beside {self.target}")
 
     def commit(self) -> None:
-        """Replaces the target by the new files (the old folder is removed)."""
+        """Replaces the target by the new files (the old folder is removed). A signal
+        waits until the swap is done and the old folder gone."""
         old = self._fresh(self.target.parent, "old")
-        blocked = _block(TERMINATING)
-        try:
+        with interrupt.deferred():
             moved = False
             if self.target.exists():
                 os.replace(self.target, old)
                 moved = True
             try:
                 os.replace(self.path, self.target)
-            except OSError:
+            except BaseException:
                 if moved:  # put the previous set back
                     os.replace(old, self.target)
                 raise
-        finally:
-            _unblock(blocked)
-        shutil.rmtree(old, ignore_errors=True)
+            shutil.rmtree(old, ignore_errors=True)
 
     def abort(self) -> None:
         """Removes the new files; the target is left as it was. A second Ctrl-C waits
         until they are gone."""
-        blocked = _block(TERMINATING)
-        try:
+        with interrupt.deferred():
             shutil.rmtree(self.path, ignore_errors=True)
-        finally:
-            _unblock(blocked)
 
-    def output_error(self, e: OSError) -> InputError:
-        """``e`` (raised while writing a file into :attr:`path`) naming the file as the user knows it."""
-        name = e.filename
-        where = self.target
-        if name is not None:
-            p = Path(os.fsdecode(name))
-            if p.parent == self.path:
-                real = p.name
-                if real.startswith(".") and real.endswith(".tmp"):  # atomic_write's own temporary file
-                    real = real[1:].rsplit(".", 2)[0]
-                where = self.target / real
-        return InputError(f"cannot write: {_describe(e)}", where)
-
-
-def _block(signals: tuple[signal.Signals, ...]) -> set[signal.Signals] | None:
-    try:
-        return signal.pthread_sigmask(signal.SIG_BLOCK, signals)
-    except (OSError, ValueError, AttributeError):
-        return None
-
-
-def _unblock(previous: set[signal.Signals] | None) -> None:
-    if previous is not None:
-        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+    def output_error(self, e: OSError) -> InputError | None:
+        """``e``, raised while writing a file into :attr:`path`, naming the file as the
+        user knows it; None for an error about another file (an input's)."""
+        if e.filename is None:
+            return None
+        p = Path(os.fsdecode(e.filename))
+        if p == self.path:
+            return InputError(f"cannot write: {_describe(e)}", self.target)
+        if p.parent != self.path:
+            return None
+        real = p.name
+        if real.startswith(".") and real.endswith(".tmp"):  # atomic_write's own temporary file
+            real = real[1:].rsplit(".", 2)[0]
+        return InputError(f"cannot write: {_describe(e)}", self.target / real)
 
 
 @contextlib.contextmanager
@@ -146,7 +132,10 @@ def output_folder(target: Path, command: str, files: frozenset[str], option: str
         folder.commit()
     except OSError as e:
         folder.abort()
-        raise folder.output_error(e) from None
+        error = folder.output_error(e)
+        if error is None:
+            raise
+        raise error from None
     except BaseException:
         folder.abort()
         raise

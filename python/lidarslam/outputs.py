@@ -55,17 +55,26 @@ def aligned_ground_truth(est: Trajectory, gt: Trajectory, max_dt: float) -> np.n
 
 
 def _strictly_timed(traj: Trajectory) -> tuple[Trajectory, tuple[str, ...], str | None]:
-    """``traj`` for trajectory.tum, with the file's comments and a warning: a log whose
-    stamps are all equal cannot be matched by time, so its poses are numbered instead
-    (the common stamp plus the scan's index, in seconds), as the file's header says."""
+    """``traj`` (in tracking order) for trajectory.tum: in time order, with the file's
+    comments and a warning. A log where
+    most scans share their stamp with another (every stamp equal, or a few stamps for
+    thousands of scans) cannot be matched by time: its poses are numbered instead (the
+    first stamp plus the scan's index, in seconds), as the file's header says. A few
+    shared stamps are only warned of (``eval`` refuses to match those poses)."""
     t = traj.timestamps
-    if len(t) < 2 or np.any(t != t[0]):
-        return traj, (), None
+    shared = len(t) - len(np.unique(t))
+    if shared == 0:
+        return traj.in_time_order(), (), None
+    if 2 * shared <= len(t):
+        note = f"{shared} scans share their stamp with an earlier one: eval cannot match them by time"
+        return traj.in_time_order(), (), note
+    # Numbered in the order the scans were tracked (the sensor's), not sorted by stamp.
     t0 = float(t[0])
     renumbered = Trajectory(t0 + np.arange(len(t), dtype=np.float64), traj.poses)
-    comment = (f"stamps: every scan of the log has the stamp {t0!r}; the stamps here are {t0!r} plus the "
-               "scan's index (0, 1, 2, ...), in seconds")
-    note = (f"every scan of the log has the same stamp ({t0!r}): trajectory.tum numbers its poses "
+    distinct = len(t) - shared
+    comment = (f"stamps: the log's {len(t)} scans have only {distinct} distinct stamps; the stamps here are {t0!r} "
+               "plus the scan's index (0, 1, 2, ...), in seconds")
+    note = (f"the log's {len(t)} scans have only {distinct} distinct stamps: trajectory.tum numbers its poses "
             f"{t0!r} + 0, 1, 2, ... s instead (see its header); pair it with a ground truth by order, not by time")
     return renumbered, (comment,), note
 
@@ -139,7 +148,7 @@ def write_outputs(
         m["warnings"].append(
             f"{empty} of {len(traj)} scans ({100.0 * empty / len(traj):.0f}%) have no return within range: their poses are held"
         )
-    ordered, comments, note = _strictly_timed(traj.in_time_order())
+    ordered, comments, note = _strictly_timed(traj)
     if note:
         m.setdefault("warnings", []).append(note)
     write_tum(out / "trajectory.tum", ordered, comments=comments)

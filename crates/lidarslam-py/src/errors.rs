@@ -1,6 +1,7 @@
 //! The core's errors as Python exceptions, one class per kind: bad input (a `ValueError`),
 //! I/O (`OSError`), numerical failure (`ArithmeticError`) and internal error (a bug,
-//! `RuntimeError`); a stop on request is a `KeyboardInterrupt`. The command line maps bad input to exit status 2 and the others to 1.
+//! `RuntimeError`); a stop on request is a `KeyboardInterrupt`. The command line maps
+//! bad input to exit status 2 and the others to 1.
 
 use pyo3::create_exception;
 use pyo3::exceptions::{

@@ -78,11 +78,9 @@ impl Slam {
         let pts = rows::<2>("points", &points)?;
         let odometry = odometry.map(|o| pose_of("odometry", o)).transpose()?;
         let inner = &mut self.inner;
-        // Not through `interruptible::run`: a scan takes about a millisecond, and the
-        // worker thread would add 40-90 us to each (measured: 4-9 %); Python sees a
-        // Ctrl-C between two calls anyway.
-        // Not through `interruptible::run` (a thread per scan costs more than a dense
-        // log's match); a signal watcher's `request_interrupt` stops it instead.
+        // Not through `interruptible::run`: a worker thread per scan costs a sizeable
+        // part of a dense log's match. The command line's signal watcher stops a long
+        // scan instead (`interruptible::request_interrupt`).
         let p = py
             .detach(|| inner.add_scan_with_odometry(stamp, &pts, odometry))
             .map_err(|e| crate::interruptible::raised(py, e))?;
