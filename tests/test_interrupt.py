@@ -43,9 +43,17 @@ print("finished", flush=True)
 BOUND_S = 20.0
 
 
+def _default_signals() -> None:
+    # A shell's background job (how CI may start the tests) inherits SIGINT as ignored,
+    # and Python then installs no KeyboardInterrupt handler: the child gets the default.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
 def _interrupt(kind: str, sig: int) -> tuple[int, str, float]:
     child = subprocess.Popen(
-        [sys.executable, "-c", CHILD, kind], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        [sys.executable, "-c", CHILD, kind], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        preexec_fn=_default_signals,
     )
     try:
         assert child.stdout is not None

@@ -22,6 +22,14 @@ from lidarslam.output_folder import RUN_FILES
 RUN = [sys.executable, "-m", "lidarslam"]  # its __main__ is the console script's entry point
 
 
+def default_signals() -> None:
+    """In the child, before it runs: the signals' default actions, as from a terminal. A
+    shell's background job (how CI may start the tests) inherits SIGINT as ignored, and
+    an ignored signal rightly stays ignored in lidarslam."""
+    for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(s, signal.SIG_DFL)
+
+
 def cli(*args: str, **kw) -> subprocess.CompletedProcess:
     return subprocess.run([*RUN, *args], capture_output=True, text=True, timeout=600, **kw)
 
@@ -72,7 +80,8 @@ def staging(out: Path) -> list[Path]:
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
 def test_a_run_interrupted_while_tracking_keeps_the_previous_outputs(sim, previous, sig):
     out, old = previous
-    child = subprocess.Popen([*RUN, "run", str(sim), "--out", str(out)], stderr=subprocess.PIPE, text=True)
+    child = subprocess.Popen([*RUN, "run", str(sim), "--out", str(out)], stderr=subprocess.PIPE, text=True,
+                             preexec_fn=default_signals)
     wait_for(lambda: staging(out))  # the run has checked its output and started
     time.sleep(0.5)  # tracking
     child.send_signal(sig)
@@ -86,7 +95,8 @@ def test_a_run_interrupted_while_tracking_keeps_the_previous_outputs(sim, previo
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
 def test_a_run_interrupted_while_writing_leaves_one_complete_set(sim, previous, sig):
     out, old = previous
-    child = subprocess.Popen([*RUN, "run", str(sim), "--out", str(out)], stderr=subprocess.PIPE, text=True)
+    child = subprocess.Popen([*RUN, "run", str(sim), "--out", str(out)], stderr=subprocess.PIPE, text=True,
+                             preexec_fn=default_signals)
     # The first file of the new set (in the hidden folder) or its temporary file.
     wait_for(lambda: any(any(s.iterdir()) for s in staging(out)) or child.poll() is not None)
     child.send_signal(sig)
@@ -182,7 +192,8 @@ def handles_sigterm(pid: int) -> bool:
 def test_ctrl_c_during_start_up_ends_in_one_line(sim, tmp_path, delay):
     # From the moment the entry point has taken over the signals (before the command
     # line's imports: typer, rich, numpy), not before: Python's own start-up is not ours.
-    child = subprocess.Popen([*RUN, "run", str(sim), "--out", str(tmp_path / "o")], stderr=subprocess.PIPE, text=True)
+    child = subprocess.Popen([*RUN, "run", str(sim), "--out", str(tmp_path / "o")], stderr=subprocess.PIPE, text=True,
+                             preexec_fn=default_signals)
     wait_for(lambda: child.poll() is not None or handles_sigterm(child.pid))
     time.sleep(delay)
     child.send_signal(signal.SIGINT)
