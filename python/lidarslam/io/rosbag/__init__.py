@@ -2,7 +2,7 @@
 
 Reads ROS1 ``.bag`` files and ROS2 bags (a folder with ``metadata.yaml``, or a
 bare ``.db3`` / ``.mcap`` file) with the pure-Python ``rosbags`` package
-(``pip install 'lidarslam[bags]'``). Message types are registered from the bag's
+(a dependency of the plain install). Message types are registered from the bag's
 own message definitions, so types that rosbags' built-in ROS1 store lacks (such as
 ``tf2_msgs/TFMessage`` in the Intel and Freiburg bags) are understood.
 
