@@ -15,8 +15,9 @@ def entry() -> None:
         interrupt.install()
         from lidarslam.cli import main
     except KeyboardInterrupt as e:
-        print("lidarslam: interrupted", file=sys.stderr)
-        sys.exit(interrupt.exit_status(e))
+        status, message = interrupt.outcome(e.signum if isinstance(e, interrupt.Interrupted) else None)
+        print(message, file=sys.stderr)
+        sys.exit(status)
     code = main()
     interrupt.uninstall()
     sys.exit(code)

@@ -5,7 +5,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import json
-import signal
 import sys
 import time
 from pathlib import Path
@@ -52,9 +51,7 @@ def failure(e: BaseException) -> tuple[int, str] | None:
     if type(e).__module__.split(".")[0] in ("click", "typer"):
         return None
     if isinstance(e, KeyboardInterrupt):
-        signum = e.signum if isinstance(e, interrupt.Interrupted) else None
-        by = f" ({signal.Signals(signum).name})" if signum not in (None, signal.SIGINT) else ""
-        return interrupt.exit_status(e), f"lidarslam: interrupted{by}"
+        return interrupt.outcome(e.signum if isinstance(e, interrupt.Interrupted) else None)
     if isinstance(e, (InputError, ValueError, OSError)):
         return 2, f"lidarslam: error: {_first_line(e)}"
     if isinstance(e, ArithmeticError):
@@ -450,10 +447,9 @@ def main(argv: list[str] | None = None) -> int:
         print(outcome[1], file=sys.stderr if outcome[0] else sys.stdout)
         return outcome[0]
     if code == 130:  # the parser turns a signal while it parses into a silent exit 130
-        signum = interrupt.last_signal or signal.SIGINT
-        by = f" ({signal.Signals(signum).name})" if signum != signal.SIGINT else ""
-        print(f"lidarslam: interrupted{by}", file=sys.stderr)
-        return 128 + int(signum)
+        status, message = interrupt.outcome(interrupt.last_signal)
+        print(message, file=sys.stderr)
+        return status
     return code if isinstance(code, int) else 0
 
 

@@ -118,6 +118,9 @@ def _watch() -> None:
     threading.Thread(target=watch, name="lidarslam-signal-watcher", daemon=True).start()
 
 
-def exit_status(e: KeyboardInterrupt) -> int:
-    """128 + the signal's number (130 for a plain KeyboardInterrupt: SIGINT)."""
-    return 128 + (e.signum if isinstance(e, Interrupted) else int(signal.SIGINT))
+def outcome(signum: int | None) -> tuple[int, str]:
+    """The exit status and one-line message of a command ended by signal ``signum``
+    (None: a plain KeyboardInterrupt, SIGINT)."""
+    signum = int(signal.SIGINT) if signum is None else signum
+    by = f" ({signal.Signals(signum).name})" if signum != signal.SIGINT else ""
+    return 128 + signum, f"lidarslam: interrupted{by}"

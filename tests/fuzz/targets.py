@@ -22,35 +22,29 @@ def _file(data: bytes, name: str) -> Path:
     return p
 
 
-def carmen(data: bytes) -> None:
+def _read(parse, data: bytes, name: str) -> None:
+    """``parse`` the bytes as file ``name``: it parses, or refuses with InputError."""
     try:
-        for _ in read_carmen(_file(data, "log.log")):
-            pass
+        parse(_file(data, name))
     except InputError:
         pass
+
+
+def carmen(data: bytes) -> None:
+    _read(lambda p: list(read_carmen(p)), data, "log.log")
 
 
 def carmen_gz(data: bytes) -> None:
     """The same bytes as a (usually broken) gzip stream: decompression failures."""
-    try:
-        for _ in read_carmen(_file(data, "log.log.gz")):
-            pass
-    except InputError:
-        pass
+    _read(lambda p: list(read_carmen(p)), data, "log.log.gz")
 
 
 def tum(data: bytes) -> None:
-    try:
-        read_tum(_file(data, "t.tum"))
-    except InputError:
-        pass
+    _read(read_tum, data, "t.tum")
 
 
 def relations(data: bytes) -> None:
-    try:
-        read_relations(_file(data, "r.relations"))
-    except InputError:
-        pass
+    _read(read_relations, data, "r.relations")
 
 
 def g2o(data: bytes) -> None:

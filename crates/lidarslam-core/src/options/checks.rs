@@ -42,24 +42,12 @@ pub fn fraction(v: &f64) -> Check<String> {
 
 /// An angle within [0, `max_deg`] degrees.
 pub fn angle_up_to(max_deg: f64) -> impl Fn(&Angle) -> Check<String> {
-    move |a| {
-        if (0.0..=max_deg).contains(&a.deg()) {
-            Ok(())
-        } else {
-            Err(format!("must be within [0, {max_deg}] degrees"))
-        }
-    }
+    angle_within(0.0, max_deg)
 }
 
 /// A count within [`lo`, `hi`].
 pub fn count_within(lo: usize, hi: usize) -> impl Fn(&usize) -> Check<String> {
-    move |n| {
-        if (lo..=hi).contains(n) {
-            Ok(())
-        } else {
-            Err(format!("must be within [{lo}, {hi}]"))
-        }
-    }
+    within(lo, hi)
 }
 
 /// A number > 0, possibly infinite (a range or a time with no limit).
@@ -91,9 +79,13 @@ pub fn angle_positive_up_to(max_deg: f64) -> impl Fn(&Angle) -> Check<String> {
     }
 }
 
-/// A finite number within [`lo`, `hi`]: a size or a window whose work or memory grows
-/// with it, bounded where larger values stop making sense (see each field's check).
-pub fn within(lo: f64, hi: f64) -> impl Fn(&f64) -> Check<String> {
+/// A value within [`lo`, `hi`] (a NaN is not): a size, a window or a count whose work or
+/// memory grows with it, bounded where larger values stop making sense (see each
+/// field's check).
+pub fn within<T: PartialOrd + Copy + std::fmt::Display>(
+    lo: T,
+    hi: T,
+) -> impl Fn(&T) -> Check<String> {
     move |v| {
         if (lo..=hi).contains(v) {
             Ok(())
