@@ -106,11 +106,12 @@ class InternalError(RuntimeError):
     """A bug in lidarslam (e.g. a background thread that panicked)."""
 
 def slam_options(table: Table | None = None) -> Table:
-    """The effective [slam] options (every key, defaults filled in) from ``table``'s
-    overrides (nested dicts, the TOML keys), checked: raises InputError naming the key."""
+    """The effective [slam] options (every public key, defaults filled in: the keys
+    ``lidarslam config`` writes) from ``table``'s overrides (nested dicts, the TOML
+    keys), checked: raises InputError naming the key (an internal one too)."""
 
 def slam_config_toml(table: Table | None = None) -> str:
-    """The effective [slam] options as TOML, every key with its documentation."""
+    """The effective [slam] options as TOML, every public key with its documentation."""
 
 class Slam:
     """Odometry-free SLAM; ``options`` is the [slam] table's overrides (nested dicts, as

@@ -235,8 +235,8 @@ def check_section(name: str, section: Any) -> None:
 
 
 def slam_settings(config: Config) -> dict[str, Any]:
-    """The effective [slam] options (every key, the defaults filled in, as nested dicts)
-    from the core, which checks them: raises ``_core.InputError`` naming the key."""
+    """The effective [slam] options (every public key, the defaults filled in, as nested
+    dicts) from the core, which checks them: raises ``_core.InputError`` naming the key."""
     from lidarslam import _core
 
     return _core.slam_options(config.slam)

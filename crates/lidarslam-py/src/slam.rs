@@ -4,7 +4,7 @@ use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use lidarslam_core::options::{from_toml_table, to_toml};
+use lidarslam_core::options::{from_toml_table, to_toml, to_toml_table};
 use lidarslam_core::pipeline::{Slam as CoreSlam, SlamOptions};
 use lidarslam_core::pose_graph::g2o;
 
@@ -23,7 +23,9 @@ fn options_of(table: Option<&Bound<'_, PyDict>>) -> PyResult<SlamOptions> {
     from_toml_table(&table, "slam").map_err(core_error)
 }
 
-/// The effective `[slam]` options (every key, defaults filled in) as nested dicts.
+/// The effective `[slam]` options (every public key, defaults filled in) as nested
+/// dicts: the keys `lidarslam config` writes, so that they read back (internal
+/// constants are no keys).
 #[pyfunction]
 #[pyo3(signature = (table=None))]
 pub(crate) fn slam_options<'py>(
@@ -31,9 +33,7 @@ pub(crate) fn slam_options<'py>(
     table: Option<&Bound<'py, PyDict>>,
 ) -> PyResult<Bound<'py, PyAny>> {
     let options = options_of(table)?;
-    let value = toml::Value::try_from(options)
-        .map_err(|e| crate::errors::InternalError::new_err(format!("options as TOML: {e}")))?;
-    py_value(py, &value)
+    py_value(py, &toml::Value::Table(to_toml_table(&options)))
 }
 
 /// The effective `[slam]` options as TOML text, every key with its documentation.

@@ -3,22 +3,29 @@
 //! written back as the commented configuration that `lidarslam config` prints.
 //!
 //! An options struct is nested as the system is (`[slam]`, `[slam.frontend]`,
-//! `[slam.frontend.icp]`, ...). Every field is a TOML key: its name says its unit
-//! (`_m` metres, `_deg` degrees, `_s` seconds), angles are read and written in degrees
-//! through [`Angle`]. Reading ([`from_toml_table`]) rejects unknown keys and values of
-//! the wrong type, then checks every value (ranges, fractions) before any work starts;
-//! an error names the key path, e.g. `[slam.loop_closure] min_score = 1.5: must be
-//! within [0, 1]`.
+//! `[slam.frontend.submap]`, ...). A field is a TOML key (`pub`) or an internal constant
+//! (`internal`, see [`options!`](crate::options!)): its name says its unit (`_m`
+//! metres, `_deg` degrees, `_s` seconds), angles are read and written in degrees
+//! through [`Angle`]. Reading ([`from_toml_table`]) rejects unknown and internal keys
+//! and values of the wrong type, then checks every value, internal ones included
+//! (ranges, fractions), before any work starts; an error names the key path, e.g.
+//! `[slam.loop_closure] min_score = 1.5: must be within [0, 1]`.
+//!
+//! Internal fields are what a user should not tune (the issue that made them so asked
+//! for at most 25 `[slam]` keys): they keep their doc, default and check beside the
+//! public ones, Rust code may still set them on the struct, but TOML can neither set
+//! nor see them.
 
 mod angle;
 mod bounds;
 mod checks;
+mod keys;
 mod text;
 
 pub use angle::Angle;
 pub use bounds::*;
 pub use checks::*;
-pub use text::{from_toml_str, from_toml_table, to_toml};
+pub use text::{from_toml_str, from_toml_table, to_toml, to_toml_table};
 
 use crate::error::{Error, Result};
 
@@ -28,6 +35,8 @@ pub struct Entry {
     pub key: &'static str,
     /// The field's doc comment (one string, lines separated by `\n`).
     pub doc: &'static str,
+    /// Declared `internal`: not a TOML key (nor is anything in its table).
+    pub internal: bool,
     pub node: Node,
 }
 
@@ -129,15 +138,27 @@ pub fn join(section: &str, key: &str) -> String {
 ///     pub struct ThingOptions {
 ///         /// Cell size, metres.
 ///         pub cell_m: f64 = 0.05 => positive;
+///         /// Blur of the grid, metres.
+///         internal sigma_m: f64 = 0.05 => within(0.0, 1.0);
 ///         /// The nested part.
 ///         pub part: PartOptions = PartOptions::default();
+///         /// A nested part no user tunes.
+///         internal solver: SolverOptions = SolverOptions::default();
 ///     }
 /// }
 /// ```
+/// A field starts with `pub` (a TOML key) or `internal`. An internal field is still a
+/// `pub` field of the struct, with its default and its check (Rust code and tests set
+/// it on the struct), but it is not a TOML key: [`from_toml_table`] refuses it naming
+/// the value it is fixed at, [`to_toml`] does not write it. An internal nested struct
+/// is internal as a whole; mark it at the field, not inside the struct, when the
+/// struct serves elsewhere too (`IcpOptions` is also the ICP binding's keyword
+/// arguments, all of them settable there).
+///
 /// A check of several fields together follows the struct: `check Self::check_values;`
 /// (a `fn(&Self, section: &str) -> Result<()>`). The struct derives `Clone, Copy,
-/// Debug, PartialEq` and serde (unknown keys are errors; missing keys take their
-/// defaults).
+/// Debug, PartialEq` and serde (missing keys take their defaults; unknown keys are
+/// errors, refused before serde by [`from_toml_table`] with the public keys named).
 #[macro_export]
 macro_rules! options {
     (
@@ -145,7 +166,7 @@ macro_rules! options {
         pub struct $name:ident {
             $(
                 $(#[doc = $doc:literal])*
-                pub $field:ident : $ty:ty = $default:expr $(=> $check:expr)? ;
+                $kind:ident $field:ident : $ty:ty = $default:expr $(=> $check:expr)? ;
             )*
         }
         $(check $struct_check:path;)?
@@ -188,6 +209,7 @@ macro_rules! options {
                     $crate::options::Entry {
                         key: stringify!($field),
                         doc: concat!($($doc, "\n"),*),
+                        internal: $crate::__option_is_internal!($kind),
                         node: $crate::options::OptionField::node(&self.$field),
                     },
                 )*]
@@ -196,5 +218,26 @@ macro_rules! options {
     };
 }
 
+/// `true` for a field declared `internal`, `false` for `pub` (see [`options!`](crate::options!)).
+#[doc(hidden)]
+#[macro_export]
+macro_rules! __option_is_internal {
+    (pub) => {
+        false
+    };
+    (internal) => {
+        true
+    };
+    ($other:ident) => {
+        compile_error!(concat!(
+            "an options field starts with `pub` or `internal`, not `",
+            stringify!($other),
+            "`"
+        ))
+    };
+}
+
+#[cfg(test)]
+mod internal_tests;
 #[cfg(test)]
 mod tests;

@@ -1,0 +1,63 @@
+//! Which keys a TOML table may set: the public fields of its options struct.
+//!
+//! Serde knows every field, internal ones too (Rust code builds the structs), so the
+//! keys are checked here, on the struct's entries, before serde reads the values: an
+//! internal key is refused naming the value it is fixed at, an unknown one naming the
+//! keys there are.
+
+use super::{join, Entry, Node};
+use crate::error::{Error, Result};
+
+/// Refuses the first key of `table` (the TOML table at key path `section`, read into
+/// the struct whose entries are `entries`) that is not a public option. `internal`:
+/// the table is inside an internal field, so none of its keys is an option.
+pub(super) fn check_keys(
+    table: &toml::Table,
+    entries: &[Entry],
+    section: &str,
+    internal: bool,
+) -> Result<()> {
+    for (key, value) in table {
+        let Some(entry) = entries.iter().find(|e| e.key == key) else {
+            return Err(unknown(section, key, entries, internal));
+        };
+        let inside = internal || entry.internal;
+        match (&entry.node, value) {
+            // A table that sets keys: the first of them is named (with its value).
+            (Node::Table(children), toml::Value::Table(t)) if !t.is_empty() || !inside => {
+                check_keys(t, children, &join(section, key), inside)?
+            }
+            (Node::Table(_), _) if inside => {
+                return Err(refused(format!(
+                    "[{section}] {key} is not an option: its keys are fixed (internal)"
+                )))
+            }
+            (Node::Value(fixed), _) if inside => {
+                return Err(refused(format!(
+                    "[{section}] {key} is not an option: it is fixed at {fixed} (internal)"
+                )))
+            }
+            // A value of the wrong type: serde names it.
+            _ => {}
+        }
+    }
+    Ok(())
+}
+
+fn refused(message: String) -> Error {
+    Error::Config { message }
+}
+
+fn unknown(section: &str, key: &str, entries: &[Entry], internal: bool) -> Error {
+    let public: Vec<String> = entries
+        .iter()
+        .filter(|e| !internal && !e.internal)
+        .map(|e| format!("`{}`", e.key))
+        .collect();
+    let known = if public.is_empty() {
+        "the table holds no options".to_string()
+    } else {
+        format!("expected one of {}", public.join(", "))
+    };
+    refused(format!("[{section}] {key}: unknown key ({known})"))
+}
