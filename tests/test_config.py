@@ -41,7 +41,9 @@ def test_each_slam_default_is_defined_once_in_the_core():
     for key in ("min_seen", "retry_below_score", "global_path_margin", "path_margin_m", "prior_fade", "scans_per_submap"):
         assert not re.search(rf"\b{key}\b", sources), key
     s = slam_settings(Config())
-    assert s["loop_closure"]["min_seen"] == 0.3 and s["frontend"]["icp"]["prior_fade"] == 3.0
+    assert s["loop_closure"]["min_score"] == 0.65 and s["frontend"]["scans_per_submap"] == 40
+    # Internal constants are no keys: not in the effective options either.
+    assert "min_seen" not in s["loop_closure"] and "icp" not in s["frontend"]
 
 
 def test_overrides_and_errors(tmp_path):
@@ -57,7 +59,9 @@ def test_overrides_and_errors(tmp_path):
         ("[pattern]\ncells_per_m = 'high'\n", "expected float"),
         ("[pattern\n", "not valid TOML"),
         ("[slam.loop_closure]\ndummy = 1\n", r"c.toml: \[slam.loop_closure\] dummy: unknown key"),
-        ("[slam.frontend.icp]\nprior_fade = -1\n", r"c.toml: \[slam.frontend.icp\] prior_fade = -1.0: must be a finite number >= 0"),
+        ("[slam.frontend]\nmin_rotation_deg = -1\n", r"c.toml: \[slam.frontend\] min_rotation_deg = -1.0: must be within \[0, 360\] degrees"),
+        ("[slam.frontend.icp]\nprior_fade = -1\n", r"c.toml: \[slam.frontend.icp\] prior_fade is not an option: it is fixed at 3.0 \(internal\)"),
+        ("[slam.frontend]\nicp_min_score = 0.5\n", r"c.toml: \[slam.frontend\] icp_min_score is not an option: it is fixed at 0.7 \(internal\)"),
         ("[slam.frontend]\nwindow_m = 'wide'\n", r"c.toml: \[slam.frontend\] window_m: invalid type"),
         ("[slam]\nloop_every = 5\n", r"c.toml: \[slam\] loop_every: unknown key .*moved to nested tables"),
         ("[map]\ncell_m = 0\n", r"c.toml: \[map\] cell_m = 0.0: must be within \[0.001, 100\] metres"),

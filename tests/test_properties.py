@@ -171,4 +171,7 @@ def test_config_values(tmp_path, changes):
 
 
 def test_the_config_keys_are_all_there():
-    assert len(KEYS) > 100 and ("slam", "frontend", "window_m") in KEYS and ("sim", "laps") in KEYS
+    # The [slam] tables hold only the public options (the rest are internal constants).
+    slam = [k for k in KEYS if k[0] == "slam"]
+    assert 20 <= len(slam) <= 25 and len(KEYS) > 50, len(KEYS)
+    assert ("slam", "frontend", "window_m") in KEYS and ("sim", "laps") in KEYS

@@ -133,11 +133,14 @@ def test_laser_offset_is_applied(office):
 def test_bad_options_and_points_are_input_errors():
     with pytest.raises(_core.InputError, match=r"^\[slam\] nope: unknown key"):
         _core.Slam({"nope": 1})
-    with pytest.raises(_core.InputError, match=r"^\[slam.frontend\] correlative: unknown variant `sometimes`"):
-        _core.Slam({"frontend": {"correlative": "sometimes"}})
+    with pytest.raises(_core.InputError, match=r"^\[slam.frontend\] prediction: unknown variant `sometimes`"):
+        _core.Slam({"frontend": {"prediction": "sometimes"}})
     with pytest.raises(_core.InputError, match=r"^\[slam.loop_closure\] min_score = 1.5: must be within \[0, 1\]$"):
         _core.Slam({"loop_closure": {"min_score": 1.5}})
-    with pytest.raises(_core.InputError, match=r"^\[slam.frontend.icp\] prior_fade = -1.0: must be"):
+    with pytest.raises(_core.InputError, match=r"^\[slam.frontend.submap\] cell_m = 0.0: must be"):
+        _core.Slam({"frontend": {"submap": {"cell_m": 0}}})
+    # An internal constant is no option, whatever its value.
+    with pytest.raises(_core.InputError, match=r"^\[slam.frontend.icp\] prior_fade is not an option: it is fixed at 3.0 \(internal\)$"):
         _core.Slam({"frontend": {"icp": {"prior_fade": -1}}})
     assert issubclass(_core.InputError, ValueError)
     s = _core.Slam()

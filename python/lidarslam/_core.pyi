@@ -87,7 +87,9 @@ def icp_match(
     ICP options by their TOML keys (``metric``, ``kernel``, ``kernel_scale_m``,
     ``max_correspondence_m``, ``max_iterations``, ``translation_tolerance_m``,
     ``rotation_tolerance_rad``, ``prior_translation``, ``prior_rotation``,
-    ``prior_fade``; see ``lidarslam config``), the others at their defaults.
+    ``prior_fade``; documented in ``crates/lidarslam-core/src/matching/icp/options.rs``:
+    all are settable here, though the SLAM's own ICP tables are internal), the others at
+    their defaults.
     ``neighbours`` fits the target's lines when ``target`` is points. Bad shapes raise
     ValueError, bad options InputError."""
 

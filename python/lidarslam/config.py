@@ -354,7 +354,7 @@ def dump_config(config: Config) -> str:
     from the core's definitions, then the Python sections, one comment per key."""
     from lidarslam import _core
 
-    parts = ["# lidarslam configuration: every parameter, with its default.", ""]
+    parts = ["# lidarslam configuration: every option, with its default (the constants that are no options are in the code).", ""]
     parts.append(_core.slam_config_toml(config.slam))
     for f in dataclasses.fields(config):
         if f.name == "slam":

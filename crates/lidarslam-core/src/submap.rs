@@ -27,19 +27,19 @@ crate::options! {
         /// Grid cell size, metres.
         pub cell_m: f64 = 0.05 => within(MIN_CELL_M, MAX_CELL_M);
         /// Blur of the grid's hits (the kernel's standard deviation), metres.
-        pub sigma_m: f64 = 0.05 => within(0.0, 1.0);
+        internal sigma_m: f64 = 0.05 => within(0.0, 1.0);
         /// Grid value of unknown cells (and of everything outside the grid).
-        pub unknown: f64 = 0.1 => fraction;
+        internal unknown: f64 = 0.1 => fraction;
         /// Grid value of a hit (at least `unknown`).
-        pub hit: f64 = 1.0 => fraction;
+        internal hit: f64 = 1.0 => fraction;
         /// Free border the grid keeps around its hits, metres.
-        pub margin_m: f64 = 1.0 => within(0.0, 10.0);
+        internal margin_m: f64 = 1.0 => within(0.0, 10.0);
         /// Fused points keep one point per voxel of this size, metres.
-        pub voxel_m: f64 = 0.05 => positive;
+        internal voxel_m: f64 = 0.05 => positive;
         /// Neighbours fitted per line for point-to-line ICP.
-        pub neighbours: usize = crate::matching::icp::DEFAULT_NEIGHBOURS => count_within(2, 64);
+        internal neighbours: usize = crate::matching::icp::DEFAULT_NEIGHBOURS => count_within(2, 64);
         /// Depth of the branch-and-bound pyramid of a finished submap's grid.
-        pub pyramid_depth: usize = 7 => count_within(1, 16);
+        internal pyramid_depth: usize = 7 => count_within(1, 16);
         /// Returns farther than this from the robot (metres) enter only the fused points
         /// for ICP, not the grid (nor the grids rebuilt for loop closure, nor the map). A
         /// grid covers every return it holds, so long outdoor returns would make each one
@@ -75,8 +75,8 @@ impl SubmapOptions {
                     Ok(())
                 } else {
                     Err(format!(
-                        "with cell_m = {} and margin_m = {}, a grid of {side:.0} x {side:.0} \
-                         cells around one scan (at most {MAX_SCAN_GRID_CELLS:.3e} cells)",
+                        "with cell_m = {} and the grid's {} m margin, a grid of {side:.0} x \
+                         {side:.0} cells around one scan (at most {MAX_SCAN_GRID_CELLS:.3e} cells)",
                         self.cell_m, self.margin_m
                     ))
                 }

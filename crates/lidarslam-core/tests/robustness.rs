@@ -142,12 +142,15 @@ proptest! {
 
     #[test]
     fn the_options_loader_never_panics(entries in prop::collection::vec((
+        // Public keys, and two internal ones (refused, whatever their value).
         prop::sample::select(vec![
-            "max_range_m", "frontend.window_m", "frontend.window_deg", "frontend.retry_window_deg",
+            "max_range_m", "frontend.window_m", "frontend.window_deg", "frontend.wide_window_m",
+            "frontend.wide_window_deg", "frontend.min_rotation_deg", "frontend.max_interval_s",
             "frontend.scans_per_submap", "frontend.submap.cell_m", "frontend.submap.grid_range_m",
-            "frontend.submap.margin_m", "frontend.submap.pyramid_depth", "frontend.icp.max_iterations",
-            "loop_closure.every", "loop_closure.global.sector_deg", "loop_closure.global.cell_m",
-            "pose_graph.iterations", "pose_graph.tracking_sigma_deg", "frontend.prediction",
+            "loop_closure.every", "loop_closure.max_distance_m", "loop_closure.global.every",
+            "loop_closure.global.places", "pose_graph.tracking_sigma_deg",
+            "pose_graph.inject_scale", "frontend.prediction", "frontend.submap.margin_m",
+            "frontend.icp.max_iterations",
         ]),
         prop_oneof![
             value(-1e3, 1e3).prop_map(toml::Value::Float),

@@ -150,8 +150,9 @@ pub(crate) enum IcpTargetArg<'py> {
 /// ICP (point-to-line by default, Censi 2008) of `scan_points` (M, 2) against
 /// `target` ((N, 2) points, or an `IcpTarget`), from `initial`. `options`: the core's
 /// `IcpOptions` by their TOML keys (`metric`, `kernel`, `kernel_scale_m`,
-/// `max_correspondence_m`, ...; see `lidarslam config`'s `[slam.frontend.icp]`), the
-/// others at their defaults; `neighbours` fits the target's lines when `target` is points.
+/// `max_correspondence_m`, ...; see `matching/icp/options.rs`: all settable here, though
+/// the SLAM's own ICP tables are internal), the others at their defaults; `neighbours`
+/// fits the target's lines when `target` is points.
 #[pyfunction]
 #[pyo3(signature = (target, scan_points, initial=(0.0, 0.0, 0.0), *, neighbours=lidarslam_core::matching::icp::DEFAULT_NEIGHBOURS, **options))]
 pub(crate) fn icp_match<'py>(

@@ -35,44 +35,45 @@ crate::options! {
         pub prediction: Prediction = Prediction::PerScan;
         /// When the correlative search runs: always (before every ICP refinement) or
         /// fallback (only when ICP from the prediction scores below `icp_min_score`).
-        pub correlative: Correlative = Correlative::Always;
+        internal correlative: Correlative = Correlative::Always;
         /// Correlative search window around the prediction, metres (each way)...
         pub window_m: f64 = 0.15 => within(0.0, MAX_WINDOW_M);
         /// ...and degrees (each way).
         pub window_deg: Angle = Angle::degrees(10.0) => angle_up_to(180.0);
         /// The correlative search uses only returns within this range, metres (ICP uses all).
-        pub search_range_m: f64 = 1000.0 => positive_or_inf;
+        internal search_range_m: f64 = 1000.0 => positive_or_inf;
         /// Below this ICP score (fraction of points matched) the correlative search runs
         /// (with `correlative = "fallback"`; above 1: always).
-        pub icp_min_score: f64 = 0.7 => non_negative;
+        internal icp_min_score: f64 = 0.7 => non_negative;
         /// A match scoring below this is searched again in the retry window (a turn or a
         /// jump the prediction missed); the better of the two is kept (0 = never, above
         /// 1 = always).
-        pub retry_below_score: f64 = 0.9 => non_negative;
+        internal retry_below_score: f64 = 0.9 => non_negative;
         /// Retry window, metres (each way)...
-        pub retry_window_m: f64 = 0.3 => within(0.0, MAX_WINDOW_M);
+        internal retry_window_m: f64 = 0.3 => within(0.0, MAX_WINDOW_M);
         /// ...and degrees (each way).
-        pub retry_window_deg: Angle = Angle::degrees(25.0) => angle_up_to(180.0);
+        internal retry_window_deg: Angle = Angle::degrees(25.0) => angle_up_to(180.0);
         /// Wide window of the ladder's last search (branch and bound on a coarse grid,
-        /// `frontend/track.rs`), metres (each way; at most the retry window's = never).
-        /// It runs only where the log is sparse (`frontend/regime.rs`: scans far apart,
-        /// or a prediction that misses by a sizeable part of the retry window), never on
-        /// a dense log, where a far match is a look-alike.
+        /// `frontend/track.rs`), metres (each way; 0 = never, as is any window no wider
+        /// than the retry search's 0.3 m, `retry_window_m` in `frontend/options.rs`). It
+        /// runs only where the log is sparse (`frontend/regime.rs`: scans far apart, or a
+        /// prediction that misses by a sizeable part of the retry window), never on a
+        /// dense log, where a far match is a look-alike.
         pub wide_window_m: f64 = 3.5 => within(0.0, MAX_WINDOW_M);
         /// ...and degrees (each way).
         pub wide_window_deg: Angle = Angle::degrees(90.0) => angle_up_to(180.0);
         /// Cell size of the wide searches' coarse grid, metres.
-        pub wide_cell_m: f64 = 0.1 => within(MIN_CELL_M, MAX_CELL_M);
+        internal wide_cell_m: f64 = 0.1 => within(MIN_CELL_M, MAX_CELL_M);
         /// The wide searches' motion prior: how many independent observations a scan's
         /// points count as (its cost is a Gaussian's negative log divided by this, in
         /// units of the fit, a mean over the points). Smaller holds the match nearer the
         /// prediction.
-        pub prior_observations: f64 = 20.0 => positive;
+        internal prior_observations: f64 = 20.0 => positive;
         /// With odometry: how much better (in score) the match from the constant-velocity
         /// prediction must be to replace the one from the odometry's. Measured on the
         /// three logs with odometry (BENCHMARKS.md): 0 swapped good odometry away on the
         /// hospital; 0.05 improved every run there.
-        pub odometry_fallback_margin: f64 = 0.05 => fraction;
+        internal odometry_fallback_margin: f64 = 0.05 => fraction;
         /// Motion filter: a scan becomes a node after this much translation, metres...
         pub min_translation_m: f64 = 0.1 => finite;
         /// ...or this much rotation, degrees...
@@ -84,7 +85,7 @@ crate::options! {
         /// Submaps: grids, fused points, range.
         pub submap: SubmapOptions = SubmapOptions::default();
         /// ICP refinement of each scan against its submap, held toward the prediction.
-        pub icp: IcpOptions = IcpOptions {
+        internal icp: IcpOptions = IcpOptions {
             max_correspondence_m: 0.3,
             kernel_scale_m: 0.05,
             prior_translation: 10.0,

@@ -17,68 +17,68 @@ crate::options! {
         /// (plus what a grown window adds).
         pub max_distance_m: f64 = 12.0 => within(0.0, 1000.0);
         /// Search window around the current estimate, metres (each way)...
-        pub window_m: f64 = 2.0 => within(0.0, MAX_WINDOW_M);
+        internal window_m: f64 = 2.0 => within(0.0, MAX_WINDOW_M);
         /// ...and degrees (each way).
-        pub window_deg: Angle = Angle::degrees(30.0) => angle_up_to(180.0);
+        internal window_deg: Angle = Angle::degrees(30.0) => angle_up_to(180.0);
         /// The widest window, metres: used when the frontend's score says tracking is weak,
         /// and the limit of the window's growth with the distance travelled without a
         /// closure...
-        pub wide_window_m: f64 = 5.0 => within(0.0, MAX_WINDOW_M);
+        internal wide_window_m: f64 = 5.0 => within(0.0, MAX_WINDOW_M);
         /// ...and degrees.
-        pub wide_window_deg: Angle = Angle::degrees(45.0) => angle_up_to(180.0);
+        internal wide_window_deg: Angle = Angle::degrees(45.0) => angle_up_to(180.0);
         /// Growth of the window (metres of window per metre travelled since the last
         /// accepted closure), from the base window up to the wide one; the angular window
         /// grows in proportion. Drift grows with the distance travelled, so must the search.
-        pub window_growth: f64 = 0.01 => non_negative;
+        internal window_growth: f64 = 0.01 => non_negative;
         /// Frontend scores below this trigger the wide window.
-        pub weak_tracking_score: f64 = 0.5 => fraction;
+        internal weak_tracking_score: f64 = 0.5 => fraction;
         /// Minimum branch-and-bound score (mean probability) of a closure.
         pub min_score: f64 = 0.65 => fraction;
         /// The minimum score in a window grown beyond the base one (more candidates, more
         /// chances of a look-alike place).
-        pub wide_min_score: f64 = 0.65 => fraction;
+        internal wide_min_score: f64 = 0.65 => fraction;
         /// A closure that moves its node away from the current estimate waits until another
         /// one, found within this many nodes of it, agrees with it (0 = no confirmation
         /// needed)...
-        pub confirm_within: usize = 100;
+        internal confirm_within: usize = 100;
         /// ...to within this many metres...
-        pub confirm_m: f64 = 0.3 => non_negative;
+        internal confirm_m: f64 = 0.3 => non_negative;
         /// ...and degrees.
-        pub confirm_deg: Angle = Angle::degrees(3.0) => angle_up_to(180.0);
+        internal confirm_deg: Angle = Angle::degrees(3.0) => angle_up_to(180.0);
         /// Every closure that disagrees with the current estimate by more than the
         /// tolerance waits for confirmation, not only those from grown windows.
-        pub confirm_all: bool = true;
+        internal confirm_all: bool = true;
         /// Minimum ICP inlier fraction after refinement.
-        pub min_icp_score: f64 = 0.75 => fraction;
+        internal min_icp_score: f64 = 0.75 => fraction;
         /// Nodes closer than this many to the submap's anchor are already tied to it by
         /// tracking: not searched against it.
-        pub min_node_gap: usize = 60;
+        internal min_node_gap: usize = 60;
         /// At most this many (the nearest) submaps are searched per node...
-        pub max_candidates: usize = 3 => count_within(0, 100);
+        internal max_candidates: usize = 3 => count_within(0, 100);
         /// ...no two of them fewer than this many submaps apart (1 = the nearest, whatever
         /// their age).
-        pub candidate_spacing: usize = 1;
+        internal candidate_spacing: usize = 1;
         /// Largest translational standard deviation (ICP's covariance, metres) of an
         /// accepted closure.
-        pub max_std_m: f64 = 0.02 => non_negative;
+        internal max_std_m: f64 = 0.02 => non_negative;
         /// Largest ratio of the largest to the smallest translational standard deviation
         /// (corridors slide along their axis).
-        pub max_anisotropy: f64 = 2.0 => non_negative;
+        internal max_anisotropy: f64 = 2.0 => non_negative;
         /// Scores count only the node's points where the submap's scans saw, and at least
         /// this fraction of them must be there (0 = every point counts). A pass the other
         /// way round through a corridor sees the far side of what the old pass saw: at the
         /// right pose only a third to a half of its points land where the old pass looked,
         /// and they alone say how well it fits.
-        pub min_seen: f64 = 0.3 => fraction;
+        internal min_seen: f64 = 0.3 => fraction;
         /// The minimum branch-and-bound score of a search around where a waiting global
         /// closure puts the node: its query, the node's scan fused with the nodes before
         /// it, covers more than the old pass saw, so it scores lower than a single scan
         /// would (the hospital's confirming match: 0.598)...
-        pub hypothesis_min_score: f64 = 0.5 => fraction;
+        internal hypothesis_min_score: f64 = 0.5 => fraction;
         /// ...and its minimum ICP inlier fraction (there: 0.875).
-        pub hypothesis_min_icp_score: f64 = 0.6 => fraction;
+        internal hypothesis_min_icp_score: f64 = 0.6 => fraction;
         /// ICP refinement of a closure against the submap's fused points.
-        pub icp: IcpOptions = IcpOptions {
+        internal icp: IcpOptions = IcpOptions {
             max_correspondence_m: 0.3,
             kernel_scale_m: 0.05,
             ..IcpOptions::default()
@@ -106,49 +106,51 @@ crate::options! {
     /// ("Measured in the tenth session").
     pub struct GlobalSearchOptions {
         /// Search from every n-th node (a multiple of the loop search's `every` is
-        /// searched; 0 = no global search)...
+        /// searched; 0 = no global search), once 100 nodes have passed without an
+        /// accepted closure (`after`, in `loop_closure/options.rs`).
         pub every: usize = 20;
-        /// ...once this many nodes have passed without an accepted closure.
-        pub after: usize = 100;
+        /// The global search starts once this many nodes have passed without an
+        /// accepted closure.
+        internal after: usize = 100;
         /// Cell of the coarse grid, metres.
-        pub cell_m: f64 = 0.2 => within(MIN_CELL_M, MAX_CELL_M);
+        internal cell_m: f64 = 0.2 => within(MIN_CELL_M, MAX_CELL_M);
         /// Pyramid depth of the coarse grids (blocks of up to 2^(depth-1) cells).
-        pub pyramid_depth: usize = 6 => count_within(1, 16);
+        internal pyramid_depth: usize = 6 => count_within(1, 16);
         /// Heading window, degrees each way (180 = every heading).
-        pub heading_window_deg: Angle = Angle::degrees(180.0) => angle_up_to(180.0);
+        internal heading_window_deg: Angle = Angle::degrees(180.0) => angle_up_to(180.0);
         /// The heading window is searched in sectors at most this wide, each for its own
         /// best: one best over all headings can be a look-alike that fails verification
         /// while the truth, a little lower on the coarse grid, lies at another heading.
-        pub sector_deg: Angle = Angle::degrees(45.0) => angle_within(1.0, 360.0);
+        internal sector_deg: Angle = Angle::degrees(45.0) => angle_within(1.0, 360.0);
         /// Minimum coarse score of a candidate (it is then verified as a local closure).
-        pub min_score: f64 = 0.6 => fraction;
+        internal min_score: f64 = 0.6 => fraction;
         /// At most this many of the sectors' best coarse candidates are verified.
-        pub verified: usize = 3 => count_within(1, 64);
+        internal verified: usize = 3 => count_within(1, 64);
         /// Submaps are searched when their anchor lies within the local search's reach plus
         /// this fraction of the path since the last closure tying this stretch to them.
-        pub drift_rate: f64 = 0.25 => non_negative;
+        internal drift_rate: f64 = 0.25 => non_negative;
         /// Searched submaps' anchors lie at least this far apart (metres): neighbours
         /// cover nearly the same place.
-        pub spacing_m: f64 = 8.0 => non_negative;
+        internal spacing_m: f64 = 8.0 => non_negative;
         /// At most this many submaps per search (the nearest, spaced).
-        pub max_candidates: usize = 48 => count_within(0, 1000);
+        internal max_candidates: usize = 48 => count_within(0, 1000);
         /// The node is looked for near the submap's own path (its nodes' positions), where
         /// a revisit passes: in the box of the path grown by this many metres, cut to the
         /// submap's extent, searched as the square centred on that box whose side is the
         /// box's longer one (0 = over the submap's whole extent).
-        pub path_margin_m: f64 = 5.0 => within(0.0, 100.0);
+        internal path_margin_m: f64 = 5.0 => within(0.0, 100.0);
         /// The minimum branch-and-bound score of a coarse candidate verified with the
         /// node's own scan, below the local search's: a node that comes back to a place
         /// sees it from the edge of what the old pass saw, and the closure waits for a
         /// second one anyway...
-        pub verify_min_score: f64 = 0.55 => fraction;
+        internal verify_min_score: f64 = 0.55 => fraction;
         /// ...and its minimum ICP inlier fraction.
-        pub verify_min_icp_score: f64 = 0.7 => fraction;
+        internal verify_min_icp_score: f64 = 0.7 => fraction;
         /// The query is the node's scan fused with this many nodes before it (their
         /// tracked poses): a few metres of travel tell places apart better than one scan.
-        pub query_nodes: usize = 20 => count_within(0, 1000);
+        internal query_nodes: usize = 20 => count_within(0, 1000);
         /// At most about this many query points are scored (every n-th of the query).
-        pub query_points: usize = 100 => count_within(1, 10_000);
+        internal query_points: usize = 100 => count_within(1, 10_000);
         /// Also search the submaps of this many places that look most like the node's
         /// surroundings, beyond the local reach, however far the estimate puts them
         /// (rotation-invariant place signatures, see `place.rs`; 0 = off). Each is

@@ -75,7 +75,13 @@ fn an_internal_table_is_refused_as_a_whole() {
     // The same struct elsewhere keeps its keys.
     let part: Part = from_toml_str("iterations = 5\n", "part").unwrap();
     assert_eq!(part.iterations, 5);
-    assert_eq!(read("[public]\niterations = 5\n").unwrap().public.iterations, 5);
+    assert_eq!(
+        read("[public]\niterations = 5\n")
+            .unwrap()
+            .public
+            .iterations,
+        5
+    );
 }
 
 #[test]

@@ -9,6 +9,16 @@ fn message(text: &str) -> String {
     slam(text).expect_err(text).to_string()
 }
 
+/// A change of the options in code (how an internal value is set).
+type Change = fn(&mut SlamOptions);
+
+/// The error of the defaults changed by `change`, checked as `Slam::new` checks them.
+fn invalid(change: Change) -> String {
+    let mut o = SlamOptions::default();
+    change(&mut o);
+    o.validate("slam").expect_err("invalid").to_string()
+}
+
 #[test]
 fn the_written_defaults_read_back_as_the_defaults() {
     let text = to_toml(&SlamOptions::default(), "slam", " doc");
@@ -58,9 +68,9 @@ fn a_wrong_type_names_its_key() {
         m.starts_with("[slam.frontend] window_m: invalid type"),
         "{m}"
     );
-    let m = message("[frontend]\ncorrelative = \"sometimes\"\n");
+    let m = message("[frontend]\nprediction = \"sometimes\"\n");
     assert!(
-        m.starts_with("[slam.frontend] correlative: unknown variant `sometimes`"),
+        m.starts_with("[slam.frontend] prediction: unknown variant `sometimes`"),
         "{m}"
     );
     let m = message("[loop_closure]\nevery = -3\n");
@@ -81,7 +91,7 @@ fn a_value_out_of_range_is_rejected_with_its_key_path() {
         "[slam.frontend.submap] cell_m = 0.0: must be within [0.01, 10]"
     );
     assert_eq!(
-        message("[frontend.icp]\nprior_fade = -1.0\n"),
+        invalid(|o| o.frontend.icp.prior_fade = -1.0),
         "[slam.frontend.icp] prior_fade = -1.0: must be a finite number >= 0"
     );
     assert_eq!(
@@ -120,12 +130,14 @@ fn every_key_is_documented() {
 #[test]
 fn limits_that_used_to_run_still_do_and_values_that_hang_or_fail_later_do_not() {
     // No limit: an infinite range or interval is a valid choice.
-    let o = slam("max_range_m = inf\n[frontend]\nsearch_range_m = inf\nmax_interval_s = inf\n")
-        .unwrap();
-    assert!(o.max_range_m.is_infinite() && o.frontend.search_range_m.is_infinite());
+    let o = slam("max_range_m = inf\n[frontend]\nmax_interval_s = inf\n").unwrap();
+    assert!(o.max_range_m.is_infinite() && o.frontend.max_interval_s.is_infinite());
+    let mut o = SlamOptions::default();
+    o.frontend.search_range_m = f64::INFINITY;
+    o.validate("slam").unwrap();
     // A zero sector would make the global search's sector count unbounded.
     assert_eq!(
-        message("[loop_closure.global]\nsector_deg = 0.0\n"),
+        invalid(|o| o.loop_closure.global.sector_deg = Angle::degrees(0.0)),
         "[slam.loop_closure.global] sector_deg = 0.0: must be within [1, 360] degrees"
     );
     // A zero sigma would give the graph an infinite information.
@@ -133,7 +145,10 @@ fn limits_that_used_to_run_still_do_and_values_that_hang_or_fail_later_do_not() 
         .starts_with("[slam.pose_graph] closure_sigma_deg = 0.0: must be within (0, 180]"));
     // Checks of several fields: a hit below an unknown cell.
     assert_eq!(
-        message("[frontend.submap]\nunknown = 0.5\nhit = 0.4\n"),
+        invalid(|o| {
+            o.frontend.submap.unknown = 0.5;
+            o.frontend.submap.hit = 0.4;
+        }),
         "[slam.frontend.submap] hit = 0.4: must be >= unknown (0.5)"
     );
 }
@@ -156,96 +171,114 @@ fn options_that_imply_unbounded_work_or_memory_are_rejected_with_their_bound() {
     );
     let cases = [
         (
-            "[frontend]\nretry_window_m = 25\n",
-            "[slam.frontend] retry_window_m = 25.0: must be within [0, 20]",
-        ),
-        (
             "[frontend]\nwide_window_m = 21\n",
             "[slam.frontend] wide_window_m = 21.0: must be within [0, 20]",
-        ),
-        (
-            "[frontend]\nwide_cell_m = 0.001\n",
-            "[slam.frontend] wide_cell_m = 0.001: must be within [0.01, 10]",
         ),
         (
             "[frontend.submap]\ncell_m = 0.005\n",
             "[slam.frontend.submap] cell_m = 0.005: must be within [0.01, 10]",
         ),
         (
-            "[frontend.submap]\nsigma_m = 5\n",
-            "[slam.frontend.submap] sigma_m = 5.0: must be within [0, 1]",
-        ),
-        (
-            "[frontend.submap]\nmargin_m = 50\n",
-            "[slam.frontend.submap] margin_m = 50.0: must be within [0, 10]",
-        ),
-        (
             "[frontend.submap]\ngrid_range_m = 1e6\n",
             "[slam.frontend.submap] grid_range_m = 1000000.0: must be within [0.01, 200]",
-        ),
-        (
-            "[frontend.icp]\nmax_iterations = 5000\n",
-            "[slam.frontend.icp] max_iterations = 5000: must be within [0, 1000]",
-        ),
-        (
-            "[loop_closure.icp]\nmax_iterations = 5000\n",
-            "[slam.loop_closure.icp] max_iterations = 5000: must be within [0, 1000]",
-        ),
-        (
-            "[pose_graph]\niterations = 100000\n",
-            "[slam.pose_graph] iterations = 100000: must be within [0, 1000]",
-        ),
-        (
-            "[pose_graph]\nfinal_iterations = 100000\n",
-            "[slam.pose_graph] final_iterations = 100000: must be within [0, 1000]",
-        ),
-        (
-            "[pose_graph]\noutlier_rounds = 50\n",
-            "[slam.pose_graph] outlier_rounds = 50: must be within [0, 20]",
-        ),
-        (
-            "[loop_closure]\nwindow_m = 100\n",
-            "[slam.loop_closure] window_m = 100.0: must be within [0, 20]",
-        ),
-        (
-            "[loop_closure]\nwide_window_m = 100\n",
-            "[slam.loop_closure] wide_window_m = 100.0: must be within [0, 20]",
         ),
         (
             "[loop_closure]\nmax_distance_m = 1e9\n",
             "[slam.loop_closure] max_distance_m = 1000000000.0: must be within [0, 1000]",
         ),
         (
-            "[loop_closure]\nmax_candidates = 500\n",
-            "[slam.loop_closure] max_candidates = 500: must be within [0, 100]",
-        ),
-        (
-            "[loop_closure.global]\ncell_m = 0.001\n",
-            "[slam.loop_closure.global] cell_m = 0.001: must be within [0.01, 10]",
-        ),
-        (
-            "[loop_closure.global]\nsector_deg = 0.001\n",
-            "[slam.loop_closure.global] sector_deg = 0.001: must be within [1, 360] degrees",
-        ),
-        (
-            "[loop_closure.global]\nmax_candidates = 5000\n",
-            "[slam.loop_closure.global] max_candidates = 5000: must be within [0, 1000]",
-        ),
-        (
-            "[loop_closure.global]\npath_margin_m = 1000\n",
-            "[slam.loop_closure.global] path_margin_m = 1000.0: must be within [0, 100]",
-        ),
-        (
-            "[loop_closure.global]\nquery_nodes = 5000\n",
-            "[slam.loop_closure.global] query_nodes = 5000: must be within [0, 1000]",
-        ),
-        (
-            "[loop_closure.global]\nquery_points = 100000\n",
-            "[slam.loop_closure.global] query_points = 100000: must be within [1, 10000]",
+            "[loop_closure.global]\nplaces = 65\n",
+            "[slam.loop_closure.global] places = 65: must be within [0, 64]",
         ),
     ];
     for (text, want) in cases {
         assert_eq!(message(text), want, "{text}");
+    }
+    // Internal values are checked as well, set in code.
+    let cases: [(Change, &str); 19] = [
+        (
+            |o| o.frontend.retry_window_m = 25.0,
+            "[slam.frontend] retry_window_m = 25.0: must be within [0, 20]",
+        ),
+        (
+            |o| o.frontend.wide_cell_m = 0.001,
+            "[slam.frontend] wide_cell_m = 0.001: must be within [0.01, 10]",
+        ),
+        (
+            |o| o.frontend.submap.sigma_m = 5.0,
+            "[slam.frontend.submap] sigma_m = 5.0: must be within [0, 1]",
+        ),
+        (
+            |o| o.frontend.submap.margin_m = 50.0,
+            "[slam.frontend.submap] margin_m = 50.0: must be within [0, 10]",
+        ),
+        (
+            |o| o.frontend.icp.max_iterations = 5000,
+            "[slam.frontend.icp] max_iterations = 5000: must be within [0, 1000]",
+        ),
+        (
+            |o| o.loop_closure.icp.max_iterations = 5000,
+            "[slam.loop_closure.icp] max_iterations = 5000: must be within [0, 1000]",
+        ),
+        (
+            |o| o.pose_graph.iterations = 100_000,
+            "[slam.pose_graph] iterations = 100000: must be within [0, 1000]",
+        ),
+        (
+            |o| o.pose_graph.final_iterations = 100_000,
+            "[slam.pose_graph] final_iterations = 100000: must be within [0, 1000]",
+        ),
+        (
+            |o| o.pose_graph.outlier_rounds = 50,
+            "[slam.pose_graph] outlier_rounds = 50: must be within [0, 20]",
+        ),
+        (
+            |o| o.loop_closure.window_m = 100.0,
+            "[slam.loop_closure] window_m = 100.0: must be within [0, 20]",
+        ),
+        (
+            |o| o.loop_closure.wide_window_m = 100.0,
+            "[slam.loop_closure] wide_window_m = 100.0: must be within [0, 20]",
+        ),
+        (
+            |o| o.loop_closure.max_candidates = 500,
+            "[slam.loop_closure] max_candidates = 500: must be within [0, 100]",
+        ),
+        (
+            |o| o.loop_closure.global.cell_m = 0.001,
+            "[slam.loop_closure.global] cell_m = 0.001: must be within [0.01, 10]",
+        ),
+        (
+            |o| o.loop_closure.global.sector_deg = Angle::degrees(0.001),
+            "[slam.loop_closure.global] sector_deg = 0.001: must be within [1, 360] degrees",
+        ),
+        (
+            |o| o.loop_closure.global.max_candidates = 5000,
+            "[slam.loop_closure.global] max_candidates = 5000: must be within [0, 1000]",
+        ),
+        (
+            |o| o.loop_closure.global.path_margin_m = 1000.0,
+            "[slam.loop_closure.global] path_margin_m = 1000.0: must be within [0, 100]",
+        ),
+        (
+            |o| o.loop_closure.global.query_nodes = 5000,
+            "[slam.loop_closure.global] query_nodes = 5000: must be within [0, 1000]",
+        ),
+        (
+            |o| o.loop_closure.global.query_points = 100_000,
+            "[slam.loop_closure.global] query_points = 100000: must be within [1, 10000]",
+        ),
+        (
+            |o| {
+                o.frontend.retry_window_m = 5.0;
+                o.frontend.retry_window_deg = Angle::degrees(90.0);
+            },
+            "[slam.frontend] retry_window_m = 5.0: with its angle",
+        ),
+    ];
+    for (change, want) in cases {
+        let m = invalid(change);
+        assert!(m.starts_with(want), "{m}");
     }
     // Products that each field's bound allows: checked by the struct.
     let m = message("[frontend]\nwindow_m = 20\nwindow_deg = 180\n");
@@ -254,17 +287,62 @@ fn options_that_imply_unbounded_work_or_memory_are_rejected_with_their_bound() {
             && m.contains("candidates per point on cells of 0.05 m (at most 1.678e7)"),
         "{m}"
     );
-    let m = message("[frontend]\nretry_window_m = 5\nretry_window_deg = 90\n");
-    assert!(
-        m.starts_with("[slam.frontend] retry_window_m = 5.0: with its angle"),
-        "{m}"
-    );
     let m = message("[frontend.submap]\ncell_m = 0.01\ngrid_range_m = 200\n");
     assert!(
-        m.starts_with("[slam.frontend.submap] grid_range_m = 200.0: with cell_m = 0.01 and margin_m = 1, a grid of 40200 x 40200 cells"),
+        m.starts_with("[slam.frontend.submap] grid_range_m = 200.0: with cell_m = 0.01 and the grid's 1 m margin, a grid of 40200 x 40200 cells"),
         "{m}"
     );
     // The bounds themselves are allowed, where their products are.
-    slam("[frontend]\nwindow_m = 20\nwindow_deg = 0\nwide_window_m = 20\n[loop_closure]\nwide_window_m = 20\n").unwrap();
+    let mut o = slam("[frontend]\nwindow_m = 20\nwindow_deg = 0\nwide_window_m = 20\n").unwrap();
+    o.loop_closure.wide_window_m = 20.0;
+    o.validate("slam").unwrap();
     slam("[frontend.submap]\ncell_m = 0.01\n").unwrap();
+}
+
+/// The leaves of a written configuration's table, as key paths.
+fn leaves(table: &toml::Table, path: &str, out: &mut Vec<String>) {
+    for (key, value) in table {
+        match value {
+            toml::Value::Table(t) => leaves(t, &join(path, key), out),
+            _ => out.push(join(path, key)),
+        }
+    }
+}
+
+#[test]
+fn at_most_25_slam_keys_are_public() {
+    // The limit, on what `lidarslam config` writes: the rest is internal.
+    let text = to_toml(&SlamOptions::default(), "slam", " doc");
+    let table: toml::Table = toml::from_str(&text).unwrap();
+    let mut keys = Vec::new();
+    leaves(table["slam"].as_table().unwrap(), "slam", &mut keys);
+    assert!(keys.len() <= 25, "{} public keys: {keys:?}", keys.len());
+    // What Python's `slam_options` gives is the same set.
+    let mut again = Vec::new();
+    leaves(&to_toml_table(&SlamOptions::default()), "slam", &mut again);
+    assert_eq!(again, keys);
+}
+
+#[test]
+fn an_internal_key_is_refused_naming_its_fixed_value() {
+    assert_eq!(
+        message("[frontend]\nicp_min_score = 0.5\n"),
+        "[slam.frontend] icp_min_score is not an option: it is fixed at 0.7 (internal)"
+    );
+    assert_eq!(
+        message("[loop_closure]\nwindow_deg = 40\n"),
+        "[slam.loop_closure] window_deg is not an option: it is fixed at 30.0 (internal)"
+    );
+    // A table that is internal as a whole: the frontend's value, not IcpOptions' own.
+    assert_eq!(
+        message("[frontend.icp]\nmax_correspondence_m = 0.5\n"),
+        "[slam.frontend.icp] max_correspondence_m is not an option: it is fixed at 0.3 (internal)"
+    );
+    assert_eq!(
+        message("[loop_closure.icp]\n"),
+        "[slam.loop_closure] icp is not an option: its keys are fixed (internal)"
+    );
+    // Public keys beside them are still read.
+    let o = slam("[frontend]\nwindow_m = 0.2\n[frontend.submap]\ncell_m = 0.1\n").unwrap();
+    assert_eq!((o.frontend.window_m, o.frontend.submap.cell_m), (0.2, 0.1));
 }

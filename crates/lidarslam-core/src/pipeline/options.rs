@@ -33,23 +33,23 @@ crate::options! {
         /// Huber kernel scale of loop closures (on the Mahalanobis norm): bounded
         /// influence, yet a closure far from the current estimate still pulls (a Cauchy
         /// kernel would ignore the very closures that correct a long loop's drift).
-        pub closure_kernel: f64 = 2.0 => positive;
+        internal closure_kernel: f64 = 2.0 => positive;
         /// After the final optimization, loop closures whose Mahalanobis error
         /// `sqrt(e^T Omega e)` still exceeds this are removed as inconsistent with the
         /// rest of the graph, and the graph is optimized again (0 = off)...
-        pub closure_outlier: f64 = 3.0 => non_negative;
+        internal closure_outlier: f64 = 3.0 => non_negative;
         /// ...for at most this many rounds.
-        pub outlier_rounds: usize = 3 => count_within(0, 20);
+        internal outlier_rounds: usize = 3 => count_within(0, 20);
         /// Re-optimize after this many new nodes, if closures arrived meanwhile.
-        pub optimize_every: usize = 50;
+        internal optimize_every: usize = 50;
         /// A periodic optimization runs in the background; its poses enter the graph this
         /// many loop-search rounds after it started (a point fixed by the node count, so
         /// that the result does not depend on timing).
-        pub apply_lag: usize = 2 => count_within(1, 1000);
+        internal apply_lag: usize = 2 => count_within(1, 1000);
         /// Levenberg-Marquardt iterations of a periodic optimization...
-        pub iterations: usize = 10 => count_within(0, 1000);
+        internal iterations: usize = 10 => count_within(0, 1000);
         /// ...and of the final optimization.
-        pub final_iterations: usize = 50 => count_within(0, 1000);
+        internal final_iterations: usize = 50 => count_within(0, 1000);
         /// For tests and benchmarks only: a drift injected into every tracking constraint,
         /// degrees of turn per metre travelled (a gyro-like bias; the submaps stay true,
         /// the chain between them bends, as drift bends a long loop)...
