@@ -9,7 +9,8 @@ here, each with its check.
 
 ``lidarslam config`` prints the effective configuration; ``config/default.toml`` is
 that dump for the defaults (a test keeps the two equal). A config file may set any
-subset of keys; an unknown section or key, a value of the wrong type or out of its
+subset of keys; an unknown section or key, an internal ``[slam]`` constant (one the
+core declares ``internal``: not in the dump), a value of the wrong type or out of its
 range is an :class:`~lidarslam.errors.InputError` naming the file and the key.
 """
 
