@@ -1,8 +1,14 @@
 """Sparse logs, tracked by the default config: corrected CARMEN logs (scans about a metre
 and tens of degrees apart) end to end, ATE against their reference poses (skips when
 ../shared/data is absent). Their default-config error before the frontend recognised
-sparse logs (`frontend/regime.rs`) was 13.4 m (fr101) and 18.4 m (belgioioso): the
-maps were noise."""
+sparse logs (`frontend/regime.rs`) was 13.4 m (fr101), 18.4 m (belgioioso) and 17.4 m
+(fhw): the maps were noise. fhw stayed at 9.8 m while the first moved scan decided the
+regime (its first steps, tracked too short, made it look dense); it is here for that.
+
+These logs are chaotic: ranges perturbed by 1e-9 move belgioioso between 0.11 and 0.64 m
+and fhw between 0.18 and 10.9 m (BENCHMARKS.md, "The sparse logs' spread"). The runs here
+are the unperturbed ones, deterministic; a change that moves one of them past its bound
+is to be measured on the perturbed runs too (`corrected_benchmark.py --perturb SEED`)."""
 
 from __future__ import annotations
 
@@ -17,8 +23,9 @@ from lidarslam.pipeline import run_slam
 # prints the figures.
 SPARSE_LOGS = {
     # log: (ATE RMSE bound m, measured m)
-    "fr101/freiburg-101-corrected.log.gz": (0.11, 0.083),
-    "belgioioso/belgioioso-corrected.log.gz": (0.40, 0.305),
+    "fr101/freiburg-101-corrected.log.gz": (0.09, 0.072),
+    "belgioioso/belgioioso-corrected.log.gz": (0.80, 0.641),
+    "fhw/fhw-corrected.log.gz": (0.22, 0.175),
 }
 
 

@@ -11,10 +11,15 @@
 //! about the motion), the log is sparse if the median step is longer than the retry
 //! window, or, once [`MIN_ERRORS`] scans have moved, if four median prediction errors
 //! (in translation or in rotation) exceed it. Medians, not means or tails: a few bad
-//! scans, or a burst of fast motion, do not switch a dense log over, nor does a start
-//! from standstill (whose first steps the prediction misses entirely). Until a scan has
-//! moved, the log may be either: the wide steps may run (the first motion of a sparse
-//! log is a metre; that of a dense one is centimetres, matched at once without them).
+//! scans, or a burst of fast motion, do not switch a dense log over. Until
+//! [`MIN_ERRORS`] scans have moved, the log may be either, and the wide steps may run:
+//! one or a few steps decide nothing. A sparse log's first steps are a metre and tens of
+//! degrees, and the tracking of a few of them can be wrong in the direction that makes
+//! the log look dense (a metre along a corridor matched as standing still), which, when
+//! the first moved scan decided, switched the wide steps off for the very scans that
+//! built the first submap. A dense log's first steps are centimetres: its cheap matches
+//! score well, so the wide steps rarely run there, and its start from standstill (whose
+//! first steps the prediction misses entirely) is over within those scans.
 
 use std::collections::VecDeque;
 
@@ -26,7 +31,8 @@ use crate::geometry::Pose2;
 const HISTORY: usize = 200;
 /// A log is sparse if this many median prediction errors exceed the retry window...
 const ERRORS_PER_WINDOW: f64 = 4.0;
-/// ...measured over at least this many scans that moved.
+/// ...measured over at least this many scans that moved; before that, nothing is
+/// decided (the log may be sparse).
 const MIN_ERRORS: usize = 10;
 
 /// The recent scans' motion: what [`MotionHistory::sparse`] decides from.
@@ -59,7 +65,7 @@ impl MotionHistory {
 
     /// Is the log sparse (see the module's doc)?
     pub fn sparse(&self, options: &FrontendOptions) -> bool {
-        if self.recent.is_empty() {
+        if self.recent.len() < MIN_ERRORS {
             return true;
         }
         // Called for every scan tracked: a selection, not a sort.
@@ -99,16 +105,32 @@ mod tests {
             20
         ]);
         assert!(!history(&steps).sparse(&o));
-        // A start from standstill: the first steps are missed entirely by the prediction.
-        let start = vec![(Pose2::new(0.2, 0.0, 0.0), Pose2::new(0.2, 0.0, 0.0)); MIN_ERRORS - 1];
+        // A start from standstill: the first steps are missed entirely by the prediction,
+        // then the motion is predicted well.
+        let mut start = vec![(Pose2::new(0.2, 0.0, 0.0), Pose2::new(0.2, 0.0, 0.0)); 3];
+        start.extend(vec![
+            (Pose2::new(0.2, 0.0, 0.0), Pose2::new(0.01, 0.0, 0.0));
+            MIN_ERRORS
+        ]);
         assert!(!history(&start).sparse(&o));
+    }
+
+    #[test]
+    fn a_few_scans_decide_nothing() {
+        let o = FrontendOptions::default();
+        // A sparse log's first steps tracked as short ones (a metre along a corridor
+        // matched as standing still): until enough scans have moved, still maybe sparse.
+        let short = vec![(Pose2::new(0.05, 0.0, 0.0), Pose2::new(0.01, 0.0, 0.0)); MIN_ERRORS - 1];
+        assert!(history(&short).sparse(&o));
+        let decided = vec![(Pose2::new(0.05, 0.0, 0.0), Pose2::new(0.01, 0.0, 0.0)); MIN_ERRORS];
+        assert!(!history(&decided).sparse(&o));
     }
 
     #[test]
     fn long_steps_or_large_prediction_errors_make_a_log_sparse() {
         let o = FrontendOptions::default();
         assert!(MotionHistory::default().sparse(&o), "nothing known yet");
-        let long = vec![(Pose2::new(1.0, 0.0, 0.0), Pose2::new(0.01, 0.0, 0.0)); 1];
+        let long = vec![(Pose2::new(1.0, 0.0, 0.0), Pose2::new(0.01, 0.0, 0.0)); MIN_ERRORS];
         assert!(history(&long).sparse(&o), "a metre per scan");
         // 20 cm steps (a dense log's), but predicted only to 10 cm: four errors exceed
         // the 0.3 m retry window.
