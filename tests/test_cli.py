@@ -35,6 +35,18 @@ def test_help_on_every_command():
         assert "Usage" in p.stdout
 
 
+def test_version_is_printed_and_help_still_lists_the_commands():
+    from lidarslam import __version__
+
+    p = cli("--version")
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.strip() == f"lidarslam {__version__}"
+    p = cli("--help")
+    assert p.returncode == 0 and "--version" in p.stdout and "simulate" in p.stdout, p.stdout
+    # No arguments: the help, as before.
+    assert "Usage" in cli().stdout + cli().stderr
+
+
 def test_simulate_writes_a_log_that_reads_back(simulated):
     from lidarslam.io import read_carmen
 

@@ -54,7 +54,8 @@ def test_overrides_and_errors(tmp_path):
     assert slam_settings(cfg)["loop_closure"]["every"] == 5
     assert slam_settings(cfg)["loop_closure"]["min_score"] == 0.65
     for text, message in (
-        ("[pattern]\ncells_per_mm = 200\n", "unknown key `cells_per_mm`"),
+        ("[pattern]\ncells_per_mm = 200\n", "unknown key `cells_per_mm` in \\[pattern\\], did you mean `cells_per_m`\\?"),
+        ("[slam.loop_closure]\nmin_scor = 0.5\n", r"c.toml: \[slam.loop_closure\] min_scor: unknown key, did you mean `min_score`\?"),
         ("[nope]\n", "unknown section"),
         ("[pattern]\ncells_per_m = 'high'\n", "expected float"),
         ("[pattern\n", "not valid TOML"),

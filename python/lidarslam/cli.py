@@ -31,6 +31,24 @@ app = typer.Typer(
 )
 out_console = Console()
 err_console = Console(stderr=True)
+
+
+def _print_version(value: bool) -> None:
+    if value:
+        from lidarslam import __version__
+
+        print(f"lidarslam {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: bool = typer.Option(
+        False, "--version", callback=_print_version, is_eager=True, help="Print the version and exit."
+    ),
+) -> None:
+    pass
+
 READ_AHEAD_SCANS = 64  # `run`: scans read and prepared ahead of the SLAM by a background thread
 
 def _first_line(e: BaseException) -> str:

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import difflib
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -290,7 +291,9 @@ def apply_overrides(config: Config, data: dict[str, Any], source: str = "config"
         changes = {}
         for key, value in values.items():
             if key not in known:
-                raise InputError(f"unknown key `{key}` in [{section}] (known: {', '.join(sorted(known))})", source)
+                close = difflib.get_close_matches(key, sorted(known), n=1)
+                hint = f", did you mean `{close[0]}`?" if close else ""
+                raise InputError(f"unknown key `{key}` in [{section}]{hint} (known: {', '.join(sorted(known))})", source)
             try:
                 changes[key] = _check_type(value, getattr(current, key))
             except TypeError as e:

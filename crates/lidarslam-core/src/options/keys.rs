@@ -59,5 +59,43 @@ fn unknown(section: &str, key: &str, entries: &[Entry], internal: bool) -> Error
     } else {
         format!("expected one of {}", public.join(", "))
     };
-    refused(format!("[{section}] {key}: unknown key ({known})"))
+    let hint = entries
+        .iter()
+        .filter(|e| !internal && !e.internal)
+        .map(|e| (edit_distance(key, e.key), e.key))
+        .min()
+        .filter(|&(d, k)| d <= (k.len() / 3).max(1))
+        .map_or(String::new(), |(_, k)| format!(", did you mean `{k}`?"));
+    refused(format!("[{section}] {key}: unknown key{hint} ({known})"))
+}
+
+/// Levenshtein distance (insertions, deletions and substitutions of characters): how
+/// far a misspelt key is from a known one.
+fn edit_distance(a: &str, b: &str) -> usize {
+    let b: Vec<char> = b.chars().collect();
+    let mut row: Vec<usize> = (0..=b.len()).collect();
+    for (i, ca) in a.chars().enumerate() {
+        let mut diagonal = row[0];
+        row[0] = i + 1;
+        for (j, &cb) in b.iter().enumerate() {
+            let substituted = diagonal + usize::from(ca != cb);
+            diagonal = row[j + 1];
+            row[j + 1] = substituted.min(row[j] + 1).min(row[j + 1] + 1);
+        }
+    }
+    row[b.len()]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::edit_distance;
+
+    #[test]
+    fn edit_distance_counts_edits() {
+        assert_eq!(edit_distance("min_scor", "min_score"), 1);
+        assert_eq!(edit_distance("min_score", "min_score"), 0);
+        assert_eq!(edit_distance("windwo_m", "window_m"), 2);
+        assert_eq!(edit_distance("", "abc"), 3);
+        assert_eq!(edit_distance("kitten", "sitting"), 3);
+    }
 }
