@@ -18,7 +18,7 @@ from lidarslam.pipeline import run_slam
 # Bounds leave about 25% room above what the default config measured (deterministic);
 # the figures are printed with `pytest -s`.
 FR079_BOUND_TRANS, FR079_BOUND_ROT = 0.04, 0.42  # laser frame, first 1500 scans; measured 0.0291 m, 0.353 deg
-INTEL_BOUND_TRANS, INTEL_BOUND_ROT = 0.02, 0.30  # the benchmark's targets; measured 0.0150 m, 0.252 deg
+INTEL_BOUND_TRANS, INTEL_BOUND_ROT = 0.02, 0.30  # the benchmark's targets; measured 0.0158 m, 0.246 deg
 # First 2700 scans; measured 0.0751 m, 0.623 deg (0.43 m with 30 m returns). The hospital is
 # chaotic: ranges perturbed by 1e-9 give 0.076-0.37 m here (median 0.084; 0.11-0.45 with 30 m).
 HOSPITAL_BOUND_TRANS, HOSPITAL_BOUND_ROT = 0.10, 0.78

@@ -42,3 +42,22 @@ def test_a_sparse_log_is_tracked_by_default(shared_data, log):
     print(f"\n{log}: ATE RMSE {rmse:.4f} m, {r.stats['wide_matches']} wide matches")
     assert r.stats["wide_searches"] > 0, "the sparse log was not recognised"
     assert rmse < SPARSE_LOGS[log][0], rmse
+
+
+def test_a_dense_bag_kept_at_every_5th_scan_is_tracked(shared_data):
+    """Intel's bag at every 5th scan: 25 cm steps, and turns of up to 35 degrees between
+    kept scans, a tenth of them beyond half the retry window. Its median step and
+    prediction error stay below the regime's bars, so without the turn test the frontend
+    calls it dense and misses its fast turns (0.47 m); with it, 0.10 m."""
+    import itertools
+
+    from lidarslam.io import read_bag, read_relations
+
+    bag = read_bag(shared_data / "intel" / "intel.orig.bag")
+    r = run_slam(itertools.islice(bag, 0, None, 5), Config())
+    e = metrics.relations_error(r.trajectory, read_relations(shared_data / "intel" / "intel.relations"))
+    print(f"\nIntel every 5th scan: {e['trans_abs_mean']:.4f} m, {e['rot_abs_mean']:.3f} deg, {e['n']} relations")
+    assert r.stats["wide_searches"] > 0, "the sparse version was not recognised"
+    assert e["n"] == 456, e
+    assert e["trans_abs_mean"] < 0.13 and e["rot_abs_mean"] < 2.5, e
+

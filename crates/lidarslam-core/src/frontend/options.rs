@@ -56,9 +56,10 @@ crate::options! {
         /// Wide window of the ladder's last search (branch and bound on a coarse grid,
         /// `frontend/track.rs`), metres (each way; 0 = never, as is any window no wider
         /// than the retry search's 0.3 m, `retry_window_m` in `frontend/options.rs`). It
-        /// runs only where the log is sparse (`frontend/regime.rs`: scans far apart, or a
-        /// prediction that misses by a sizeable part of the retry window), never on a
-        /// dense log, where a far match is a look-alike.
+        /// runs only where the log is sparse (`frontend/regime.rs`: scans far apart, a
+        /// prediction that misses by a sizeable part of the retry window, or turns beyond
+        /// half its angle in a tenth of the scans; undecided in the first ten scans that
+        /// move), not on a dense log, where a far match is a look-alike.
         pub wide_window_m: f64 = 3.5 => within(0.0, MAX_WINDOW_M);
         /// ...and degrees (each way).
         pub wide_window_deg: Angle = Angle::degrees(90.0) => angle_up_to(180.0);

@@ -10,8 +10,17 @@
 //! (by a tenth of the motion filter's thresholds: those that stood still say nothing
 //! about the motion), the log is sparse if the median step is longer than the retry
 //! window, or, once [`MIN_ERRORS`] scans have moved, if four median prediction errors
-//! (in translation or in rotation) exceed it. Medians, not means or tails: a few bad
-//! scans, or a burst of fast motion, do not switch a dense log over. Until
+//! (in translation or in rotation) exceed it, or if a tenth of its moved scans turn by
+//! more than half the retry window's angle. The last is a tail, not a median, because
+//! a constant-velocity prediction misses the onset of a turn by the whole turn: a log
+//! that turns that fast in a tenth of its scans (a dense log kept at every 3rd to 5th
+//! scan: Intel's robot turns 25 degrees between every 5th scan) meets turns beyond the
+//! retry window, while its median step and error stay small. Turns, not prediction
+//! errors, for that tail: a dense log's errors have heavy tails of their own (poorly
+//! matching stretches of the hospital reach a 90th percentile of 0.19 m, as much as Intel
+//! at every 5th scan), its turns do not (the hospital's 90th percentile stays under 11
+//! degrees in every 200 moved scans; BENCHMARKS.md). Otherwise medians, not means or
+//! tails: a few bad scans, or a burst of fast motion, do not switch a dense log over. Until
 //! [`MIN_ERRORS`] scans have moved, the log may be either, and the wide steps may run:
 //! one or a few steps decide nothing. A sparse log's first steps are a metre and tens of
 //! degrees, and the tracking of a few of them can be wrong in the direction that makes
@@ -34,13 +43,18 @@ const ERRORS_PER_WINDOW: f64 = 4.0;
 /// ...measured over at least this many scans that moved; before that, nothing is
 /// decided (the log may be sparse).
 const MIN_ERRORS: usize = 10;
+/// A log is sparse if a tenth of its moved scans turn by more than half the retry
+/// window's angle (the 90th percentile of the turns)...
+const TURN_QUANTILE: f64 = 0.9;
+/// ...that half.
+const TURN_SHARE: f64 = 0.5;
 
 /// The recent scans' motion: what [`MotionHistory::sparse`] decides from.
 #[derive(Clone, Debug, Default)]
 pub(super) struct MotionHistory {
     /// (prediction error m, prediction error rad, step m) of the last [`HISTORY`]
     /// scans that moved, oldest first.
-    recent: VecDeque<[f64; 3]>,
+    recent: VecDeque<[f64; 4]>,
 }
 
 impl MotionHistory {
@@ -60,6 +74,7 @@ impl MotionHistory {
             error.x.hypot(error.y),
             error.theta.abs(),
             step.x.hypot(step.y),
+            step.theta.abs(),
         ]);
     }
 
@@ -69,12 +84,21 @@ impl MotionHistory {
             return true;
         }
         // Called for every scan tracked: a selection, not a sort.
+        // Nearest rank: the smallest value with at least `q` of the values at or below it.
+        let quantile = |i: usize, q: f64| {
+            let mut v: Vec<f64> = self.recent.iter().map(|r| r[i]).collect();
+            let rank = ((q * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1;
+            *v.select_nth_unstable_by(rank, f64::total_cmp).1
+        };
         let median = |i: usize| {
             let mut v: Vec<f64> = self.recent.iter().map(|r| r[i]).collect();
             let mid = v.len() / 2;
             *v.select_nth_unstable_by(mid, f64::total_cmp).1
         };
         let retry = options.retry_window();
+        if quantile(3, TURN_QUANTILE) > TURN_SHARE * retry.angular {
+            return true;
+        }
         median(2) > retry.linear
             || (self.recent.len() >= MIN_ERRORS
                 && (ERRORS_PER_WINDOW * median(0) > retry.linear
@@ -113,6 +137,23 @@ mod tests {
             MIN_ERRORS
         ]);
         assert!(!history(&start).sparse(&o));
+    }
+
+    #[test]
+    fn a_log_that_often_turns_fast_between_scans_is_sparse() {
+        let o = FrontendOptions::default();
+        // 25 cm steps predicted to 2 cm; one scan in five turns by 20 degrees (Intel at
+        // every 5th scan) or by 10 degrees (the hospital's fastest stretch).
+        let turning = |deg: f64| {
+            let mut steps = Vec::new();
+            for k in 0..100 {
+                let turn = if k % 5 == 0 { deg.to_radians() } else { 0.0 };
+                steps.push((Pose2::new(0.25, 0.0, turn), Pose2::new(0.02, 0.0, 0.01)));
+            }
+            history(&steps)
+        };
+        assert!(turning(20.0).sparse(&o));
+        assert!(!turning(10.0).sparse(&o));
     }
 
     #[test]
