@@ -47,6 +47,18 @@ def test_version_is_printed_and_help_still_lists_the_commands():
     assert "Usage" in cli().stdout + cli().stderr
 
 
+def test_eval_of_relations_prints_words_and_json_prints_keys(tmp_path):
+    est = tmp_path / "est.tum"
+    est.write_text("".join(f"{t} {0.5 * t} 0 0 0 0 0 1\n" for t in range(5)))
+    rel = tmp_path / "r.relations"
+    rel.write_text("0.0 1.0 0.5 0 0 0 0 0\n1.0 3.0 1.1 0 0 0 0 0\n")
+    p = cli("eval", str(est), "--relations", str(rel))
+    assert p.returncode == 0, p.stderr
+    assert "translation error, mean" in p.stdout and "trans_abs_mean" not in p.stdout, p.stdout
+    e = json.loads(cli("eval", str(est), "--relations", str(rel), "--json").stdout)
+    assert e["n"] == 2 and e["trans_abs_mean"] == pytest.approx(0.05)
+
+
 def test_simulate_writes_a_log_that_reads_back(simulated):
     from lidarslam.io import read_carmen
 
@@ -75,6 +87,8 @@ def test_run_then_eval(simulated, tmp_path):
     assert np.dot(q, sizes) / n == pytest.approx(m["ms_per_scan_mean"] - 1000 * m["finish_seconds"] / n, rel=1e-9, abs=1e-9)
     probs, res, origin = read_pgm_yaml(out / "map.yaml")
     assert res == 0.05 and np.nanmax(probs) > 0.9
+    table = cli("eval", str(out / "trajectory.tum"), "--ground-truth", str(simulated / "ground_truth.tum"))
+    assert table.returncode == 0 and "ATE RMSE" in table.stdout and "ate_rmse" not in table.stdout, table.stdout
     p = cli("eval", str(out / "trajectory.tum"), "--ground-truth", str(simulated / "ground_truth.tum"), "--json")
     assert p.returncode == 0, p.stderr
     e = json.loads(p.stdout)

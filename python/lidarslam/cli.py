@@ -312,17 +312,23 @@ def eval_(
         est = metrics.at_offset(est, offset)
     if ground_truth is not None:
         m = metrics.evaluate(est, read_tum(ground_truth), max_dt=max_dt if max_dt is not None else 0.02)
-        keys = ["ate_rmse", "delta_e", "rpe_trans", "rpe_rot", "matched"]
-        units = ["m", "m", "m", "deg", ""]
+        # (label as `run` prints it, `--json` key, unit)
+        rows = [("ATE RMSE", "ate_rmse", "m"), ("ΔE (study eq. 2)", "delta_e", "m"),
+                ("RPE translation", "rpe_trans", "m"), ("RPE rotation", "rpe_rot", "deg"),
+                ("poses matched", "matched", "")]
     else:
         m = metrics.relations_error(est, read_relations(relations), max_dt=max_dt if max_dt is not None else 0.01)
-        keys = ["n", "unmatched", "trans_abs_mean", "trans_abs_std", "trans_sq_mean", "trans_sq_std",
-                "rot_abs_mean", "rot_abs_std", "rot_sq_mean", "rot_sq_std"]
-        units = ["", "", "m", "m", "m²", "m²", "deg", "deg", "deg²", "deg²"]
+        rows = [("relations scored", "n", ""), ("relations unmatched", "unmatched", ""),
+                ("translation error, mean", "trans_abs_mean", "m"), ("translation error, std", "trans_abs_std", "m"),
+                ("squared translation error, mean", "trans_sq_mean", "m²"),
+                ("squared translation error, std", "trans_sq_std", "m²"),
+                ("rotation error, mean", "rot_abs_mean", "deg"), ("rotation error, std", "rot_abs_std", "deg"),
+                ("squared rotation error, mean", "rot_sq_mean", "deg²"),
+                ("squared rotation error, std", "rot_sq_std", "deg²")]
     if json_out:
         print(json.dumps(_finite(m)))
     else:
-        _summary(f"lidarslam eval: {traj}", [(k, m.get(k), u) for k, u in zip(keys, units)])
+        _summary(f"lidarslam eval: {traj}", [(label, m.get(k), u) for label, k, u in rows])
 
 
 @command()
