@@ -76,6 +76,7 @@ def test_run_then_eval(simulated, tmp_path):
     assert "ATE RMSE" in p.stdout
     for f in ("trajectory.tum", "ground_truth.tum", "map.pgm", "map.yaml", "map.png", "metrics.json"):
         assert (out / f).exists(), f
+    assert f"wrote {out}/: trajectory.tum, ground_truth.tum, map.yaml, map.pgm, map.png, graph.g2o, metrics.json" in p.stdout
     m = json.loads((out / "metrics.json").read_text())
     assert m["scans"] == len(read_tum(simulated / "ground_truth.tum"))
     assert m["ate_rmse"] < 0.6

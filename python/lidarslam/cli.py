@@ -164,6 +164,11 @@ def _run_summary(m: dict[str, Any], out: Path) -> None:
         ("peak memory", m.get("peak_memory_mb"), "MiB"),
     ]
     _summary(f"lidarslam: {out}", rows)
+    # What is in the folder now, in the order a user reads them (the whole set replaced
+    # the folder's previous one: `output_folder`).
+    order = ["trajectory.tum", "ground_truth.tum", "map.yaml", "map.pgm", "map.png", "graph.g2o", "metrics.json"]
+    written = [f for f in order if (out / f).is_file()]
+    out_console.print(f"wrote {out}/: {', '.join(written)}", highlight=False, markup=False, soft_wrap=True)
     for w in m.get("warnings") or []:
         _note(f"lidarslam: warning: {w}")
 
