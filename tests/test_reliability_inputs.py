@@ -285,3 +285,18 @@ def test_every_default_passes_its_check():
         if f.name != "slam":
             check_section(f.name, getattr(c, f.name))
     assert slam_settings(c)["frontend"]["window_m"] == 0.15
+
+
+def test_sweep_without_matplotlib_fails_before_the_sweep(tmp_path, capsys, monkeypatch):
+    import sys
+
+    import lidarslam.sweep
+
+    def no_sweep(*args, **kwargs):
+        raise AssertionError("the sweep ran before the missing matplotlib was reported")
+
+    monkeypatch.setitem(sys.modules, "matplotlib", None)  # `import matplotlib` raises ImportError
+    monkeypatch.setattr(lidarslam.sweep, "run_sweep", no_sweep)
+    code, _, err = run_cli(capsys, "sweep", "--out", str(tmp_path / "s"))
+    one_line_error(code, err, "matplotlib is needed", "lidarslam[plot]")
+    assert not (tmp_path / "s").exists()

@@ -344,9 +344,10 @@ def sweep(
     config: ConfigOpt = None,
 ) -> None:
     """The study's experiment: both algorithms over resolutions; sweep.csv and its two figures."""
-    from lidarslam.plot import plot_sweep
+    from lidarslam.plot import plot_sweep, require_matplotlib
     from lidarslam.sweep import run_sweep, scans_per_sweep, write_sweep_csv
 
+    require_matplotlib()  # the figures come last: fail now, not after the sweep
     cfg = load_config(config)
     if resolutions:
         try:

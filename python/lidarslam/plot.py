@@ -413,6 +413,15 @@ def _figure(rows: list[dict[str, Any]], key: str, ylabel: str, title: str, force
     return fig
 
 
+def require_matplotlib() -> None:
+    """Raises the one-line InputError of a missing matplotlib (the `plot` extra): called
+    before long work whose end draws figures, so that it fails at once, not after."""
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError:
+        raise InputError("matplotlib is needed for the figures: pip install 'lidarslam[plot]'") from None
+
+
 def plot_sweep(source: PathLike | Iterable[dict[str, Any]], out_dir: PathLike) -> list[Path]:
     """Draw the study's figures from a sweep table (a CSV path or rows as dicts).
 
@@ -420,10 +429,7 @@ def plot_sweep(source: PathLike | Iterable[dict[str, Any]], out_dir: PathLike) -
     than 100x; lost runs marked x) and ``runtime_vs_resolution.png`` (ms per scan,
     log scale) into ``out_dir``; returns their paths.
     """
-    try:
-        import matplotlib  # noqa: F401
-    except ImportError:
-        raise InputError("matplotlib is needed for the figures: pip install 'lidarslam[plot]'") from None
+    require_matplotlib()
     rows = _sweep_rows(source)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
