@@ -13,14 +13,13 @@
 //! (in translation or in rotation) exceed it, or if a tenth of its moved scans turn by
 //! more than half the retry window's angle. The last is a tail, not a median, because
 //! a constant-velocity prediction misses the onset of a turn by the whole turn: a log
-//! that turns that fast in a tenth of its scans (a dense log kept at every 3rd to 5th
-//! scan: Intel's robot turns 25 degrees between every 5th scan) meets turns beyond the
-//! retry window, while its median step and error stay small. Turns, not prediction
-//! errors, for that tail: a dense log's errors have heavy tails of their own (poorly
-//! matching stretches of the hospital reach a 90th percentile of 0.19 m, as much as Intel
-//! at every 5th scan), its turns do not (the hospital's 90th percentile stays under 11
-//! degrees in every 200 moved scans; BENCHMARKS.md). Otherwise medians, not means or
-//! tails: a few bad scans, or a burst of fast motion, do not switch a dense log over. Until
+//! that turns that fast in a tenth of its scans (a dense log kept at every few scans, a
+//! low scan rate) meets turns beyond the retry window, while its median step and error
+//! stay small. Turns, not prediction errors, for that tail: a dense log's errors have
+//! heavy tails of their own (the poorly matching stretches of the hospital's log reach
+//! those of Intel's log kept at every 5th scan), its turns do not (BENCHMARKS.md, "The
+//! sparse logs' spread"). Otherwise medians, not means or tails: a few bad scans, or a
+//! burst of fast motion, do not switch a dense log over. Until
 //! [`MIN_ERRORS`] scans have moved, the log may be either, and the wide steps may run:
 //! one or a few steps decide nothing. A sparse log's first steps are a metre and tens of
 //! degrees, and the tracking of a few of them can be wrong in the direction that makes
@@ -52,8 +51,8 @@ const TURN_SHARE: f64 = 0.5;
 /// The recent scans' motion: what [`MotionHistory::sparse`] decides from.
 #[derive(Clone, Debug, Default)]
 pub(super) struct MotionHistory {
-    /// (prediction error m, prediction error rad, step m) of the last [`HISTORY`]
-    /// scans that moved, oldest first.
+    /// (prediction error m, prediction error rad, step m, turn rad) of the last
+    /// [`HISTORY`] scans that moved, oldest first.
     recent: VecDeque<[f64; 4]>,
 }
 
@@ -100,9 +99,8 @@ impl MotionHistory {
             return true;
         }
         median(2) > retry.linear
-            || (self.recent.len() >= MIN_ERRORS
-                && (ERRORS_PER_WINDOW * median(0) > retry.linear
-                    || ERRORS_PER_WINDOW * median(1) > retry.angular))
+            || ERRORS_PER_WINDOW * median(0) > retry.linear
+            || ERRORS_PER_WINDOW * median(1) > retry.angular
     }
 }
 
