@@ -20,7 +20,7 @@ from lidarslam import interrupt
 from lidarslam.config import Config, check_section, dump_config, load_config
 from lidarslam.cli_input import Input, check_returns, load_input, parse_offset
 from lidarslam.errors import InputError
-from lidarslam.output_folder import RUN_FILES, SIMULATE_FILES, SWEEP_FILES, output_folder
+from lidarslam.output_folder import RUN_FILES, RUN_FILES_IN_ORDER, SIMULATE_FILES, SWEEP_FILES, output_folder
 
 app = typer.Typer(
     name="lidarslam",
@@ -146,6 +146,15 @@ def _note(text: str) -> None:
     err_console.print(text, highlight=False, markup=False, soft_wrap=True)
 
 
+# The ground-truth figures as `run` and `eval` print them: (label, `--json` key, unit).
+GROUND_TRUTH_ROWS = [
+    ("ATE RMSE", "ate_rmse", "m"),
+    ("ΔE (study eq. 2)", "delta_e", "m"),
+    ("RPE translation", "rpe_trans", "m"),
+    ("RPE rotation", "rpe_rot", "deg"),
+]
+
+
 def _run_summary(m: dict[str, Any], out: Path) -> None:
     slam = m.get("slam") or {}
     rows = [
@@ -155,19 +164,14 @@ def _run_summary(m: dict[str, Any], out: Path) -> None:
         ("time per scan (mean)", m.get("ms_per_scan_mean"), "ms"),
         ("time per scan (p95)", m.get("ms_per_scan_p95"), "ms"),
         ("real-time factor", m.get("real_time_factor"), "x"),
-        ("ATE RMSE", m.get("ate_rmse"), "m"),
-        ("ΔE (study eq. 2)", m.get("delta_e"), "m"),
-        ("RPE translation", m.get("rpe_trans"), "m"),
-        ("RPE rotation", m.get("rpe_rot"), "deg"),
+        *((label, m.get(key), unit) for label, key, unit in GROUND_TRUTH_ROWS),
         ("pose-graph nodes", slam.get("nodes"), ""),
         ("loop closures", slam.get("loop_closures"), ""),
         ("peak memory", m.get("peak_memory_mb"), "MiB"),
     ]
     _summary(f"lidarslam: {out}", rows)
-    # What is in the folder now, in the order a user reads them (the whole set replaced
-    # the folder's previous one: `output_folder`).
-    order = ["trajectory.tum", "ground_truth.tum", "map.yaml", "map.pgm", "map.png", "graph.g2o", "metrics.json"]
-    written = [f for f in order if (out / f).is_file()]
+    # What is in the folder now (the whole set replaced the folder's previous one).
+    written = [f for f in RUN_FILES_IN_ORDER if (out / f).is_file()]
     out_console.print(f"wrote {out}/: {', '.join(written)}", highlight=False, markup=False, soft_wrap=True)
     for w in m.get("warnings") or []:
         _note(f"lidarslam: warning: {w}")
@@ -317,10 +321,7 @@ def eval_(
         est = metrics.at_offset(est, offset)
     if ground_truth is not None:
         m = metrics.evaluate(est, read_tum(ground_truth), max_dt=max_dt if max_dt is not None else 0.02)
-        # (label as `run` prints it, `--json` key, unit)
-        rows = [("ATE RMSE", "ate_rmse", "m"), ("ΔE (study eq. 2)", "delta_e", "m"),
-                ("RPE translation", "rpe_trans", "m"), ("RPE rotation", "rpe_rot", "deg"),
-                ("poses matched", "matched", "")]
+        rows = [*GROUND_TRUTH_ROWS, ("poses matched", "matched", "")]
     else:
         m = metrics.relations_error(est, read_relations(relations), max_dt=max_dt if max_dt is not None else 0.01)
         rows = [("relations scored", "n", ""), ("relations unmatched", "unmatched", ""),

@@ -25,9 +25,9 @@ from pathlib import Path
 from lidarslam import interrupt
 from lidarslam.errors import InputError
 
-RUN_FILES = frozenset(
-    {"trajectory.tum", "ground_truth.tum", "map.pgm", "map.yaml", "map.png", "graph.g2o", "metrics.json"}
-)
+# What `run` and `demo` write, in the order a user reads them (the summary lists them so).
+RUN_FILES_IN_ORDER = ("trajectory.tum", "ground_truth.tum", "map.yaml", "map.pgm", "map.png", "graph.g2o", "metrics.json")
+RUN_FILES = frozenset(RUN_FILES_IN_ORDER)
 SIMULATE_FILES = frozenset({"scans.log", "ground_truth.tum"})
 SWEEP_FILES = frozenset({"sweep.csv", "precision_vs_resolution.png", "runtime_vs_resolution.png"})
 

@@ -82,18 +82,16 @@ impl MotionHistory {
         if self.recent.len() < MIN_ERRORS {
             return true;
         }
-        // Called for every scan tracked: a selection, not a sort.
-        // Nearest rank: the smallest value with at least `q` of the values at or below it.
-        let quantile = |i: usize, q: f64| {
+        // The `rank`-th smallest of the `i`-th figures. Called for every scan tracked: a
+        // selection, not a sort.
+        let n = self.recent.len();
+        let nth = |i: usize, rank: usize| {
             let mut v: Vec<f64> = self.recent.iter().map(|r| r[i]).collect();
-            let rank = ((q * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1;
             *v.select_nth_unstable_by(rank, f64::total_cmp).1
         };
-        let median = |i: usize| {
-            let mut v: Vec<f64> = self.recent.iter().map(|r| r[i]).collect();
-            let mid = v.len() / 2;
-            *v.select_nth_unstable_by(mid, f64::total_cmp).1
-        };
+        let median = |i: usize| nth(i, n / 2);
+        // Nearest rank: the smallest value with at least `q` of the values at or below it.
+        let quantile = |i: usize, q: f64| nth(i, ((q * n as f64).ceil() as usize).clamp(1, n) - 1);
         let retry = options.retry_window();
         if quantile(3, TURN_QUANTILE) > TURN_SHARE * retry.angular {
             return true;

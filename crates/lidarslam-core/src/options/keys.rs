@@ -49,20 +49,20 @@ fn refused(message: String) -> Error {
 }
 
 fn unknown(section: &str, key: &str, entries: &[Entry], internal: bool) -> Error {
-    let public: Vec<String> = entries
+    let public: Vec<&str> = entries
         .iter()
         .filter(|e| !internal && !e.internal)
-        .map(|e| format!("`{}`", e.key))
+        .map(|e| e.key)
         .collect();
     let known = if public.is_empty() {
         "the table holds no options".to_string()
     } else {
-        format!("expected one of {}", public.join(", "))
+        let quoted: Vec<String> = public.iter().map(|k| format!("`{k}`")).collect();
+        format!("expected one of {}", quoted.join(", "))
     };
-    let hint = entries
+    let hint = public
         .iter()
-        .filter(|e| !internal && !e.internal)
-        .map(|e| (edit_distance(key, e.key), e.key))
+        .map(|&k| (edit_distance(key, k), k))
         .min()
         .filter(|&(d, k)| d <= (k.len() / 3).max(1))
         .map_or(String::new(), |(_, k)| format!(", did you mean `{k}`?"));

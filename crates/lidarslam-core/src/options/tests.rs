@@ -50,14 +50,11 @@ fn missing_keys_take_their_defaults_and_angles_are_degrees() {
 
 #[test]
 fn an_unknown_key_names_its_table() {
+    let m = message("[loop_closure]\nmin_scor = 0.5\n");
     assert!(
-        message("[loop_closure]\nmin_scor = 0.5\n")
-            .starts_with("[slam.loop_closure] min_scor: unknown key"),
-        "{}",
-        message("[loop_closure]\nmin_scor = 0.5\n")
+        m.starts_with("[slam.loop_closure] min_scor: unknown key, did you mean `min_score`?"),
+        "{m}"
     );
-    assert!(message("[loop_closure]\nmin_scor = 0.5\n")
-        .starts_with("[slam.loop_closure] min_scor: unknown key, did you mean `min_score`?"));
     assert!(message("nope = 1\n").starts_with("[slam] nope: unknown key ("));
     assert!(message("[frontend.icp]\nkernel_scale = 1\n")
         .starts_with("[slam.frontend.icp] kernel_scale: unknown key"));
