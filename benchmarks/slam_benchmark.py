@@ -8,6 +8,11 @@ figures, with wall time and real-time factor.
 
     python benchmarks/slam_benchmark.py [--data ../shared/data] [--only intel] [--no-odometry-row]
         [--perturb N] [--every K] [--config FILE] [--angle-convention carmen]
+    python benchmarks/slam_benchmark.py --all [...]
+
+``--all`` runs the benchmark over every log with a reference instead (the relations
+logs in five seeds, their sparse and drift-injected versions, the eleven corrected
+logs: `every_log.py`, whose options follow it).
 
 ``--perturb N`` adds N runs of each log (no odometry) with every range multiplied by
 ``1 + 1e-9 * g`` (g standard normal, seed k for run k): a change far below any sensor's
@@ -31,6 +36,7 @@ import dataclasses
 import itertools
 import os
 import statistics
+import sys
 import time
 from collections.abc import Iterable, Iterator
 from pathlib import Path
@@ -83,6 +89,11 @@ def score(key: str, data: Path, trajectory, offset) -> tuple[dict, dict, str]:
 
 
 def main() -> None:
+    if sys.argv[1:2] == ["--all"]:
+        import every_log
+
+        every_log.main(sys.argv[2:])
+        return
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     default = os.environ.get("LIDARSLAM_DATA", str(Path(__file__).resolve().parents[2] / "shared" / "data"))
     ap.add_argument("--data", default=default)
