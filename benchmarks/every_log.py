@@ -10,14 +10,16 @@ The cases, each run in its own process (its own peak memory; ``--timeout`` bound
 - their sparse versions: every 5th and every 10th scan (the relations whose two scans
   are both kept), and Intel with an injected drift (`[slam.pose_graph]
   inject_drift_deg_per_m = 0.5`, `inject_scale = 0.02`: every tracking constraint
-  turned and stretched), each in as many seeds;
+  turned and stretched), and Intel kidnapped (scans 6000-8999 cut out, the stamps of
+  the rest continuing: the robot carried 26 m between two scans, as
+  the kidnapping test of the `lost` branch does), each in ``--variant-seeds`` runs;
 - the eleven corrected CARMEN logs (SOURCES.md, section 2), by the ATE RMSE against
   their corrected poses after the SE(2) least-squares alignment; each laser line is
   one scan and one reference pose, so the two are paired by order (their stamps are
   rebased, and in some logs all equal): ``--corrected-seeds`` runs each.
 
-    python benchmarks/slam_benchmark.py --all [--seeds 5] [--corrected-seeds 1] [--jobs 2]
-        [--only LABEL] [--json runs.jsonl] [--maps DIR] [--config FILE] [--timeout 900]
+    python benchmarks/slam_benchmark.py --all [--seeds 5] [--variant-seeds 3] [--corrected-seeds 1] [--jobs 2]
+        [--only LABEL] [--kind corrected] [--json runs.jsonl] [--maps DIR] [--config FILE] [--timeout 900]
 
 The table has one row per case: the figure's median over the seeds and its worst, the
 goal where the issue sets one, the median wall time and the largest peak memory.
@@ -45,6 +47,7 @@ DRIFT = {"inject_drift_deg_per_m": 0.5, "inject_scale": 0.02}
 # The goals of issue 17 ("Done when"): relations logs (m, deg), corrected logs (m).
 RELATIONS_GOALS = {"intel": (0.016, 0.26), "fr079": (0.040, 0.45), "fr-clinic": (0.100, 0.70)}
 CORRECTED_GOAL_M = 0.25
+KIDNAP = (6000, 9000)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -56,6 +59,7 @@ class Case:
     log: str
     every: int = 1
     drift: bool = False
+    cut: tuple[int, int] | None = None  # scans [a, b) not fed: a kidnapping
 
 
 def cases() -> list[Case]:
@@ -64,6 +68,7 @@ def cases() -> list[Case]:
     out = [Case(key, "relations", key) for key in RELATIONS_LOGS]
     out += [Case(f"{key} every {k}th", "relations", key, every=k) for key in ("intel", "fr079") for k in SPARSE_EVERY]
     out.append(Case("intel, injected drift", "relations", "intel", drift=True))
+    out.append(Case("intel, kidnapped", "relations", "intel", cut=KIDNAP))
     out += [Case(f"{key} corrected", "corrected", key) for key in LOGS]
     return out
 
@@ -80,6 +85,7 @@ def run_case(case: Case, seed: int, data: Path, maps: Path | None, config: str |
     from lidarslam.io import read_bag, read_carmen, read_carmen_poses
     from lidarslam.outputs import peak_memory_mb
     from lidarslam.pipeline import build_map_pixels, map_range, run_slam
+    from lidarslam.types import Trajectory
 
     cfg = load_config(config) if config else Config()
     if case.drift:
@@ -94,10 +100,17 @@ def run_case(case: Case, seed: int, data: Path, maps: Path | None, config: str |
         path = data / LOGS[case.log]
         scans = list(read_carmen(path))[:: case.every]
         reference = read_carmen_poses(path).poses[:: case.every]
+    fed = scans
+    if case.cut:
+        # No gap in time to give the kidnapping away: the rest's stamps go on 0.1 s later.
+        a, b = case.cut
+        scans = scans[:a] + scans[b:]
+        shift = scans[a].timestamp - scans[a - 1].timestamp - 0.1
+        fed = scans[:a] + [dataclasses.replace(s, timestamp=s.timestamp - shift) for s in scans[a:]]
     if seed:
-        scans = list(perturbed(scans, seed))
+        fed = list(perturbed(fed, seed))
     t0 = time.perf_counter()
-    r = run_slam(scans, cfg, laser_offset=offset)
+    r = run_slam(fed, cfg, laser_offset=offset)
     wall = time.perf_counter() - t0
     row = {
         "label": case.label,
@@ -106,10 +119,15 @@ def run_case(case: Case, seed: int, data: Path, maps: Path | None, config: str |
         "wall_s": wall,
         "loop_closures": r.stats.get("loop_closures"),
         "wide_matches": r.stats.get("wide_matches"),
+        "held_scans": r.stats.get("held_scans"),
+        "lost": r.stats.get("lost"),
     }
     drawn = [(r.trajectory.poses[:, :2], (220, 40, 40), "estimate")]
     if case.kind == "relations":
-        e = score(case.log, data, r.trajectory, offset)[0]
+        # Scored on the scans' own stamps (a kidnapping's relations across the cut compare
+        # the two maps).
+        trajectory = Trajectory(np.array([s.timestamp for s in scans]), r.trajectory.poses)
+        e = score(case.log, data, trajectory, offset)[0]
         row.update(trans_m=e["trans_abs_mean"], rot_deg=e["rot_abs_mean"], relations=e["n"])
         poses = r.trajectory.poses
     else:
@@ -138,21 +156,21 @@ def table(rows: list[dict], by_case: list[Case], seeds: dict[str, int]) -> list[
     """The Markdown table: one row per case, its figures over the seeds run."""
     lines = [
         "| case | scans | seeds | figure | median / worst | worst / median | goal | closures (median) "
-        "| wide matches (median) | wall s (median) | peak MiB (max) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| wide matches (median) | times lost (max) | wall s (median) | peak MiB (max) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for case in by_case:
         mine = [r for r in rows if r["label"] == case.label]
         done = [r for r in mine if "error" not in r]
         failed = len(mine) - len(done)
         if not done:
-            lines.append(f"| {case.label} | | {seeds[case.label]} | {mine[0]['error'] if mine else 'not run'} | | | | | | | |")
+            lines.append(f"| {case.label} | | {seeds[case.label]} | {mine[0]['error'] if mine else 'not run'} | | | | | | | | |")
             continue
         key = "trans_m" if case.kind == "relations" else "ate_m"
         values = [r[key] for r in done]
         figure = "relations: m" if case.kind == "relations" else "ATE RMSE: m"
         goal = "-"
-        if case.kind == "relations" and case.every == 1 and not case.drift:
+        if case.kind == "relations" and case.every == 1 and not case.drift and not case.cut:
             g = RELATIONS_GOALS[case.log]
             goal = f"{g[0]} m, {g[1]} deg"
             rot = [r["rot_deg"] for r in done]
@@ -165,7 +183,7 @@ def table(rows: list[dict], by_case: list[Case], seeds: dict[str, int]) -> list[
         lines.append(
             f"| {case.label} | {done[0]['scans']} | {len(done)}{note} | {figure} | {_median_worst(values)} | {ratio:.2f} "
             f"| {goal} | {statistics.median(r['loop_closures'] or 0 for r in done):.0f} "
-            f"| {statistics.median(r['wide_matches'] or 0 for r in done):.0f} "
+            f"| {statistics.median(r['wide_matches'] or 0 for r in done):.0f} | {max(r.get('lost') or 0 for r in done)} "
             f"| {statistics.median(r['wall_s'] for r in done):.1f} | {max(r['peak_mb'] for r in done):.0f} |"
         )
     return lines
@@ -178,8 +196,10 @@ def main(argv: list[str] | None = None) -> None:
     default = os.environ.get("LIDARSLAM_DATA", str(Path(__file__).resolve().parents[2] / "shared" / "data"))
     ap.add_argument("--data", default=default)
     ap.add_argument("--seeds", type=int, default=5, help="runs of each relations case (seed 0 unperturbed)")
+    ap.add_argument("--variant-seeds", type=int, default=3, help="runs of each sparse, drifted or kidnapped version")
     ap.add_argument("--corrected-seeds", type=int, default=1, help="runs of each corrected log")
     ap.add_argument("--only", action="append", help="a case's label (repeatable); default: every case")
+    ap.add_argument("--kind", choices=["relations", "corrected"], help="only the cases of this kind")
     ap.add_argument("--jobs", type=int, default=1, help="runs at a time (wall times are then not a quiet machine's)")
     ap.add_argument("--timeout", type=float, default=900.0, help="seconds per run")
     ap.add_argument("--json", help="append every run's figures to this file (JSON lines)")
@@ -187,19 +207,25 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--config", help="a TOML config (default: the defaults)")
     ap.add_argument("--one", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
-    if args.seeds < 1 or args.corrected_seeds < 1 or args.jobs < 1:
-        ap.error("--seeds, --corrected-seeds and --jobs must be >= 1")
+    if min(args.seeds, args.variant_seeds, args.corrected_seeds, args.jobs) < 1:
+        ap.error("--seeds, --variant-seeds, --corrected-seeds and --jobs must be >= 1")
     by_label = {c.label: c for c in cases()}
     if args.one:
         label, seed = json.loads(args.one)
         maps = Path(args.maps) if args.maps else None
         print(json.dumps(run_case(by_label[label], seed, Path(args.data), maps, args.config)))
         return
-    chosen = [by_label[k] for k in args.only] if args.only else list(by_label.values())
     unknown = [k for k in args.only or [] if k not in by_label]
     if unknown:
         ap.error(f"unknown case {unknown[0]!r}; the cases: {', '.join(by_label)}")
-    seeds = {c.label: args.seeds if c.kind == "relations" else args.corrected_seeds for c in chosen}
+    chosen = [by_label[k] for k in args.only] if args.only else list(by_label.values())
+    chosen = [c for c in chosen if args.kind in (None, c.kind)]
+    def seeds_of(c: Case) -> int:
+        if c.kind == "corrected":
+            return args.corrected_seeds
+        return args.seeds if c.every == 1 and not c.drift and not c.cut else args.variant_seeds
+
+    seeds = {c.label: seeds_of(c) for c in chosen}
     runs = [(c.label, s) for c in chosen for s in range(seeds[c.label])]
     if args.maps:
         Path(args.maps).mkdir(parents=True, exist_ok=True)
