@@ -23,8 +23,8 @@ The cases, each run in its own process (its own peak memory; ``--timeout`` bound
 
 The table has one row per case: the figure's median over the seeds and its worst, the
 goal where the issue sets one, the median wall time and the largest peak memory.
-``--maps DIR`` writes each case's seed-0 map (``LABEL.png``: the estimate in red, a
-corrected log's aligned reference in blue) to look at; ``--json`` appends every run's
+``--maps DIR`` writes each run's map (``LABEL.png`` for seed 0, ``LABEL_seedN.png``: the
+estimate in red, a corrected log's aligned reference in blue) to look at; ``--json`` appends every run's
 figures (JSON lines).
 """
 
@@ -137,13 +137,19 @@ def run_case(case: Case, seed: int, data: Path, maps: Path | None, config: str |
         poses = aligned
         drawn = [(reference[:, :2], (30, 120, 230), "reference"), (aligned[:, :2], (220, 40, 40), "estimate")]
     row["peak_mb"] = peak_memory_mb()  # the run's: before the map drawn to look at
-    if maps is not None and seed == 0:
+    if maps is not None:
         from lidarslam.plot import render_map_pixels_png
 
         pixels, origin = build_map_pixels(poses, scans, cfg.map, laser_offset=offset, max_range=map_range(cfg, "slam"))
-        name = case.label.replace(" ", "_").replace(",", "")
+        name = case.label.replace(" ", "_").replace(",", "") + (f"_seed{seed}" if seed else "")
         render_map_pixels_png(maps / f"{name}.png", pixels, cfg.map.cell_m, origin, drawn)
     return row
+
+
+def _most_lost(rows: list[dict]) -> str:
+    """The most times a run was lost; "-" where the build does not report it."""
+    counts = [r["lost"] for r in rows if r.get("lost") is not None]
+    return str(max(counts)) if counts else "-"
 
 
 def _median_worst(values: list[float]) -> str:
@@ -183,7 +189,7 @@ def table(rows: list[dict], by_case: list[Case], seeds: dict[str, int]) -> list[
         lines.append(
             f"| {case.label} | {done[0]['scans']} | {len(done)}{note} | {figure} | {_median_worst(values)} | {ratio:.2f} "
             f"| {goal} | {statistics.median(r['loop_closures'] or 0 for r in done):.0f} "
-            f"| {statistics.median(r['wide_matches'] or 0 for r in done):.0f} | {max(r.get('lost') or 0 for r in done)} "
+            f"| {statistics.median(r['wide_matches'] or 0 for r in done):.0f} | {_most_lost(done)} "
             f"| {statistics.median(r['wall_s'] for r in done):.1f} | {max(r['peak_mb'] for r in done):.0f} |"
         )
     return lines
@@ -203,7 +209,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--jobs", type=int, default=1, help="runs at a time (wall times are then not a quiet machine's)")
     ap.add_argument("--timeout", type=float, default=900.0, help="seconds per run")
     ap.add_argument("--json", help="append every run's figures to this file (JSON lines)")
-    ap.add_argument("--maps", help="a folder: write each case's seed-0 map as a PNG")
+    ap.add_argument("--maps", help="a folder: write each run's map as a PNG")
     ap.add_argument("--config", help="a TOML config (default: the defaults)")
     ap.add_argument("--one", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
