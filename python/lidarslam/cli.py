@@ -167,6 +167,7 @@ def _run_summary(m: dict[str, Any], out: Path) -> None:
         *((label, m.get(key), unit) for label, key, unit in GROUND_TRUTH_ROWS),
         ("pose-graph nodes", slam.get("nodes"), ""),
         ("loop closures", slam.get("loop_closures"), ""),
+        *((("times lost", slam.get("lost"), ""),) if slam.get("lost") else ()),
         ("peak memory", m.get("peak_memory_mb"), "MiB"),
     ]
     _summary(f"lidarslam: {out}", rows)

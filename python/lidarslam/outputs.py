@@ -148,6 +148,13 @@ def write_outputs(
         m["warnings"].append(
             f"{empty} of {len(traj)} scans ({100.0 * empty / len(traj):.0f}%) have no return within range: their poses are held"
         )
+    lost = (result.stats or {}).get("lost") or 0
+    if lost:
+        m["warnings"].append(
+            f"tracking was lost {lost} time{'s' if lost > 1 else ''} (scans in a row that the map did not explain): "
+            "the map was started afresh there, and loop closure ties the new part to the old one only where it "
+            "finds the place again; look at map.png"
+        )
     ordered, comments, note = _strictly_timed(traj)
     if note:
         m.setdefault("warnings", []).append(note)

@@ -127,6 +127,8 @@ impl Slam {
         d.set_item("odometry_fallbacks", s.odometry_fallbacks)?;
         d.set_item("wide_searches", s.wide_searches)?;
         d.set_item("wide_matches", s.wide_matches)?;
+        d.set_item("held_scans", s.held_scans)?;
+        d.set_item("lost", s.lost)?;
         d.set_item("optimize_seconds", s.optimize_seconds)?;
         d.set_item("optimize_run_seconds", s.optimize_run_seconds)?;
         d.set_item("loop_seconds", s.loop_seconds)?;

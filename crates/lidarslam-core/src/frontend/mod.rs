@@ -27,11 +27,15 @@
 //!    better by `odometry_fallback_margin`: a log's odometry can be attached at a wrong
 //!    stamp (the Intel bag's bursty IPC stamps), and the ICP prior would hold a
 //!    corridor's axis to it.
+//!    A scan still matching poorly is held back from the map, and a run of them starts
+//!    it afresh (`lost.rs`).
 //! 3. Motion filter: the scan becomes a pose-graph node only if it moved or turned
 //!    enough since the last node (or enough time passed); nodes are inserted into the
 //!    active submaps. A new submap starts when the newest holds half its scans; the
 //!    oldest is finished (frozen, ready for loop closure) when it holds them all.
 
+mod lost;
+pub use lost::LOST_AFTER;
 mod options;
 mod regime;
 mod track;
@@ -53,6 +57,9 @@ pub struct Tracked {
     pub node: Option<usize>,
     /// Match score (ICP inlier fraction), 1 for the first scan.
     pub score: f64,
+    /// The frontend was lost at this scan (`lost.rs`): its node starts a new map, and
+    /// its pose relative to the node before says nothing.
+    pub lost: bool,
 }
 
 /// Counters of what the frontend did.
@@ -68,6 +75,10 @@ pub struct FrontendStats {
     pub wide_matches: usize,
     /// Scans (with odometry) tracked again from the constant-velocity prediction.
     pub odometry_fallbacks: usize,
+    /// Scans held back from the map: their best match was poor (`lost.rs`)...
+    pub held_scans: usize,
+    /// ...and the times a run of them started the map afresh.
+    pub lost: usize,
 }
 
 /// Local tracking against submaps.
@@ -88,6 +99,8 @@ pub struct Frontend {
     spread: [f64; 2],
     /// The recent scans' steps and prediction errors: is the log sparse?
     motion: regime::MotionHistory,
+    /// The poorly matching scans in a row: is the frontend lost?
+    lost_run: lost::LostRun,
     /// Wall time of each scan-to-submap match (step 2), seconds.
     match_seconds: Vec<f32>,
 }
@@ -114,6 +127,7 @@ impl Frontend {
                 (0.5 * options.wide_window_deg.rad()).powi(2),
             ],
             motion: regime::MotionHistory::default(),
+            lost_run: lost::LostRun::default(),
             match_seconds: Vec::new(),
         })
     }
@@ -158,7 +172,8 @@ impl Frontend {
             return Some(p.compose(&before.between(now)));
         }
         let factor = match self.options.prediction {
-            Prediction::PerScan => 1.0,
+            // Over the scans held back since the last tracked one too (`lost.rs`).
+            Prediction::PerScan => (1 + self.lost_run.held()) as f64,
             Prediction::PerSecond => (stamp - t).max(0.0),
         };
         Some(p.compose(&scale(self.velocity, factor)))
@@ -218,6 +233,26 @@ impl Frontend {
                     }
                 }
                 self.match_seconds.push(t0.elapsed().as_secs_f32());
+                let scans = self.map.submaps()[self.active[0]].scans;
+                match self.lost_run.record(score, scans) {
+                    lost::Verdict::Found => {}
+                    lost::Verdict::Held => {
+                        // Not inserted, not tracked from: the next scan is predicted from
+                        // the last one that matched (see `lost.rs`).
+                        self.stats.held_scans += 1;
+                        return Ok(Tracked {
+                            local: pose,
+                            node: None,
+                            score,
+                            lost: false,
+                        });
+                    }
+                    lost::Verdict::Lost => {
+                        self.stats.held_scans += 1;
+                        self.stats.lost += 1;
+                        return self.start_afresh(stamp, points, score);
+                    }
+                }
                 // The running mean over about the last ten scans.
                 let e = predicted.between(&pose);
                 let a = 0.1;
@@ -245,6 +280,7 @@ impl Frontend {
             local,
             node: None,
             score,
+            lost: false,
         };
         if points.is_empty() {
             return Ok(out);
@@ -284,5 +320,33 @@ impl Frontend {
             self.map.submap_mut(s).finish()?;
         }
         Ok(out)
+    }
+}
+
+impl Frontend {
+    /// The frontend is lost at this scan (`lost.rs`): the active submaps are finished as
+    /// they are, and the scan becomes a node at the last tracked pose (which means
+    /// nothing now) that starts new ones; the motion is forgotten.
+    fn start_afresh(&mut self, stamp: f64, points: &[[f64; 2]], score: f64) -> Result<Tracked> {
+        for s in std::mem::take(&mut self.active) {
+            self.map.submap_mut(s).finish()?;
+        }
+        let local = self.last.map_or(Pose2::IDENTITY, |(_, p)| p);
+        self.velocity = [0.0; 3];
+        self.last = Some((stamp, local));
+        self.motion = regime::MotionHistory::default();
+        let node = self.map.push_node(local, points.to_vec(), score);
+        self.last_node_stamp = stamp;
+        let s = self
+            .map
+            .push_submap(Submap::new(node, local, &self.options.submap)?);
+        self.active.push(s);
+        self.map.submap_mut(s).insert(&Pose2::IDENTITY, points)?;
+        Ok(Tracked {
+            local,
+            node: Some(node),
+            score,
+            lost: true,
+        })
     }
 }

@@ -291,11 +291,16 @@ impl LoopCloser {
         }
         let here = estimate[node];
         let reach = lc.reach();
+        let untied = self.untied(node);
         // Submaps are in anchor order.
         let candidates = (0..submaps.len()).filter(|&s| {
             let submap = &submaps[s];
             if !self.searchable(state, s, node) || jobs.iter().any(|&(t, _)| t == s) {
                 return false;
+            }
+            // Lost and not tied since: every older submap, wherever the estimate puts it.
+            if let Some(start) = untied {
+                return submap.anchor < start;
             }
             let anchor = estimate[submap.anchor];
             let d = (anchor.x - here.x).hypot(anchor.y - here.y);
@@ -350,11 +355,14 @@ impl LoopCloser {
         chosen
     }
 
-    /// Is node `node` due for a global search (see [`super::GlobalSearchOptions`])?
+    /// Is node `node` due for a global search (see [`super::GlobalSearchOptions`])? Always
+    /// at its rhythm while the frontend is lost and not tied since.
     fn global_due(&self, node: usize) -> bool {
         let g = &self.options.global;
         let last_closed = self.closure_log.iter().map(|&(_, n)| n).max();
-        g.every != 0 && node % g.every == 0 && node >= last_closed.unwrap_or(0) + g.after
+        g.every != 0
+            && node % g.every == 0
+            && (self.untied(node).is_some() || node >= last_closed.unwrap_or(0) + g.after)
     }
 
     /// The finished submaps node `node` is searched against at the places that look

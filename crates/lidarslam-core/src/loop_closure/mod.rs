@@ -129,6 +129,9 @@ pub struct LoopCloser {
     places: Vec<place::Place>,
     /// ...of the first this many submaps.
     places_done: usize,
+    /// The node where the frontend was last lost (it started a new map there), while no
+    /// closure has tied that map to the submaps before it.
+    untied_from: Option<usize>,
     stats: LoopStats,
 }
 
@@ -145,12 +148,26 @@ impl LoopCloser {
             global_cursor: 0,
             places: Vec::new(),
             places_done: 0,
+            untied_from: None,
             stats: LoopStats::default(),
         }
     }
 
     pub fn stats(&self) -> LoopStats {
         self.stats
+    }
+
+    /// The frontend was lost at `node` (`frontend/lost.rs`): from it on, the estimate says
+    /// little about where the nodes are against the older submaps. Until a closure ties
+    /// the two, the nodes are also searched against every older submap, however far, by
+    /// the global search at its rhythm (not only after `after` nodes without a closure).
+    pub fn lost_at(&mut self, node: usize) {
+        self.untied_from = Some(node);
+    }
+
+    /// The node from which node `node`'s map is not tied to the older submaps, if it is not.
+    fn untied(&self, node: usize) -> Option<usize> {
+        self.untied_from.filter(|&start| node >= start)
     }
 
     /// Submap `s`'s branch-and-bound target from the cache (most recently used last),

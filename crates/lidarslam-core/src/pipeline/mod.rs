@@ -36,6 +36,11 @@ use executor::{Background, Pending};
 use optimization::Schedule;
 
 /// The information matrix of a constraint with standard deviations `sigma` (metres, radians).
+/// The standard deviations (metres, radians) of the edge into a node where the frontend
+/// was lost: a hundred metres and half a turn, next to nothing against the tracking's and
+/// the closures' centimetres (see `frontend/lost.rs`).
+const LOST_SIGMA: [f64; 2] = [100.0, std::f64::consts::PI];
+
 fn information(sigma: [f64; 2]) -> [[f64; 3]; 3] {
     let (t, r) = (1.0 / (sigma[0] * sigma[0]), 1.0 / (sigma[1] * sigma[1]));
     [[t, 0.0, 0.0], [0.0, t, 0.0], [0.0, 0.0, r]]
@@ -165,12 +170,17 @@ impl Slam {
             }
             self.graph.add_node(global)?;
             if let Some(z) = step {
-                self.graph.add_edge(Edge::new(
-                    node - 1,
-                    node,
-                    z,
-                    information(self.tracking_sigma()),
-                ))?;
+                // A node where the frontend was lost starts a new map: its pose relative
+                // to the node before says nothing, and its edge only keeps the graph in
+                // one piece until loop closure ties the new map to the old one.
+                let sigma = if tracked.lost {
+                    self.loop_closer.lost_at(node);
+                    LOST_SIGMA
+                } else {
+                    self.tracking_sigma()
+                };
+                self.graph
+                    .add_edge(Edge::new(node - 1, node, z, information(sigma)))?;
             }
             self.optimization.node_added();
             if self.options.loop_closure.enabled
@@ -336,6 +346,8 @@ impl Slam {
             odometry_fallbacks: frontend.odometry_fallbacks,
             wide_searches: frontend.wide_searches,
             wide_matches: frontend.wide_matches,
+            held_scans: frontend.held_scans,
+            lost: frontend.lost,
             loop_searches: lc.loop_searches,
             global_searches: lc.global_searches,
             global_closures: lc.global_closures,

@@ -27,6 +27,10 @@ pub struct SlamStats {
     pub wide_searches: usize,
     /// Wide searches whose match replaced the narrower ones'.
     pub wide_matches: usize,
+    /// Scans the frontend held back from the map (their best match was poor), and the
+    /// times a run of them started the map afresh (see `frontend/lost.rs`).
+    pub held_scans: usize,
+    pub lost: usize,
     /// Time optimization took from tracking (copying the graph, waiting for a
     /// background optimization, the final optimizations)...
     pub optimize_seconds: f64,

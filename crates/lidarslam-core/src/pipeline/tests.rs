@@ -202,3 +202,51 @@ fn injected_drift_is_undone_by_loop_closure() {
         "worst error {corrected} m after loop closure, {stats:?}"
     );
 }
+
+/// A kidnapping: one lap and a third of the furnished room (scans 3 cm apart), then the
+/// robot is carried between two scans 0.4 laps ahead along its path (about 5 m, turned
+/// by 144 degrees) and goes on for another lap. Returns the worst position error of the
+/// scans after the kidnap, once the frontend has had the scans it holds back to say it
+/// is lost (`frontend/lost.rs`), and the stats.
+fn kidnapped(options: SlamOptions) -> (f64, SlamStats) {
+    use crate::sim::scan_points;
+    let world = furnished_room(vec![[6.0, 4.5, 0.6], [10.0, 2.0, 0.3], [2.5, 7.5, 0.4]]);
+    let mut slam = Slam::new(options).unwrap();
+    let (kidnap, skipped, steps) = (1300, 400, 2300);
+    let truth = |k: usize| {
+        let a = (if k < kidnap { k } else { k + skipped }) as f64 * std::f64::consts::TAU / 1000.0;
+        Pose2::new(
+            6.0 + 3.5 * a.cos(),
+            4.5 + 2.5 * a.sin(),
+            a + std::f64::consts::FRAC_PI_2,
+        )
+    };
+    for k in 0..steps {
+        slam.add_scan(k as f64 * 0.1, &scan_points(&world, &truth(k), 360, 20.0))
+            .unwrap();
+    }
+    slam.finish().unwrap();
+    let first = truth(0);
+    let worst = slam
+        .trajectory()
+        .iter()
+        .enumerate()
+        .skip(kidnap + crate::frontend::LOST_AFTER)
+        .map(|(k, (_, pose))| {
+            let d = first.between(&truth(k)).between(pose);
+            d.x.hypot(d.y)
+        })
+        .fold(0.0, f64::max);
+    (worst, slam.stats())
+}
+
+/// The kidnapped robot is found lost once, and re-localized: the map of the scans after
+/// the kidnap is tied to the old one by the global search, to within centimetres of the
+/// truth (tracked on from where it was carried from, it is metres off).
+#[test]
+fn a_kidnapped_robot_is_found_lost_and_relocalized() {
+    let (worst, stats) = kidnapped(SlamOptions::default());
+    assert_eq!(stats.lost, 1, "{stats:?}");
+    assert_eq!(stats.held_scans, crate::frontend::LOST_AFTER, "{stats:?}");
+    assert!(worst < 0.05, "worst error {worst} m after the kidnap, {stats:?}");
+}
