@@ -23,10 +23,17 @@
 //!
 //! Until a submap holds [`MIN_SCANS`] scans nothing is held back: the first scans of a
 //! map match only a few others and score low for that alone.
+//!
+//! Off by default (`FrontendOptions::lost_after` = 0): the Freiburg hospital's log has
+//! stretches of five and more scans matching below the bar (people, fast turns) that the
+//! map absorbs when they are inserted and tracked from, and starting afresh there costs
+//! more (BENCHMARKS.md, "A lost state, measured and not kept"). What it lacks is a test
+//! that tells a robot carried elsewhere from a poor stretch here.
 
 /// A scan keeping fewer of its returns matched than this is held back...
 pub(super) const LOST_SCORE: f64 = 0.4;
-/// ...and this many in a row are a robot that is not where the map puts it.
+/// ...and this many in a row are a robot that is not where the map puts it (the
+/// frontend's `lost_after`, 0 by default: never; the kidnapping test sets this).
 pub const LOST_AFTER: usize = 5;
 /// Nothing is held back while the submap tracked against holds fewer scans.
 pub(super) const MIN_SCANS: usize = 10;
@@ -55,13 +62,14 @@ impl LostRun {
     }
 
     /// The verdict on a scan matched with `score` against a submap of `scans` scans.
-    pub fn record(&mut self, score: f64, scans: usize) -> Verdict {
-        if score >= LOST_SCORE || scans < MIN_SCANS {
+    /// `after` scans in a row are lost (0 = never: every scan is found).
+    pub fn record(&mut self, score: f64, scans: usize, after: usize) -> Verdict {
+        if after == 0 || score >= LOST_SCORE || scans < MIN_SCANS {
             self.held = 0;
             return Verdict::Found;
         }
         self.held += 1;
-        if self.held < LOST_AFTER {
+        if self.held < after {
             return Verdict::Held;
         }
         self.held = 0;
@@ -77,20 +85,28 @@ mod tests {
     fn a_run_of_poor_matches_is_lost_and_a_good_one_ends_it() {
         let mut run = LostRun::default();
         for _ in 0..LOST_AFTER - 1 {
-            assert_eq!(run.record(0.1, 50), Verdict::Held);
+            assert_eq!(run.record(0.1, 50, LOST_AFTER), Verdict::Held);
         }
-        assert_eq!(run.record(0.9, 50), Verdict::Found, "a good match ends the run");
+        assert_eq!(run.record(0.9, 50, LOST_AFTER), Verdict::Found, "a good match ends the run");
         for _ in 0..LOST_AFTER - 1 {
-            assert_eq!(run.record(0.1, 50), Verdict::Held);
+            assert_eq!(run.record(0.1, 50, LOST_AFTER), Verdict::Held);
         }
-        assert_eq!(run.record(0.1, 50), Verdict::Lost);
-        assert_eq!(run.record(0.1, 50), Verdict::Held, "a new run starts");
+        assert_eq!(run.record(0.1, 50, LOST_AFTER), Verdict::Lost);
+        assert_eq!(run.record(0.1, 50, LOST_AFTER), Verdict::Held, "a new run starts");
+    }
+
+    #[test]
+    fn off_nothing_is_held_back() {
+        let mut run = LostRun::default();
+        for _ in 0..2 * LOST_AFTER {
+            assert_eq!(run.record(0.0, 50, 0), Verdict::Found);
+        }
     }
 
     #[test]
     fn a_young_submap_holds_nothing_back() {
         let mut run = LostRun::default();
-        assert_eq!(run.record(0.0, MIN_SCANS - 1), Verdict::Found);
-        assert_eq!(run.record(LOST_SCORE, 50), Verdict::Found);
+        assert_eq!(run.record(0.0, MIN_SCANS - 1, LOST_AFTER), Verdict::Found);
+        assert_eq!(run.record(LOST_SCORE, 50, LOST_AFTER), Verdict::Found);
     }
 }

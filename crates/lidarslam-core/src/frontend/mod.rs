@@ -234,7 +234,7 @@ impl Frontend {
                 }
                 self.match_seconds.push(t0.elapsed().as_secs_f32());
                 let scans = self.map.submaps()[self.active[0]].scans;
-                match self.lost_run.record(score, scans) {
+                match self.lost_run.record(score, scans, self.options.lost_after) {
                     lost::Verdict::Found => {}
                     lost::Verdict::Held => {
                         // Not inserted, not tracked from: the next scan is predicted from

@@ -83,6 +83,12 @@ crate::options! {
         pub max_interval_s: f64 = 5.0 => non_negative_or_inf;
         /// Nodes per submap.
         pub scans_per_submap: usize = 40 => count_within(2, 1000);
+        /// Scans in a row matching below `frontend/lost.rs`'s bar after which the frontend
+        /// is lost and starts the map afresh (0 = never: poor scans are inserted and
+        /// tracked from as any other). Off by default: on the Freiburg hospital's log it
+        /// starts afresh where tracking through a poor stretch does better (BENCHMARKS.md,
+        /// "A lost state, measured and not kept").
+        internal lost_after: usize = 0 => count_within(0, 1000);
         /// Submaps: grids, fused points, range.
         pub submap: SubmapOptions = SubmapOptions::default();
         /// ICP refinement of each scan against its submap, held toward the prediction.

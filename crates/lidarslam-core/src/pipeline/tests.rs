@@ -245,7 +245,9 @@ fn kidnapped(options: SlamOptions) -> (f64, SlamStats) {
 /// truth (tracked on from where it was carried from, it is metres off).
 #[test]
 fn a_kidnapped_robot_is_found_lost_and_relocalized() {
-    let (worst, stats) = kidnapped(SlamOptions::default());
+    let mut options = SlamOptions::default();
+    options.frontend.lost_after = crate::frontend::LOST_AFTER;
+    let (worst, stats) = kidnapped(options);
     assert_eq!(stats.lost, 1, "{stats:?}");
     assert_eq!(stats.held_scans, crate::frontend::LOST_AFTER, "{stats:?}");
     assert!(worst < 0.05, "worst error {worst} m after the kidnap, {stats:?}");
