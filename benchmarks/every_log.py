@@ -12,7 +12,7 @@ The cases, each run in its own process (its own peak memory; ``--timeout`` bound
   inject_drift_deg_per_m = 0.5`, `inject_scale = 0.02`: every tracking constraint
   turned and stretched), and Intel kidnapped (scans 6000-8999 cut out, the stamps of
   the rest continuing: the robot carried 26 m between two scans, as
-  the kidnapping test of the `lost` branch does), each in ``--variant-seeds`` runs;
+  `frontend/lost.rs`'s kidnapping test does in simulation), each in ``--variant-seeds`` runs;
 - the eleven corrected CARMEN logs (SOURCES.md, section 2), by the ATE RMSE against
   their corrected poses after the SE(2) least-squares alignment; each laser line is
   one scan and one reference pose, so the two are paired by order (their stamps are
