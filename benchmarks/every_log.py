@@ -258,8 +258,11 @@ def main(argv: list[str] | None = None) -> None:
                 with open(args.json, "a") as f:
                     f.write(json.dumps(row) + "\n")
     print("\n".join(table(rows, chosen, seeds)))
-    corrected = [statistics.median(r["ate_m"] for r in rows if r["label"] == c.label and "ate_m" in r) for c in chosen
-                 if c.kind == "corrected" and any(r["label"] == c.label and "ate_m" in r for r in rows)]
+    by_log: dict[str, list[float]] = {}
+    for r in rows:
+        if "ate_m" in r:
+            by_log.setdefault(r["label"], []).append(r["ate_m"])
+    corrected = [statistics.median(v) for v in by_log.values()]
     if corrected:
         print(f"\ncorrected logs: median of the logs' ATE RMSE {statistics.median(corrected):.3f} m, worst {max(corrected):.3f} m")
 

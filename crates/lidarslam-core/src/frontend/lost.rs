@@ -7,8 +7,8 @@
 //! inserted scan is enough for the next ones to match it, so that the submap follows a
 //! teleported robot into a map that is two places overlaid), nor tracked from (tracked
 //! from, the next scans drift within the retry window to a look-alike fit of the wrong
-//! place: the Intel log cut as `tests/test_kidnapping.py` cuts it was then never found
-//! lost): the next scan is predicted from the last one tracked, its motion repeated once
+//! place: Intel's log with scans 6000-8999 cut out, `benchmarks/every_log.py`'s
+//! kidnapped case, was then never found lost): the next scan is predicted from the last one tracked, its motion repeated once
 //! per scan since. A single such scan is a passer-by filling the
 //! view, a scan taken in a jolt; [`LOST_AFTER`] in a row say that the robot is not where
 //! the map puts it (it was carried, the log skipped a stretch, tracking failed beyond

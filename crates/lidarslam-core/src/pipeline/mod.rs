@@ -35,12 +35,12 @@ use crate::pose_graph::{Edge, PoseGraph, Robust};
 use executor::{Background, Pending};
 use optimization::Schedule;
 
-/// The information matrix of a constraint with standard deviations `sigma` (metres, radians).
 /// The standard deviations (metres, radians) of the edge into a node where the frontend
 /// was lost: a hundred metres and half a turn, next to nothing against the tracking's and
 /// the closures' centimetres (see `frontend/lost.rs`).
 const LOST_SIGMA: [f64; 2] = [100.0, std::f64::consts::PI];
 
+/// The information matrix of a constraint with standard deviations `sigma` (metres, radians).
 fn information(sigma: [f64; 2]) -> [[f64; 3]; 3] {
     let (t, r) = (1.0 / (sigma[0] * sigma[0]), 1.0 / (sigma[1] * sigma[1]));
     [[t, 0.0, 0.0], [0.0, t, 0.0], [0.0, 0.0, r]]
