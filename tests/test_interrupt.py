@@ -105,3 +105,39 @@ def test_a_requested_stop_interrupts_add_scan_once():
     # child process: the request is the process's.
     p = subprocess.run([sys.executable, "-c", ADD_SCAN_CHILD], capture_output=True, text=True, timeout=120)
     assert p.stdout.split() == ["interrupted", "fresh", "ok"], (p.stdout, p.stderr)
+
+
+def test_numpys_api_is_looked_up_when_the_core_loads_not_in_a_later_call():
+    """rust-numpy runs Python code (numpy.lib.NumpyVersion) on its first look-up of
+    numpy's C API and panics if it raises; a signal's exception raised there made a
+    run interrupted at its first scan exit as a bug (1) instead of 128 + the signal.
+    The core looks the API up while it loads: once loaded, a failing NumpyVersion
+    cannot reach a call's array arguments."""
+    child = """
+import numpy as np
+import numpy.lib
+from lidarslam import _core
+def interrupted(*_):
+    raise KeyboardInterrupt("a signal, in the middle of the look-up")
+numpy.lib.NumpyVersion = interrupted
+rays = _core.cast_rays(np.zeros((1, 4)), np.zeros((0, 3)), np.zeros((1, 3)), np.zeros(3), 1.0)
+print(rays.shape)
+"""
+    done = subprocess.run([sys.executable, "-c", child], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.strip() == "(1, 3)"
+
+
+def test_a_panic_after_a_signal_is_reported_as_the_interruption(monkeypatch):
+    """Any other glue code that runs Python (and so a signal's handler) inside a core
+    call turns the handler's exception into a panic: after a signal, the command ends
+    as interrupted, not as a bug."""
+    from lidarslam import cli, interrupt
+
+    class PanicException(BaseException):  # pyo3_runtime's, by name
+        pass
+
+    monkeypatch.setattr(interrupt, "last_signal", None)
+    assert cli.failure(PanicException("boom"))[0] == 1
+    monkeypatch.setattr(interrupt, "last_signal", int(signal.SIGTERM))
+    assert cli.failure(PanicException("boom")) == (128 + signal.SIGTERM, "lidarslam: interrupted (SIGTERM)")

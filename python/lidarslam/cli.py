@@ -70,6 +70,10 @@ def failure(e: BaseException) -> tuple[int, str] | None:
         return None
     if isinstance(e, KeyboardInterrupt):
         return interrupt.outcome(e.signum if isinstance(e, interrupt.Interrupted) else None)
+    if type(e).__name__ == "PanicException" and interrupt.last_signal is not None:
+        # A signal's exception raised inside Python code that the core's glue called
+        # (numpy's API look-up) surfaces as a panic: the user asked to stop, so say so.
+        return interrupt.outcome(interrupt.last_signal)
     if isinstance(e, (InputError, ValueError, OSError)):
         return 2, f"lidarslam: error: {_first_line(e)}"
     if isinstance(e, ArithmeticError):

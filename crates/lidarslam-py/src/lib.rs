@@ -15,9 +15,35 @@ mod slam;
 
 use pyo3::prelude::*;
 
+/// rust-numpy looks numpy's C API up on its first use, running Python code
+/// (`numpy.lib.NumpyVersion`) on the way, and panics if that raises. A terminating
+/// signal's handler raises at any bytecode (`lidarslam.interrupt`), so a Ctrl-C landing
+/// there turned the first array argument of a run into a panic. The same steps are run
+/// here first, fallibly, so that an interruption while the module loads is a plain
+/// exception, and the API is in place before any call.
+fn look_up_numpy_api(py: Python<'_>) -> PyResult<()> {
+    let numpy = PyModule::import(py, "numpy")?;
+    let version = numpy.getattr("__version__")?;
+    let parsed = PyModule::import(py, "numpy.lib")?
+        .getattr("NumpyVersion")?
+        .call1((version,))?;
+    let major: u8 = parsed.getattr("major")?.extract()?;
+    PyModule::import(
+        py,
+        if major >= 2 {
+            "numpy._core.multiarray"
+        } else {
+            "numpy.core.multiarray"
+        },
+    )?;
+    let _ = numpy::PyArray1::<f64>::zeros(py, 0, false);
+    Ok(())
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
+    look_up_numpy_api(py)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("InputError", py.get_type::<errors::InputError>())?;
     m.add("IoError", py.get_type::<errors::IoError>())?;

@@ -87,12 +87,20 @@ mod tests {
         for _ in 0..LOST_AFTER - 1 {
             assert_eq!(run.record(0.1, 50, LOST_AFTER), Verdict::Held);
         }
-        assert_eq!(run.record(0.9, 50, LOST_AFTER), Verdict::Found, "a good match ends the run");
+        assert_eq!(
+            run.record(0.9, 50, LOST_AFTER),
+            Verdict::Found,
+            "a good match ends the run"
+        );
         for _ in 0..LOST_AFTER - 1 {
             assert_eq!(run.record(0.1, 50, LOST_AFTER), Verdict::Held);
         }
         assert_eq!(run.record(0.1, 50, LOST_AFTER), Verdict::Lost);
-        assert_eq!(run.record(0.1, 50, LOST_AFTER), Verdict::Held, "a new run starts");
+        assert_eq!(
+            run.record(0.1, 50, LOST_AFTER),
+            Verdict::Held,
+            "a new run starts"
+        );
     }
 
     #[test]

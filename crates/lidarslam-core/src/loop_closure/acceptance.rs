@@ -105,7 +105,10 @@ impl LoopCloser {
 
     /// Records an accepted closure (later decisions measure the unclosed path from it).
     fn accept(&mut self, out: &mut Vec<Accepted>, anchor: usize, node: usize, pose: Pose2) {
-        if self.untied_from.is_some_and(|start| anchor < start && node >= start) {
+        if self
+            .untied_from
+            .is_some_and(|start| anchor < start && node >= start)
+        {
             self.untied_from = None;
         }
         self.closure_log.push((anchor, node));

@@ -250,5 +250,8 @@ fn a_kidnapped_robot_is_found_lost_and_relocalized() {
     let (worst, stats) = kidnapped(options);
     assert_eq!(stats.lost, 1, "{stats:?}");
     assert_eq!(stats.held_scans, crate::frontend::LOST_AFTER, "{stats:?}");
-    assert!(worst < 0.05, "worst error {worst} m after the kidnap, {stats:?}");
+    assert!(
+        worst < 0.05,
+        "worst error {worst} m after the kidnap, {stats:?}"
+    );
 }
