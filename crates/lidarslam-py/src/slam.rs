@@ -121,6 +121,8 @@ impl Slam {
         d.set_item("global_searches", s.global_searches)?;
         d.set_item("global_closures", s.global_closures)?;
         d.set_item("global_ambiguous", s.global_ambiguous)?;
+        d.set_item("closures_inconsistent", s.closures_inconsistent)?;
+        d.set_item("closures_retracted", s.closures_retracted)?;
         d.set_item("optimizations", s.optimizations)?;
         d.set_item("correlative_runs", s.correlative_runs)?;
         d.set_item("retries", s.retries)?;

@@ -2,7 +2,7 @@
 //! current estimate and each other
 //! ([`LoopCloser::decide`]).
 
-use super::{Found, LoopCloser, Planned, State, Tentative};
+use super::{consistency, Found, LoopCloser, Planned, State, Tentative};
 use crate::error::Result;
 use crate::geometry::Pose2;
 
@@ -12,6 +12,18 @@ pub struct Accepted {
     pub anchor: usize,
     pub node: usize,
     pub pose: Pose2,
+}
+
+/// What [`LoopCloser::consistent_set`] makes of a candidate closure.
+#[derive(Debug, PartialEq)]
+enum Decision {
+    /// It enters the graph with the first entries of `tentative` (they agree with it and
+    /// with each other); the second ones, accepted closures it contradicts, leave it.
+    Accept(Vec<usize>, Vec<usize>),
+    /// No closure agrees with it yet.
+    Wait,
+    /// A larger consistent set of accepted closures contradicts it.
+    Contradicted,
 }
 
 impl LoopCloser {
@@ -73,25 +85,45 @@ impl LoopCloser {
             // `confirm_all`), and every global one, waits for a second one, from another
             // node, that agrees with it through the tracking between the two nodes. How
             // far it moves the node does not matter: drift is what a closure corrects.
+            // Then it and the closures agreeing with it enter the graph together, if no
+            // larger consistent set of accepted closures nearby contradicts them
+            // (`consistency.rs`).
             self.tentative
-                .retain(|t| t.node + lc.confirm_within >= node);
-            let mut confirmed = false;
-            for k in 0..self.tentative.len() {
-                let t = self.tentative[k];
-                if t.node == node || !self.agrees(state, &t, anchor, node, &c.pose) {
-                    continue;
+                .retain(|t| t.node + 2 * lc.confirm_within >= node);
+            let candidate = Tentative {
+                node,
+                anchor,
+                pose: c.pose,
+                accepted: false,
+                global,
+            };
+            let confirmed = match self.consistent_set(state, &candidate) {
+                Decision::Accept(members, rivals) => {
+                    for k in rivals {
+                        let t = &mut self.tentative[k];
+                        t.accepted = false;
+                        self.retracted.push((t.anchor, t.node));
+                        self.retracted_all.insert((t.anchor, t.node));
+                        self.stats.retracted += 1;
+                    }
+                    for k in members {
+                        let t = self.tentative[k];
+                        if !t.accepted {
+                            self.tentative[k].accepted = true;
+                            self.stats.global_closures += t.global as usize;
+                            self.accept(&mut accepted, t.anchor, t.node, t.pose);
+                        }
+                    }
+                    self.stats.global_closures += global as usize;
+                    self.accept(&mut accepted, anchor, node, c.pose);
+                    true
                 }
-                confirmed = true;
-                if !t.accepted {
-                    self.tentative[k].accepted = true;
-                    self.stats.global_closures += t.global as usize;
-                    self.accept(&mut accepted, t.anchor, t.node, t.pose);
+                Decision::Contradicted => {
+                    self.stats.inconsistent += 1;
+                    false
                 }
-            }
-            if confirmed {
-                self.stats.global_closures += global as usize;
-                self.accept(&mut accepted, anchor, node, c.pose);
-            }
+                Decision::Wait => false,
+            };
             self.tentative.push(Tentative {
                 node,
                 anchor,
@@ -101,6 +133,98 @@ impl LoopCloser {
             });
         }
         Ok(accepted)
+    }
+
+    /// Does candidate `c` join a consistent set that enters the graph? Its partners: the
+    /// closures of other nodes within `confirm_within` nodes of it that agree with it
+    /// ([`Self::agrees`]). Without one it waits. With them, the accepted closures of nodes
+    /// within `confirm_within` of any of them that contradict it (beyond the tolerance
+    /// grown by drift over the distance between the anchors, [`Self::contradicts`]) are its
+    /// rivals; `c` enters with the largest mutually consistent set of its partners only
+    /// if that set, `c` included, is larger than every consistent set of partners and
+    /// rivals without it (a tie is not enough: a look-alike place gives a pair), and then
+    /// its rivals leave the graph: of two sets that contradict each other, the larger
+    /// stays.
+    fn consistent_set(&self, state: State<'_>, c: &Tentative) -> Decision {
+        let within = self.options.confirm_within;
+        let others = |k: &usize| self.tentative[*k].node != c.node;
+        let partners: Vec<usize> = (0..self.tentative.len())
+            .filter(others)
+            .filter(|&k| {
+                let t = &self.tentative[k];
+                t.node + within >= c.node && self.agrees(state, t, c.anchor, c.node, &c.pose)
+            })
+            .collect();
+        let Some(earliest) = partners.iter().map(|&k| self.tentative[k].node).min() else {
+            return Decision::Wait;
+        };
+        let rivals: Vec<usize> = (0..self.tentative.len())
+            .filter(others)
+            .filter(|&k| {
+                let t = &self.tentative[k];
+                t.accepted
+                    && t.node + within >= earliest
+                    && !partners.contains(&k)
+                    && self.contradicts(state, t, c)
+            })
+            .collect();
+        let agree = |i: usize, j: usize| {
+            let (a, b) = (&self.tentative[i], &self.tentative[j]);
+            self.agrees(state, a, b.anchor, b.node, &b.pose)
+        };
+        let with_c: Vec<usize> =
+            consistency::largest_clique(partners.len(), |i, j| agree(partners[i], partners[j]))
+                .into_iter()
+                .map(|i| partners[i])
+                .collect();
+        if rivals.is_empty() {
+            return Decision::Accept(with_c, rivals);
+        }
+        let all: Vec<usize> = partners.iter().chain(&rivals).copied().collect();
+        let without_c = consistency::largest_clique(all.len(), |i, j| agree(all[i], all[j]));
+        if with_c.len() + 1 > without_c.len() {
+            Decision::Accept(with_c, rivals)
+        } else {
+            Decision::Contradicted
+        }
+    }
+
+    /// Does accepted closure `t` contradict candidate `c` beyond what drift between their
+    /// anchors allows? The tolerance of [`Self::agrees`], grown by `drift_rate` times the
+    /// stretch of tracking that closures do not tie between the two anchors
+    /// ([`consistency::tied_distance`]): the map between two places tied only by a long
+    /// stretch of tracking is as wrong as drift has made it, and the closure correcting
+    /// that drift must not be taken for a contradiction. Only the closures the estimate
+    /// reflects tie: one accepted since the last optimization has not yet moved it.
+    fn contradicts(&self, state: State<'_>, t: &Tentative, c: &Tentative) -> bool {
+        let d = self.mismatch(state, t, c.anchor, c.node, &c.pose);
+        let tied = if t.anchor == c.anchor {
+            0.0
+        } else {
+            consistency::tied_distance(state.map, &self.ties(), t.anchor, c.anchor)
+        };
+        let grow = 1.0 + self.options.global.drift_rate * tied / self.options.confirm_m.max(1e-9);
+        let (linear, angular) = (
+            self.options.confirm_m * grow,
+            self.options.confirm_deg.rad() * grow,
+        );
+        d.x.hypot(d.y) > linear || d.theta.abs() > angular
+    }
+
+    /// The accepted closures, as (anchor, node), that a larger consistent set has
+    /// contradicted since the last call: they are to leave the graph.
+    pub fn take_retracted(&mut self) -> Vec<(usize, usize)> {
+        std::mem::take(&mut self.retracted)
+    }
+
+    /// The accepted closures that tie places together in the estimate: those an applied
+    /// optimization held, less the retracted ones.
+    fn ties(&self) -> Vec<(usize, usize)> {
+        self.closure_log[..self.reflected.min(self.closure_log.len())]
+            .iter()
+            .filter(|c| !self.retracted_all.contains(c))
+            .copied()
+            .collect()
     }
 
     /// Records an accepted closure (later decisions measure the unclosed path from it).
@@ -140,6 +264,18 @@ impl LoopCloser {
         node: usize,
         pose: &Pose2,
     ) -> bool {
+        self.within_confirm_tolerance(&self.mismatch(state, t, anchor, node, pose))
+    }
+
+    /// How far the two ways to node `node` from `t.node` of [`Self::agrees`] differ.
+    fn mismatch(
+        &self,
+        state: State<'_>,
+        t: &Tentative,
+        anchor: usize,
+        node: usize,
+        pose: &Pose2,
+    ) -> Pose2 {
         let nodes = state.estimate;
         let via_closures = t
             .pose
@@ -148,7 +284,7 @@ impl LoopCloser {
             .compose(pose);
         let local = state.map.nodes_local();
         let via_tracking = local[t.node].between(&local[node]);
-        self.within_confirm_tolerance(&via_tracking.between(&via_closures))
+        via_tracking.between(&via_closures)
     }
 
     fn within_confirm_tolerance(&self, d: &Pose2) -> bool {

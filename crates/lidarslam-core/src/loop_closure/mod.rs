@@ -21,7 +21,11 @@
 //!    than `confirm_m` / `confirm_deg` waits for a second one, from another node, that
 //!    agrees with it (`confirm_all`, `confirm_within`), however far it moves the node
 //!    (drift is what it corrects; a limit on the correction, tried, held back the true
-//!    closures of a drifted loop: `injected_drift_is_undone_by_loop_closure`).
+//!    closures of a drifted loop: `injected_drift_is_undone_by_loop_closure`). The
+//!    closures that agree enter together only if no larger mutually consistent set of
+//!    accepted closures nearby contradicts them (pairwise consistency maximization,
+//!    Mangelson et al. 2018; `consistency.rs`): a look-alike place gives a consistent
+//!    pair of wrong closures, but the closures around it put the robot elsewhere.
 //! 5. The constraint enters the pose graph with a robust (Huber) kernel
 //!    (`[slam.pose_graph] closure_kernel`), so that a false closure that passed 2-4 has bounded
 //!    influence instead of bending the map.
@@ -30,6 +34,7 @@
 //! submap), `global.rs` (the search that does not trust the estimate),
 //! `place.rs` (what a place looks like at any heading: the global search's optional
 //! place candidates),
+//! `consistency.rs` (which closures agree: the largest consistent set),
 //! `candidates.rs` (which submaps a node is searched against, and in which windows:
 //! [`LoopCloser::plan`]), `acceptance.rs` (step 4: [`LoopCloser::decide`]).
 //!
@@ -40,11 +45,13 @@
 
 mod acceptance;
 mod candidates;
+mod consistency;
 mod global;
 mod options;
 pub mod place;
 mod search;
 
+use std::collections::BTreeSet;
 use std::sync::{Arc, OnceLock};
 
 pub use acceptance::Accepted;
@@ -90,6 +97,12 @@ pub struct LoopStats {
     pub global_closures: usize,
     /// Global closures dropped because another from the same node put it elsewhere.
     pub global_ambiguous: usize,
+    /// Closures dropped because a larger consistent set of accepted closures nearby
+    /// contradicts them (`consistency.rs`).
+    pub inconsistent: usize,
+    /// Accepted closures taken out of the graph again: a larger consistent set
+    /// contradicted them.
+    pub retracted: usize,
 }
 
 /// A loop closure waiting for (or having had) confirmation: node `node`'s pose in node
@@ -132,6 +145,14 @@ pub struct LoopCloser {
     /// The node where the frontend was last lost (it started a new map there), while no
     /// closure has tied that map to the submaps before it.
     untied_from: Option<usize>,
+    /// The graph's estimate reflects the first this many accepted closures (those of the
+    /// last optimization applied): only they tie places together in it.
+    reflected: usize,
+    /// Accepted closures contradicted by a larger consistent set, not yet taken out of
+    /// the graph (`take_retracted`)...
+    retracted: Vec<(usize, usize)>,
+    /// ...and all ever retracted.
+    retracted_all: BTreeSet<(usize, usize)>,
     stats: LoopStats,
 }
 
@@ -149,6 +170,9 @@ impl LoopCloser {
             places: Vec::new(),
             places_done: 0,
             untied_from: None,
+            reflected: 0,
+            retracted: Vec::new(),
+            retracted_all: BTreeSet::new(),
             stats: LoopStats::default(),
         }
     }
@@ -163,6 +187,12 @@ impl LoopCloser {
     /// the global search at its rhythm (not only after `after` nodes without a closure).
     pub fn lost_at(&mut self, node: usize) {
         self.untied_from = Some(node);
+    }
+
+    /// The graph's estimate now reflects the first `closures` accepted closures (an
+    /// optimization that held them has put its poses into it).
+    pub fn estimate_reflects(&mut self, closures: usize) {
+        self.reflected = closures;
     }
 
     /// The node from which node `node`'s map is not tied to the older submaps, if it is not.

@@ -39,7 +39,8 @@ crate::options! {
         internal wide_min_score: f64 = 0.65 => fraction;
         /// A closure that moves its node away from the current estimate waits until another
         /// one, found within this many nodes of it, agrees with it (0 = no confirmation
-        /// needed)...
+        /// needed); accepted closures of nodes within this many of those that contradict
+        /// them are their rivals (`consistency.rs`)...
         internal confirm_within: usize = 100;
         /// ...to within this many metres...
         internal confirm_m: f64 = 0.3 => non_negative;

@@ -222,6 +222,7 @@ impl Slam {
         self.loop_search = Some(search);
         self.optimization.start_if_due(
             self.options.pose_graph.optimize_every,
+            self.stats.loop_closures,
             self.options.pose_graph.iterations,
             node + self.options.pose_graph.apply_lag * self.options.loop_closure.every.max(1),
             &self.graph,
@@ -254,7 +255,15 @@ impl Slam {
             estimate: self.graph.nodes(),
             map: self.frontend.map(),
         };
+        self.loop_closer
+            .estimate_reflects(self.optimization.absorbed());
         let accepted = self.loop_closer.decide(state, search.planned, found)?;
+        let retracted = self.loop_closer.take_retracted();
+        if !retracted.is_empty() {
+            self.graph.remove_edges_where(|e, _| {
+                e.to > e.from + 1 && retracted.contains(&(e.from, e.to))
+            });
+        }
         for c in accepted {
             let edge = Edge::new(c.anchor, c.node, c.pose, information(self.closure_sigma()))
                 .with_kernel(Robust::Huber(self.options.pose_graph.closure_kernel));
@@ -352,6 +361,8 @@ impl Slam {
             global_searches: lc.global_searches,
             global_closures: lc.global_closures,
             global_ambiguous: lc.global_ambiguous,
+            closures_inconsistent: lc.inconsistent,
+            closures_retracted: lc.retracted,
             ..self.stats
         }
     }

@@ -18,6 +18,8 @@ use crate::pose_graph::PoseGraph;
 /// poses replace the graph's at search node `apply_at` (or at `finish`).
 struct Running {
     apply_at: usize,
+    /// The closures in the graph when it started (the first this many accepted).
+    closures: usize,
     /// The optimized poses of the copy's nodes, and the optimizer's seconds.
     pending: Pending<Result<(Vec<Pose2>, f64)>>,
 }
@@ -30,6 +32,9 @@ pub(crate) struct Schedule {
     /// Closures added since the last optimization started.
     pending_closures: usize,
     nodes_since_optimize: usize,
+    /// The graph's poses reflect the first this many closures: those of the last
+    /// optimization whose poses were put into it.
+    absorbed: usize,
 }
 
 impl Schedule {
@@ -39,6 +44,11 @@ impl Schedule {
 
     pub(crate) fn closure_added(&mut self) {
         self.pending_closures += 1;
+    }
+
+    /// How many of the accepted closures (the first, in order) the graph's poses reflect.
+    pub(crate) fn absorbed(&self) -> usize {
+        self.absorbed
     }
 
     /// Puts a running optimization's poses into `graph` if they are due at search node
@@ -55,6 +65,7 @@ impl Schedule {
             .is_some_and(|o| node.is_none_or(|n| n >= o.apply_at))
         {
             let done = self.running.take().expect("checked");
+            self.absorbed = done.closures;
             apply(done, graph, stats)?;
         }
         Ok(())
@@ -62,9 +73,12 @@ impl Schedule {
 
     /// Starts the optimization of a copy of `graph` if none is running, closures have
     /// arrived and `every` nodes have passed; its poses apply at search node `apply_at`.
+    /// `closures`: how many closures the graph holds.
+    #[allow(clippy::too_many_arguments)]
     pub(crate) fn start_if_due(
         &mut self,
         every: usize,
+        closures: usize,
         iterations: usize,
         apply_at: usize,
         graph: &PoseGraph,
@@ -82,7 +96,11 @@ impl Schedule {
             let report = LevenbergMarquardt::new(options)?.optimize(&mut copy)?;
             Ok((copy.nodes().to_vec(), report.seconds))
         });
-        self.running = Some(Running { apply_at, pending });
+        self.running = Some(Running {
+            apply_at,
+            closures,
+            pending,
+        });
         self.pending_closures = 0;
         self.nodes_since_optimize = 0;
         stats.optimize_seconds += t0.elapsed().as_secs_f64();

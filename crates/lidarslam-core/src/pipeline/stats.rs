@@ -14,6 +14,10 @@ pub struct SlamStats {
     pub global_closures: usize,
     /// Global closures dropped because another from the same node put it elsewhere.
     pub global_ambiguous: usize,
+    /// Closures dropped as contradicted by a larger consistent set of accepted ones.
+    pub closures_inconsistent: usize,
+    /// Accepted closures taken out of the graph when a larger consistent set contradicted them.
+    pub closures_retracted: usize,
     /// Closures removed as outliers by the final optimization.
     pub closures_removed: usize,
     pub optimizations: usize,

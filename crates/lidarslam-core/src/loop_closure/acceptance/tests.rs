@@ -81,3 +81,97 @@ fn closures_agree_through_the_tracking_between_them() {
         .compose(&Pose2::new(0.0, 0.0, 0.1));
     assert!(!lc.agrees(state, &t, 1, 3, &turned));
 }
+
+/// Node `n`'s closure to node 0 on a straight line: the truth, or moved by `wrong` in
+/// node 0's frame (a look-alike place); accepted or waiting.
+fn to_start(map: &MapStore, n: usize, wrong: Option<Pose2>, accepted: bool) -> Tentative {
+    let truth = map.nodes_local()[0].between(&map.nodes_local()[n]);
+    Tentative {
+        node: n,
+        anchor: 0,
+        pose: wrong.map_or(truth, |w| w.compose(&truth)),
+        accepted,
+        global: true,
+    }
+}
+
+#[test]
+fn a_consistent_pair_loses_to_a_larger_set_of_accepted_closures_it_contradicts() {
+    let poses: Vec<Pose2> = (0..300)
+        .map(|k| Pose2::new(k as f64 * 0.5, 0.0, 0.0))
+        .collect();
+    let (map, estimate) = map_of(&poses);
+    let state = State {
+        estimate: &estimate,
+        map: &map,
+    };
+    let wrong = Some(Pose2::new(10.0, 0.0, 1.0));
+    let mut lc = closer();
+    // A pair of wrong closures agree with each other through the tracking between them.
+    lc.tentative.push(to_start(&map, 255, wrong, false));
+    let c = to_start(&map, 260, wrong, false);
+    assert_eq!(
+        lc.consistent_set(state, &c),
+        Decision::Accept(vec![0], vec![])
+    );
+    // Two accepted closures of nodes nearby put the robot elsewhere: a tie, not enough.
+    lc.tentative.push(to_start(&map, 200, None, true));
+    lc.tentative.push(to_start(&map, 205, None, true));
+    assert_eq!(lc.consistent_set(state, &c), Decision::Contradicted);
+    // One accepted closure: the pair is the larger set, and the closure it contradicts
+    // is to leave the graph.
+    lc.tentative.pop();
+    assert_eq!(
+        lc.consistent_set(state, &c),
+        Decision::Accept(vec![0], vec![1])
+    );
+    // Accepted closures of nodes farther back than `confirm_within` from the pair are
+    // not its rivals.
+    lc.tentative.pop();
+    lc.tentative.push(to_start(&map, 120, None, true));
+    lc.tentative.push(to_start(&map, 125, None, true));
+    assert_eq!(
+        lc.consistent_set(state, &c),
+        Decision::Accept(vec![0], vec![])
+    );
+}
+
+#[test]
+fn a_closure_correcting_drift_is_no_contradiction_of_closures_tied_only_by_tracking() {
+    let poses: Vec<Pose2> = (0..300)
+        .map(|k| Pose2::new(k as f64 * 0.5, 0.0, 0.0))
+        .collect();
+    let (map, estimate) = map_of(&poses);
+    let state = State {
+        estimate: &estimate,
+        map: &map,
+    };
+    let mut lc = closer();
+    // Accepted closures of nodes 200 and 205 to node 100, and a pair of node 255 and
+    // 260 to node 0 that the estimate says is 2 m off: drift over the 50 m of tracking
+    // from node 0 to node 100 that no closure ties.
+    let drift = Some(Pose2::new(2.0, 0.0, 0.05));
+    for n in [200, 205] {
+        let t = to_start(&map, n, None, true);
+        lc.tentative.push(Tentative {
+            anchor: 100,
+            pose: poses[100].between(&poses[n]),
+            ..t
+        });
+    }
+    lc.tentative.push(to_start(&map, 255, drift, false));
+    let c = to_start(&map, 260, drift, false);
+    assert_eq!(
+        lc.consistent_set(state, &c),
+        Decision::Accept(vec![2], vec![])
+    );
+    // A closure tying node 0 to node 100 (node 101's, to node 0) that the estimate does
+    // not reflect yet changes nothing; once an optimization has put it in, they contradict.
+    lc.closure_log.push((0, 101));
+    assert_eq!(
+        lc.consistent_set(state, &c),
+        Decision::Accept(vec![2], vec![])
+    );
+    lc.estimate_reflects(1);
+    assert_eq!(lc.consistent_set(state, &c), Decision::Contradicted);
+}
