@@ -14,6 +14,12 @@ pub struct Accepted {
     pub pose: Pose2,
 }
 
+/// A closure contradicts another when they miss each other by more than this many times
+/// the tolerance within which they agree: in between, the mismatch is neither agreement
+/// nor contradiction (the estimate between two anchors moves by about a tolerance from
+/// one optimization to the next).
+const CONTRADICTION: f64 = 2.0;
+
 /// What [`LoopCloser::consistent_set`] makes of a candidate closure.
 #[derive(Debug, PartialEq)]
 enum Decision {
@@ -142,7 +148,8 @@ impl LoopCloser {
     /// grown by drift over the distance between the anchors, [`Self::contradicts`]) are its
     /// rivals; `c` enters with the largest mutually consistent set of its partners only
     /// if that set, `c` included, is larger than every consistent set of partners and
-    /// rivals without it (a tie is not enough: a look-alike place gives a pair), and then
+    /// rivals without it, counted in nodes (a tie is not enough: a look-alike place gives
+    /// a pair), and then
     /// its rivals leave the graph: of two sets that contradict each other, the larger
     /// stays.
     fn consistent_set(&self, state: State<'_>, c: &Tentative) -> Decision {
@@ -182,7 +189,22 @@ impl LoopCloser {
         }
         let all: Vec<usize> = partners.iter().chain(&rivals).copied().collect();
         let without_c = consistency::largest_clique(all.len(), |i, j| agree(all[i], all[j]));
-        if with_c.len() + 1 > without_c.len() {
+        // Sets are compared by the nodes that made them: two closures of one node to
+        // neighbouring submaps are one view of the place, not two.
+        let nodes = |set: &mut dyn Iterator<Item = usize>| {
+            let mut n: Vec<usize> = set.collect();
+            n.sort_unstable();
+            n.dedup();
+            n.len()
+        };
+        let with = nodes(
+            &mut with_c
+                .iter()
+                .map(|&k| self.tentative[k].node)
+                .chain([c.node]),
+        );
+        let without = nodes(&mut without_c.iter().map(|&i| self.tentative[all[i]].node));
+        if with > without {
             Decision::Accept(with_c, rivals)
         } else {
             Decision::Contradicted
@@ -203,7 +225,8 @@ impl LoopCloser {
         } else {
             consistency::tied_distance(state.map, &self.ties(), t.anchor, c.anchor)
         };
-        let grow = 1.0 + self.options.global.drift_rate * tied / self.options.confirm_m.max(1e-9);
+        let grow = CONTRADICTION
+            * (1.0 + self.options.global.drift_rate * tied / self.options.confirm_m.max(1e-9));
         let (linear, angular) = (
             self.options.confirm_m * grow,
             self.options.confirm_deg.rad() * grow,
