@@ -125,6 +125,16 @@ fn a_consistent_pair_loses_to_a_larger_set_of_accepted_closures_it_contradicts()
         lc.consistent_set(state, &c),
         Decision::Accept(vec![0], vec![1])
     );
+    // Two accepted closures of one node, to neighbouring submaps, are one view of the
+    // place: the pair of two nodes wins against them.
+    let to_next = Tentative {
+        anchor: 1,
+        pose: map.nodes_local()[1].between(&map.nodes_local()[200]),
+        ..to_start(&map, 200, None, true)
+    };
+    lc.tentative.push(to_next);
+    assert_eq!(lc.consistent_set(state, &c), Decision::Accept(vec![0], vec![1, 2]));
+    lc.tentative.pop();
     // Accepted closures of nodes farther back than `confirm_within` from the pair are
     // not its rivals.
     lc.tentative.pop();
