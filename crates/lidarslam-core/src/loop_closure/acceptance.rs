@@ -2,6 +2,8 @@
 //! current estimate and each other
 //! ([`LoopCloser::decide`]).
 
+use std::collections::BTreeSet;
+
 use super::{consistency, Found, LoopCloser, Planned, State, Tentative};
 use crate::error::Result;
 use crate::geometry::Pose2;
@@ -149,9 +151,8 @@ impl LoopCloser {
     /// rivals; `c` enters with the largest mutually consistent set of its partners only
     /// if that set, `c` included, is larger than every consistent set of partners and
     /// rivals without it, counted in nodes (a tie is not enough: a look-alike place gives
-    /// a pair), and then
-    /// its rivals leave the graph: of two sets that contradict each other, the larger
-    /// stays.
+    /// a pair), and then its rivals leave the graph: of two sets that contradict each
+    /// other, the larger stays.
     fn consistent_set(&self, state: State<'_>, c: &Tentative) -> Decision {
         let within = self.options.confirm_within;
         let others = |k: &usize| self.tentative[*k].node != c.node;
@@ -165,6 +166,7 @@ impl LoopCloser {
         let Some(earliest) = partners.iter().map(|&k| self.tentative[k].node).min() else {
             return Decision::Wait;
         };
+        let ties = self.ties();
         let rivals: Vec<usize> = (0..self.tentative.len())
             .filter(others)
             .filter(|&k| {
@@ -172,7 +174,7 @@ impl LoopCloser {
                 t.accepted
                     && t.node + within >= earliest
                     && !partners.contains(&k)
-                    && self.contradicts(state, t, c)
+                    && self.contradicts(state, &ties, t, c)
             })
             .collect();
         let agree = |i: usize, j: usize| {
@@ -191,20 +193,10 @@ impl LoopCloser {
         let without_c = consistency::largest_clique(all.len(), |i, j| agree(all[i], all[j]));
         // Sets are compared by the nodes that made them: two closures of one node to
         // neighbouring submaps are one view of the place, not two.
-        let nodes = |set: &mut dyn Iterator<Item = usize>| {
-            let mut n: Vec<usize> = set.collect();
-            n.sort_unstable();
-            n.dedup();
-            n.len()
-        };
-        let with = nodes(
-            &mut with_c
-                .iter()
-                .map(|&k| self.tentative[k].node)
-                .chain([c.node]),
-        );
-        let without = nodes(&mut without_c.iter().map(|&i| self.tentative[all[i]].node));
-        if with > without {
+        let node_of = |k: usize| self.tentative[k].node;
+        let with: BTreeSet<usize> = with_c.iter().map(|&k| node_of(k)).chain([c.node]).collect();
+        let without: BTreeSet<usize> = without_c.iter().map(|&i| node_of(all[i])).collect();
+        if with.len() > without.len() {
             Decision::Accept(with_c, rivals)
         } else {
             Decision::Contradicted
@@ -218,20 +210,23 @@ impl LoopCloser {
     /// stretch of tracking is as wrong as drift has made it, and the closure correcting
     /// that drift must not be taken for a contradiction. Only the closures the estimate
     /// reflects tie: one accepted since the last optimization has not yet moved it.
-    fn contradicts(&self, state: State<'_>, t: &Tentative, c: &Tentative) -> bool {
+    /// `ties`: [`Self::ties`].
+    fn contradicts(
+        &self,
+        state: State<'_>,
+        ties: &[(usize, usize)],
+        t: &Tentative,
+        c: &Tentative,
+    ) -> bool {
         let d = self.mismatch(state, t, c.anchor, c.node, &c.pose);
         let tied = if t.anchor == c.anchor {
             0.0
         } else {
-            consistency::tied_distance(state.map, &self.ties(), t.anchor, c.anchor)
+            consistency::tied_distance(state.map, ties, t.anchor, c.anchor)
         };
         let grow = CONTRADICTION
             * (1.0 + self.options.global.drift_rate * tied / self.options.confirm_m.max(1e-9));
-        let (linear, angular) = (
-            self.options.confirm_m * grow,
-            self.options.confirm_deg.rad() * grow,
-        );
-        d.x.hypot(d.y) > linear || d.theta.abs() > angular
+        !self.within_tolerance(&d, grow)
     }
 
     /// The accepted closures, as (anchor, node), that a larger consistent set has
@@ -311,7 +306,15 @@ impl LoopCloser {
     }
 
     fn within_confirm_tolerance(&self, d: &Pose2) -> bool {
-        let (linear, angular) = (self.options.confirm_m, self.options.confirm_deg.rad());
+        self.within_tolerance(d, 1.0)
+    }
+
+    /// Is `d` within `scale` times the confirmation tolerance?
+    fn within_tolerance(&self, d: &Pose2, scale: f64) -> bool {
+        let (linear, angular) = (
+            self.options.confirm_m * scale,
+            self.options.confirm_deg.rad() * scale,
+        );
         d.x.hypot(d.y) <= linear && d.theta.abs() <= angular
     }
 }

@@ -17,9 +17,9 @@ fn map_of(poses: &[Pose2]) -> (MapStore, Vec<Pose2>) {
     (map, poses.to_vec())
 }
 
-/// 100 nodes 0.5 m apart along x.
-fn straight() -> (MapStore, Vec<Pose2>) {
-    let poses: Vec<Pose2> = (0..100)
+/// `n` nodes 0.5 m apart along x.
+fn straight(n: usize) -> (MapStore, Vec<Pose2>) {
+    let poses: Vec<Pose2> = (0..n)
         .map(|k| Pose2::new(k as f64 * 0.5, 0.0, 0.0))
         .collect();
     map_of(&poses)
@@ -28,7 +28,7 @@ fn straight() -> (MapStore, Vec<Pose2>) {
 #[test]
 fn unclosed_path_starts_after_the_last_closure_at_or_before_the_anchor() {
     let mut lc = closer();
-    let (map, _) = straight();
+    let (map, _) = straight(100);
     assert_eq!(lc.unclosed_path(&map, 10, 90), 40.0);
     lc.closure_log.push((5, 50)); // node 50 tied to a submap older than node 10
     assert_eq!(lc.unclosed_path(&map, 10, 90), 20.0);
@@ -97,10 +97,7 @@ fn to_start(map: &MapStore, n: usize, wrong: Option<Pose2>, accepted: bool) -> T
 
 #[test]
 fn a_consistent_pair_loses_to_a_larger_set_of_accepted_closures_it_contradicts() {
-    let poses: Vec<Pose2> = (0..300)
-        .map(|k| Pose2::new(k as f64 * 0.5, 0.0, 0.0))
-        .collect();
-    let (map, estimate) = map_of(&poses);
+    let (map, estimate) = straight(300);
     let state = State {
         estimate: &estimate,
         map: &map,
@@ -133,7 +130,10 @@ fn a_consistent_pair_loses_to_a_larger_set_of_accepted_closures_it_contradicts()
         ..to_start(&map, 200, None, true)
     };
     lc.tentative.push(to_next);
-    assert_eq!(lc.consistent_set(state, &c), Decision::Accept(vec![0], vec![1, 2]));
+    assert_eq!(
+        lc.consistent_set(state, &c),
+        Decision::Accept(vec![0], vec![1, 2])
+    );
     lc.tentative.pop();
     // Accepted closures of nodes farther back than `confirm_within` from the pair are
     // not its rivals.
@@ -148,10 +148,7 @@ fn a_consistent_pair_loses_to_a_larger_set_of_accepted_closures_it_contradicts()
 
 #[test]
 fn a_closure_correcting_drift_is_no_contradiction_of_closures_tied_only_by_tracking() {
-    let poses: Vec<Pose2> = (0..300)
-        .map(|k| Pose2::new(k as f64 * 0.5, 0.0, 0.0))
-        .collect();
-    let (map, estimate) = map_of(&poses);
+    let (map, estimate) = straight(300);
     let state = State {
         estimate: &estimate,
         map: &map,
@@ -165,7 +162,7 @@ fn a_closure_correcting_drift_is_no_contradiction_of_closures_tied_only_by_track
         let t = to_start(&map, n, None, true);
         lc.tentative.push(Tentative {
             anchor: 100,
-            pose: poses[100].between(&poses[n]),
+            pose: estimate[100].between(&estimate[n]),
             ..t
         });
     }

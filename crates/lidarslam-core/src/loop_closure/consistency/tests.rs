@@ -27,19 +27,8 @@ fn the_largest_clique_is_found_exactly() {
         (5, 7),
     ];
     assert_eq!(clique_of(8, &edges), vec![4, 5, 6, 7]);
-    // Without one diagonal the square holds only triangles: the first found of size 3.
-    let edges = [
-        (1, 2),
-        (2, 3),
-        (1, 3),
-        (3, 4),
-        (4, 5),
-        (5, 6),
-        (6, 7),
-        (4, 7),
-        (4, 6),
-    ];
-    assert_eq!(clique_of(8, &edges).len(), 3);
+    // Without one diagonal (the last edge) the square holds only triangles.
+    assert_eq!(clique_of(8, &edges[..edges.len() - 1]).len(), 3);
 }
 
 #[test]
