@@ -8,9 +8,20 @@ import zlib
 import numpy as np
 import pytest
 
+from lidarslam.bitmap_font import text_mask
 from lidarslam.errors import InputError
 from lidarslam.io.mapfile import probabilities_to_pixels
-from lidarslam.plot import decode_png, encode_png, line_pixels, map_image, read_png, render_map_pixels_png, render_map_png, write_png
+from lidarslam.plot import (
+    _legend_marks,
+    decode_png,
+    encode_png,
+    line_pixels,
+    map_image,
+    read_png,
+    render_map_pixels_png,
+    render_map_png,
+    write_png,
+)
 
 
 def _png_with_filters(img: np.ndarray, filters: list[int]) -> bytes:
@@ -76,6 +87,38 @@ def test_render_map_png(tmp_path):
     assert img[img.shape[0] - 1, img.shape[1] - 1].tolist() == [205, 205, 205]
 
 
+def test_the_legend_names_each_trajectory(tmp_path):
+    p = np.full((300, 400), np.nan)  # unknown: grey
+    trajs = [(np.array([[1.0, 1.0], [2.0, 2.0]]), (30, 120, 230), "ground truth"),
+             (np.array([[1.0, 2.0], [2.0, 1.0]]), (220, 40, 40), "estimate")]
+    img = render_map_png(tmp_path / "map.png", p, 0.05, (0.0, 0.0), trajs)
+    h, w = img.shape[:2]
+    side = max(7, min(h, w) // 60)
+    scale, gap = max(1, side // 7), side // 2
+    for k, (_, colour, label) in enumerate(trajs):
+        r0 = gap + k * (side + gap)
+        assert img[r0 + side // 2, gap + side // 2].tolist() == list(colour)
+        ink = text_mask(label, scale)
+        top = r0 + (side - ink.shape[0]) // 2
+        drawn = img[top : top + ink.shape[0], 2 * gap + side : 2 * gap + side + ink.shape[1]]
+        np.testing.assert_array_equal(np.all(drawn == 0, axis=2), ink)
+    assert img[0, 0].tolist() == [255, 255, 255]  # the panel behind it
+    # Without the legend, the corner is the map's.
+    bare = render_map_png(tmp_path / "bare.png", p, 0.05, (0.0, 0.0), trajs, legend=False)
+    assert bare[0, 0].tolist() != [255, 255, 255]
+
+
+def test_the_font_draws_every_supported_character_and_blanks_the_rest():
+    for ch in "abcdefghijklmnopqrstuvwxyz0123456789-_.,:()/":
+        assert text_mask(ch).any(), ch
+        assert text_mask(ch).shape == (7, 6)
+    np.testing.assert_array_equal(text_mask("A"), text_mask("a"))
+    assert not text_mask("é ").any()
+    assert text_mask("ab", 3).shape == (21, 36)
+    with pytest.raises(ValueError, match="scale"):
+        text_mask("a", 0)
+
+
 def _drawn_whole(p, resolution, origin, trajectories, lw):
     """The map image drawn in one piece, as render_map_png did before it drew in blocks."""
     scale = max(1, int(np.ceil(800 / max(p.shape))))
@@ -89,13 +132,8 @@ def _drawn_whole(p, resolution, origin, trajectories, lw):
                 r2, c2 = rr + dr, cc + dc
                 ok = (r2 >= 0) & (r2 < h) & (c2 >= 0) & (c2 < w)
                 img[r2[ok], c2[ok]] = colour
-    side = max(6, min(h, w) // 60)
-    for k, (_, colour, _) in enumerate(trajectories):
-        r0, c0 = side // 2 + k * (side + side // 2), side // 2
-        if r0 + side + 1 > h or c0 + side + 1 > w:
-            break
-        img[r0 - 1 : r0 + side + 1, c0 - 1 : c0 + side + 1] = 0
-        img[r0 : r0 + side, c0 : c0 + side] = colour
+    for rr, cc, colour in _legend_marks(h, w, trajectories):
+        img[rr, cc] = colour
     return img
 
 

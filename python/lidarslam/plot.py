@@ -19,6 +19,7 @@ from typing import IO, Any
 
 import numpy as np
 
+from lidarslam import bitmap_font
 from lidarslam.errors import InputError
 from lidarslam.io._files import PathLike, atomic_write, check_readable, write_bytes_atomic
 from lidarslam.io.mapfile import probabilities_to_pixels
@@ -232,7 +233,7 @@ def render_map_png(
     """Write the map (grey, NaN = unknown) with trajectories drawn on it as a PNG.
 
     ``trajectories`` holds ``(xy (N, 2) in metres, (r, g, b), label)``; the label is
-    not drawn (no fonts here), a legend of coloured squares in list order is.
+    drawn in the legend (top left: a square of each colour and its label, in list order).
     Small maps are upscaled (nearest neighbour) to at least ``min_size`` pixels on
     the long side. Returns the RGB image written.
     """
@@ -326,14 +327,33 @@ def _map_marks(
                 ok = (r2 >= 0) & (r2 < h) & (c2 >= 0) & (c2 < w)
                 marks.append((r2[ok], c2[ok], colour))
     if legend and trajectories:
-        side = max(6, min(h, w) // 60)
-        for k, entry in enumerate(trajectories):
-            r0, c0 = side // 2 + k * (side + side // 2), side // 2
-            if r0 + side + 1 > h or c0 + side + 1 > w:
-                break
-            for d, colour in ((1, (0, 0, 0)), (0, entry[1])):  # a black frame, then the square
-                rr, cc = np.mgrid[r0 - d : r0 + side + d, c0 - d : c0 + side + d]
-                marks.append((rr.ravel(), cc.ravel(), colour))
+        marks += _legend_marks(h, w, trajectories)
+    return marks
+
+
+def _legend_marks(
+    h: int, w: int, trajectories: Sequence[tuple[np.ndarray, tuple[int, int, int], str]]
+) -> list[tuple[np.ndarray, np.ndarray, tuple[int, int, int]]]:
+    """The legend in the top left corner: per trajectory, a framed square of its colour
+    and its label in black, on a white panel."""
+    side = max(7, min(h, w) // 60)
+    scale = max(1, side // bitmap_font.HEIGHT)
+    texts = [bitmap_font.text_mask(str(entry[2]), scale) for entry in trajectories]
+    gap, pitch = side // 2, side + side // 2
+    rows = [gap + k * pitch for k in range(len(trajectories)) if gap + k * pitch + side + 1 <= h]
+    if not rows or gap + side + 1 > w:
+        return []
+    width = min(w, 2 * gap + side + max(t.shape[1] for t in texts) + gap)
+    rr, cc = np.mgrid[0 : rows[-1] + side + gap, 0:width]
+    marks = [(rr.ravel(), cc.ravel(), (255, 255, 255))]
+    for r0, entry, text in zip(rows, trajectories, texts):
+        for d, colour in ((1, (0, 0, 0)), (0, entry[1])):  # a black frame, then the square
+            rr, cc = np.mgrid[r0 - d : r0 + side + d, gap - d : gap + side + d]
+            marks.append((rr.ravel(), cc.ravel(), colour))
+        tr, tc = np.nonzero(text)
+        tr, tc = tr + r0 + (side - text.shape[0]) // 2, tc + 2 * gap + side
+        ok = (tr < h) & (tc < width)
+        marks.append((tr[ok], tc[ok], (0, 0, 0)))
     return marks
 
 
