@@ -150,13 +150,21 @@ impl Frontend {
     /// with the spread of the recent prediction errors (at least the retry window's), so
     /// that a log whose motion the prediction misses by metres lets the search reach as
     /// far, and a dense log keeps it near (the adaptive threshold of KISS-ICP, Vizzo et
-    /// al. 2023, Sec. III-C, applied to the search).
+    /// al. 2023, Sec. III-C, applied to the search). In translation the spread is at
+    /// least the log's root mean square step: the robot may start or stop between two
+    /// scans, so a constant-velocity prediction can miss by a whole step however well it
+    /// did of late (a log kept at every metre or half radian: the first metre after a
+    /// turn on the spot is a metre from the prediction, another turn).
     fn prior(&self) -> MotionPrior {
         let o = &self.options;
         MotionPrior {
             flat_m: o.retry_window_m,
             flat_rad: o.retry_window_deg.rad(),
-            sigma_m: self.spread[0].sqrt().max(o.retry_window_m).max(1e-3),
+            sigma_m: self.spread[0]
+                .sqrt()
+                .max(self.motion.rms_step())
+                .max(o.retry_window_m)
+                .max(1e-3),
             sigma_rad: self.spread[1]
                 .sqrt()
                 .max(o.retry_window_deg.rad())

@@ -77,6 +77,20 @@ impl MotionHistory {
         ]);
     }
 
+    /// The root mean square of the recorded steps, metres: how much the motion between
+    /// two scans can change, since the robot may start or stop between them (0 before
+    /// any scan moved).
+    pub fn rms_step(&self) -> f64 {
+        let n = self.recent.len().max(1) as f64;
+        (self.recent.iter().map(|r| r[2] * r[2]).sum::<f64>() / n).sqrt()
+    }
+
+    /// Is the log known to be sparse: [`sparse`](Self::sparse) once [`MIN_ERRORS`] scans
+    /// have moved, not merely undecided?
+    pub fn known_sparse(&self, options: &FrontendOptions) -> bool {
+        self.recent.len() >= MIN_ERRORS && self.sparse(options)
+    }
+
     /// Is the log sparse (see the module's doc)?
     pub fn sparse(&self, options: &FrontendOptions) -> bool {
         if self.recent.len() < MIN_ERRORS {
@@ -175,6 +189,23 @@ mod tests {
         assert!(history(&erratic).sparse(&o), "10 cm prediction errors");
         let turning = vec![(Pose2::new(0.2, 0.0, 0.3), Pose2::new(0.0, 0.0, 0.15)); 10];
         assert!(history(&turning).sparse(&o), "8.6 degree prediction errors");
+    }
+
+    #[test]
+    fn the_rms_step_and_a_known_sparse_log() {
+        let o = FrontendOptions::default();
+        assert_eq!(MotionHistory::default().rms_step(), 0.0);
+        let ok = Pose2::IDENTITY;
+        let mut steps = vec![(Pose2::new(1.0, 0.0, 0.0), ok); MIN_ERRORS - 2];
+        steps.push((Pose2::new(0.0, 0.0, 0.5), ok));
+        let h = history(&steps);
+        assert!(
+            (h.rms_step() - ((MIN_ERRORS - 2) as f64 / (MIN_ERRORS - 1) as f64).sqrt()).abs()
+                < 1e-15
+        );
+        assert!(h.sparse(&o) && !h.known_sparse(&o), "undecided, not known");
+        steps.push((Pose2::new(1.0, 0.0, 0.0), ok));
+        assert!(history(&steps).known_sparse(&o));
     }
 
     #[test]

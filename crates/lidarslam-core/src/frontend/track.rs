@@ -8,8 +8,9 @@
 //! 3. Below `retry_below_score`: the same in `retry_window` (a turn the prediction
 //!    missed); the higher inlier fraction wins.
 //! 4. Still below it, or with the optimum on its window's edge (the truth may lie
-//!    beyond: a trust region's test), if `wide_window` reaches beyond the retry
-//!    window and the log is sparse (`regime.rs`; never on a dense log): branch and
+//!    beyond: a trust region's test), or whatever the match once the log is known to
+//!    be sparse, if `wide_window` reaches beyond the retry window and the log is
+//!    sparse (`regime.rs`; never on a dense log): branch and
 //!    bound (Hess et al. 2016, Sec. V) on a coarse grid of the submap, in the window halfway (in ratio) between the retry window and the wide
 //!    one, then in the wide one; each optimum searched again as in step 2 around
 //!    itself, the refinement still held toward the prediction (where the scan cannot
@@ -63,6 +64,7 @@ impl Frontend {
     ) -> Result<Track> {
         let o = self.options;
         let sparse = self.motion.sparse(&o);
+        let known_sparse = self.motion.known_sparse(&o);
         let target = *self.active.first().ok_or(crate::Error::Internal {
             what: "tracking without an active submap".into(),
         })?;
@@ -193,7 +195,11 @@ impl Frontend {
         };
         let mut coarse_grid: Option<BranchAndBoundTarget> = None;
         for window in [middle, wide] {
-            if (best.score >= o.retry_below_score && !best.edge) || !reaches {
+            // On a log known to be sparse the wide steps always run: there the cheap
+            // match can score well a metre from the truth (a corridor's walls fit
+            // nearly as well all along it), so its score says little; the fit less the
+            // prior decides. Until the log is known, only a poor match escalates.
+            if !reaches || (!known_sparse && best.score >= o.retry_below_score && !best.edge) {
                 break;
             }
             self.stats.wide_searches += 1;
