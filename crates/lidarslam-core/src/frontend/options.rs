@@ -59,7 +59,9 @@ crate::options! {
         /// runs only where the log is sparse (`frontend/regime.rs`: scans far apart, a
         /// prediction that misses by a sizeable part of the retry window, or turns beyond
         /// half its angle in a tenth of the scans; undecided in the first ten scans that
-        /// move), not on a dense log, where a far match is a look-alike.
+        /// move), not on a dense log, where a far match is a look-alike. Once the log is
+        /// known to be sparse it runs for every scan (a cheap match can score well a metre
+        /// off along a corridor); before, only when the cheaper searches match poorly.
         pub wide_window_m: f64 = 3.5 => within(0.0, MAX_WINDOW_M);
         /// ...and degrees (each way).
         pub wide_window_deg: Angle = Angle::degrees(90.0) => angle_up_to(180.0);
