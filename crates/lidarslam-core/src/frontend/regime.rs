@@ -85,10 +85,10 @@ impl MotionHistory {
         (self.recent.iter().map(|r| r[2] * r[2]).sum::<f64>() / n).sqrt()
     }
 
-    /// Is the log known to be sparse: [`sparse`](Self::sparse) once [`MIN_ERRORS`] scans
-    /// have moved, not merely undecided?
-    pub fn known_sparse(&self, options: &FrontendOptions) -> bool {
-        self.recent.len() >= MIN_ERRORS && self.sparse(options)
+    /// Have enough scans moved ([`MIN_ERRORS`]) for [`sparse`](Self::sparse) to decide,
+    /// rather than answer "may be" for a log not yet known?
+    pub fn decided(&self) -> bool {
+        self.recent.len() >= MIN_ERRORS
     }
 
     /// Is the log sparse (see the module's doc)?
@@ -192,7 +192,7 @@ mod tests {
     }
 
     #[test]
-    fn the_rms_step_and_a_known_sparse_log() {
+    fn the_rms_step_and_when_the_regime_is_decided() {
         let o = FrontendOptions::default();
         assert_eq!(MotionHistory::default().rms_step(), 0.0);
         let ok = Pose2::IDENTITY;
@@ -203,9 +203,10 @@ mod tests {
             (h.rms_step() - ((MIN_ERRORS - 2) as f64 / (MIN_ERRORS - 1) as f64).sqrt()).abs()
                 < 1e-15
         );
-        assert!(h.sparse(&o) && !h.known_sparse(&o), "undecided, not known");
+        assert!(h.sparse(&o) && !h.decided(), "undecided, not known");
         steps.push((Pose2::new(1.0, 0.0, 0.0), ok));
-        assert!(history(&steps).known_sparse(&o));
+        let h = history(&steps);
+        assert!(h.sparse(&o) && h.decided(), "known sparse");
     }
 
     #[test]

@@ -64,7 +64,8 @@ impl Frontend {
     ) -> Result<Track> {
         let o = self.options;
         let sparse = self.motion.sparse(&o);
-        let known_sparse = self.motion.known_sparse(&o);
+        // Sparse, and not merely undecided (one selection over the history, not two).
+        let known_sparse = sparse && self.motion.decided();
         let target = *self.active.first().ok_or(crate::Error::Internal {
             what: "tracking without an active submap".into(),
         })?;
