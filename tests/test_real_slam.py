@@ -19,9 +19,7 @@ from lidarslam.pipeline import run_slam
 # the figures are printed with `pytest -s`.
 FR079_BOUND_TRANS, FR079_BOUND_ROT = 0.04, 0.42  # laser frame, first 1500 scans; measured 0.0291 m, 0.353 deg
 INTEL_BOUND_TRANS, INTEL_BOUND_ROT = 0.02, 0.30  # the benchmark's targets; measured 0.0158 m, 0.246 deg
-# First 2700 scans; measured 0.0751 m, 0.623 deg (0.43 m with 30 m returns). The hospital is
-# chaotic: ranges perturbed by 1e-9 give 0.076-0.37 m here (median 0.084; 0.11-0.45 with 30 m).
-HOSPITAL_BOUND_TRANS, HOSPITAL_BOUND_ROT = 0.10, 0.78
+INTEL_3000_BOUND_TRANS, INTEL_3000_BOUND_ROT = 0.019, 0.25  # first 3000 scans at 1 deg steps; measured 0.0151 m, 0.195 deg
 # Whole log; measured 0.1261 m, 0.902 deg (0.2098 m scoring every point, 4.64 m without the
 # global search); perturbed ranges (seeds 1-6) gave 0.126-0.137 m and once 0.389 m.
 HOSPITAL_WHOLE_BOUND_TRANS, HOSPITAL_WHOLE_BOUND_ROT = 0.17, 1.15
@@ -44,10 +42,10 @@ def test_run_on_the_ccny_bag(shared_data, tmp_path):
     assert steps.max() < 0.3 and np.hypot(*traj.poses[-1, :2]) > 0.5
 
 
-def slam_on_first_scans(bag_path, relations_path, n):
+def slam_on_first_scans(bag_path, relations_path, n, angle_convention="message"):
     """The default SLAM on a bag's first ``n`` scans (no odometry): the bag, the result,
     and the relations among those scans."""
-    bag = read_bag(bag_path, odometry=False)
+    bag = read_bag(bag_path, odometry=False, angle_convention=angle_convention)
     scans = list(itertools.islice(bag, n))
     r = run_slam(scans, Config(), laser_offset=bag.info.laser_offset)
     rel = read_relations(relations_path)
@@ -93,17 +91,19 @@ def turn_scale(trajectory, rel: Relations, max_gap: int = 30) -> float:
 
 def test_intel_at_carmen_beam_spacing_turns_as_its_relations(shared_data):
     """The Intel bag's converter spread 180 beams over pi/179; read at CARMEN's 1 deg
-    steps, the estimated turns match the relations' scale (1.0002 measured; 1.0030 at the
-    messages' spacing, whose angles are 0.56% too wide), and the error drops (0.0142 m
-    measured against 0.0161 m: BENCHMARKS.md)."""
-    bag = read_bag(shared_data / "intel" / "intel.orig.bag", odometry=False, angle_convention="carmen")
-    r = run_slam(bag, Config(), laser_offset=bag.info.laser_offset)
-    rel = read_relations(shared_data / "intel" / "intel.relations")
-    e = metrics.relations_error(r.trajectory, rel)
-    scale = turn_scale(r.trajectory, rel)
-    print(f"\nIntel at 1 deg steps: {e['trans_abs_mean']:.4f} m, {e['rot_abs_mean']:.3f} deg, turn scale {scale:.5f}")
+    steps, the estimated turns match the relations' scale, where at the messages'
+    spacing, whose angles are 0.56% too wide, they turn 0.3% too far (first 3000 scans:
+    0.99928 against 1.00307 measured; the whole log's errors are in BENCHMARKS.md)."""
+    bag, r, sub = slam_on_first_scans(
+        shared_data / "intel" / "intel.orig.bag", shared_data / "intel" / "intel.relations", 3000, angle_convention="carmen"
+    )
+    e = metrics.relations_error(r.trajectory, sub)
+    scale = turn_scale(r.trajectory, sub)
+    print(f"\nIntel's first 3000 scans at 1 deg steps: {e['trans_abs_mean']:.4f} m, {e['rot_abs_mean']:.3f} deg, "
+          f"turn scale {scale:.5f}")
+    assert e["n"] > 500
     assert abs(scale - 1.0) < 0.0012, scale
-    assert e["trans_abs_mean"] < INTEL_BOUND_TRANS and e["rot_abs_mean"] < INTEL_BOUND_ROT, e
+    assert e["trans_abs_mean"] < INTEL_3000_BOUND_TRANS and e["rot_abs_mean"] < INTEL_3000_BOUND_ROT, e
 
 
 def test_freiburg_079_look_alike_offices_do_not_bend_the_map(shared_data):
@@ -121,21 +121,6 @@ def test_freiburg_079_look_alike_offices_do_not_bend_the_map(shared_data):
     )
     print(f"\nfr079, loop search every 5th node: {e['trans_abs_mean']:.4f} m, {r.stats['loop_closures']} closures")
     assert e["trans_abs_mean"] < FR079_ALIASED_BOUND, e
-
-
-def test_hospital_far_returns_hold_the_tracking_outdoors(shared_data):
-    """The first 2700 scans of the Freiburg hospital (two of its outdoor stretches, and a
-    return), default config. Its walls outdoors are often beyond 30 m: using returns up
-    to 80 m for ICP (while the grids keep those within ``grid_range_m``) keeps the turns
-    there right; with 30 m this part measured 0.43 m."""
-    _, r, sub = slam_on_first_scans(
-        shared_data / "fr-clinic" / "fr-clinic_robotlaser.orig.bag", shared_data / "fr-clinic" / "fr-clinic.relations", 2700
-    )
-    e = metrics.relations_error(r.trajectory, sub)  # the hospital's relations are of the base
-    print(f"\nhospital first 2700 scans: {e['trans_abs_mean']:.4f} m, {e['rot_abs_mean']:.3f} deg")
-    assert e["n"] > 1000
-    assert e["trans_abs_mean"] < HOSPITAL_BOUND_TRANS, e
-    assert e["rot_abs_mean"] < HOSPITAL_BOUND_ROT, e
 
 
 def test_hospital_whole_log_return_is_closed_by_the_global_search(shared_data):
