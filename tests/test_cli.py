@@ -95,6 +95,23 @@ def test_run_then_eval(simulated, tmp_path):
     e = json.loads(p.stdout)
     assert set(e) >= {"ate_rmse", "delta_e", "rpe_trans", "rpe_rot"}
     assert abs(e["ate_rmse"] - m["ate_rmse"]) < 1e-6
+    # What the files say of their frame, and which scan each node of the graph is.
+    assert m["laser_offset"] == [0.0, 0.0, 0.0]
+    header = (out / "trajectory.tum").read_text().splitlines()[1]
+    assert header.startswith("# frame: the robot base's poses") and "first scan's pose" in header, header
+    assert (out / "ground_truth.tum").read_text().splitlines()[1].startswith("# frame: the ground truth's own")
+    from lidarslam.io.g2o import read_node_stamps
+
+    stamps = read_node_stamps(out / "graph.g2o")
+    vertices = {int(f[1]): [float(v) for v in f[2:5]] for f in
+                (line.split() for line in (out / "graph.g2o").read_text().splitlines()) if f[0] == "VERTEX_SE2"}
+    traj = read_tum(out / "trajectory.tum")
+    assert len(stamps) == len(vertices) == m["slam"]["nodes"] > 10
+    # A node's pose is its own scan's pose in trajectory.tum.
+    for i, t in stamps.items():
+        k = int(np.flatnonzero(traj.timestamps == t)[0])
+        d = traj.poses[k] - vertices[i]
+        assert abs(d[0]) < 1e-9 and abs(d[1]) < 1e-9 and abs(np.angle(np.exp(1j * d[2]))) < 1e-9, (i, t, d)
 
 
 def test_run_with_study_icp_from_a_log_file(simulated, tmp_path):

@@ -18,7 +18,8 @@ from rich.table import Table
 
 from lidarslam import interrupt
 from lidarslam.config import Config, check_section, dump_config, load_config
-from lidarslam.cli_input import Input, check_returns, load_input, parse_offset
+from lidarslam.cli_eval import GROUND_TRUTH_ROWS, evaluate_files
+from lidarslam.cli_input import Input, check_returns, load_input
 from lidarslam.errors import InputError
 from lidarslam.output_folder import RUN_FILES, RUN_FILES_IN_ORDER, SIMULATE_FILES, SWEEP_FILES, output_folder
 
@@ -148,15 +149,6 @@ def _summary(title: str, rows: list[tuple[str, Any, str]]) -> None:
 
 def _note(text: str) -> None:
     err_console.print(text, highlight=False, markup=False, soft_wrap=True)
-
-
-# The ground-truth figures as `run` and `eval` print them: (label, `--json` key, unit).
-GROUND_TRUTH_ROWS = [
-    ("ATE RMSE", "ate_rmse", "m"),
-    ("ΔE (study eq. 2)", "delta_e", "m"),
-    ("RPE translation", "rpe_trans", "m"),
-    ("RPE rotation", "rpe_rot", "deg"),
-]
 
 
 def _run_summary(m: dict[str, Any], out: Path) -> None:
@@ -307,35 +299,24 @@ def eval_(
     relations: Annotated[Optional[Path], typer.Option(help="Relations file (Kümmerle et al. 2009).")] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
     max_dt: Annotated[Optional[float], typer.Option(help="Largest time gap when matching poses, s.")] = None,
-    frame_offset: Annotated[
-        Optional[str], typer.Option(help="Evaluate the poses of a frame at x,y,yaw on the robot (e.g. the laser's) instead.")
-    ] = None,
+    frame: Annotated[
+        str,
+        typer.Option(help="Score the robot base's poses (base, as `run` writes them) or the laser's (laser: the offset "
+                     "the run recorded in its metrics.json, or --laser-offset)."),
+    ] = "base",
+    laser_offset: Annotated[Optional[str], typer.Option(help="The laser's pose on the robot, x,y,yaw, for --frame laser.")] = None,
+    align: Annotated[
+        str,
+        typer.Option(help="With --ground-truth: first (the first poses made to coincide, as evo's --align_origin), "
+                     "se2 (least-squares rigid fit, as evo's --align) or none."),
+    ] = "first",
 ) -> None:
-    """Evaluate a trajectory against ground truth (ATE, ΔE, RPE) or relations (Kümmerle metric)."""
-    from lidarslam import metrics
-    from lidarslam.io import read_relations, read_tum
+    """Evaluate a trajectory against ground truth (ATE, ΔE, RPE) or relations (Kümmerle et al. 2009's metric)."""
     from lidarslam.outputs import _finite
 
-    if (ground_truth is None) == (relations is None):
-        raise InputError("give exactly one of --ground-truth or --relations")
-    if max_dt is not None and not max_dt >= 0:  # inf: no limit
-        raise InputError(f"--max-dt must be a number of seconds >= 0 (inf: no limit), got {max_dt}")
-    est = read_tum(traj)
-    offset = parse_offset(frame_offset, "--frame-offset")
-    if offset is not None:
-        est = metrics.at_offset(est, offset)
-    if ground_truth is not None:
-        m = metrics.evaluate(est, read_tum(ground_truth), max_dt=max_dt if max_dt is not None else 0.02)
-        rows = [*GROUND_TRUTH_ROWS, ("poses matched", "matched", "")]
-    else:
-        m = metrics.relations_error(est, read_relations(relations), max_dt=max_dt if max_dt is not None else 0.01)
-        rows = [("relations scored", "n", ""), ("relations unmatched", "unmatched", ""),
-                ("translation error, mean", "trans_abs_mean", "m"), ("translation error, std", "trans_abs_std", "m"),
-                ("squared translation error, mean", "trans_sq_mean", "m²"),
-                ("squared translation error, std", "trans_sq_std", "m²"),
-                ("rotation error, mean", "rot_abs_mean", "deg"), ("rotation error, std", "rot_abs_std", "deg"),
-                ("squared rotation error, mean", "rot_sq_mean", "deg²"),
-                ("squared rotation error, std", "rot_sq_std", "deg²")]
+    m, rows = evaluate_files(
+        traj, ground_truth, relations, max_dt=max_dt, frame=frame, laser_offset=laser_offset, align=align
+    )
     if json_out:
         print(json.dumps(_finite(m)))
     else:

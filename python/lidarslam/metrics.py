@@ -194,16 +194,19 @@ def ms_per_scan_parts(seconds_per_scan: np.ndarray, parts: int = 4) -> list[floa
 
 
 def evaluate(
-    est: Trajectory, gt: Trajectory, max_dt: float = 0.02, delta: int = 1
+    est: Trajectory, gt: Trajectory, max_dt: float = 0.02, delta: int = 1, align: str = "first"
 ) -> dict[str, float]:
     """Ground-truth evaluation: ``ate_rmse``, ``ate_mean``, ``ate_max``, ``delta_e``,
     ``rpe_trans``, ``rpe_rot`` (NaN for a single matched pose), ``matched``, ``unmatched``.
 
-    ATE and ΔE use the "first" alignment (how an odometry-free run starts: at the
-    ground-truth start pose); RPE does not depend on the alignment.
+    ATE and ΔE use the ``align`` alignment (:data:`ALIGNMENTS`): by default "first", the
+    first matched poses made to coincide (how an odometry-free run starts: at the origin,
+    where the ground truth has its own start pose; evo's ``--align_origin``); "se2" is the
+    least-squares rigid fit (evo's ``--align``), "none" compares the poses as they are.
+    RPE does not depend on the alignment.
     """
     e, g = _matched(est, gt, max_dt)
-    aligned = _align(e, g, "first")
+    aligned = _align(e, g, align)
     out: dict[str, float] = dict(_ate_of(aligned, g))
     out["delta_e"] = delta_e(aligned[:, :2], g[:, :2])
     r = _rpe_of(e, g, delta)

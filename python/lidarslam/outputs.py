@@ -79,6 +79,17 @@ def _strictly_timed(traj: Trajectory) -> tuple[Trajectory, tuple[str, ...], str 
     return renumbered, (comment,), note
 
 
+def trajectory_frame(laser_offset: tuple[float, float, float]) -> str:
+    """trajectory.tum's comment on what its poses are of, and in which frame."""
+    x, y, yaw = (float(v) for v in laser_offset)
+    return (f"frame: the robot base's poses (the laser at x={x!r} y={y!r} yaw={yaw!r} on it) in the map frame, "
+            "whose origin is the first scan's pose; a ground truth starts elsewhere: align the two "
+            "(lidarslam eval --align, evo --align_origin)")
+
+
+GROUND_TRUTH_FRAME = "frame: the ground truth's own (the simulated world's); trajectory.tum starts at the origin instead"
+
+
 def write_outputs(
     out: Path,
     result: RunResult,
@@ -129,6 +140,8 @@ def write_outputs(
         "real_time_factor": duration / result.wall_seconds if result.wall_seconds > 0 else None,
         "peak_memory_mb": None,  # once the map files are written, below
         "peak_memory_mb_before_map": peak_before_map,
+        # The offset the trajectory's base poses were computed with: `eval --frame laser`.
+        "laser_offset": [float(v) for v in laser_offset],
     }
     if result.matcher == "slam":
         m["finish_seconds"] = result.finish_seconds
@@ -137,7 +150,7 @@ def write_outputs(
         m.update(metrics.evaluate(traj, ground_truth, max_dt=config.run.max_dt))
         gt_drawn = aligned_ground_truth(traj, ground_truth, config.run.max_dt)
         drawn.insert(0, (gt_drawn[:, :2], GT_COLOR, "ground truth"))
-        write_tum(out / "ground_truth.tum", ground_truth)
+        write_tum(out / "ground_truth.tum", ground_truth, comments=(GROUND_TRUTH_FRAME,))
     if result.stats:
         m["slam"] = result.stats
     if extra:
@@ -158,7 +171,7 @@ def write_outputs(
     ordered, comments, note = _strictly_timed(traj)
     if note:
         m.setdefault("warnings", []).append(note)
-    write_tum(out / "trajectory.tum", ordered, comments=comments)
+    write_tum(out / "trajectory.tum", ordered, comments=(trajectory_frame(laser_offset), *comments))
     if result.graph_g2o is not None:
         with atomic_write(out / "graph.g2o") as f:
             f.write(result.graph_g2o)

@@ -18,6 +18,7 @@ import numpy as np
 
 from lidarslam import _core
 from lidarslam.config import Config, MapConfig, slam_settings
+from lidarslam.io.g2o import with_node_stamps
 from lidarslam.types import Scan, Trajectory
 
 STUDY_MATCHERS = ("pattern", "study-icp")
@@ -213,7 +214,7 @@ def run_slam(
         wall,
         empty,
         stats=dict(slam.stats()),
-        graph_g2o=slam.graph_g2o(),
+        graph_g2o=with_node_stamps(slam.graph_g2o(), slam.node_stamps()),
         finish_seconds=finish,
         map_points=map_points,
         map_key=(map_range, tuple(laser_offset)) if map_range is not None else None,

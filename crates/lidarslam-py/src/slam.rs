@@ -144,4 +144,9 @@ impl Slam {
     fn graph_g2o(&self) -> PyResult<String> {
         g2o::write(self.inner.graph(), None).map_err(core_error)
     }
+
+    /// (N,): each pose-graph node's stamp, that of the scan it was made from.
+    fn node_stamps<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_vec(py, self.inner.node_stamps())
+    }
 }

@@ -330,6 +330,18 @@ impl Slam {
         &self.graph
     }
 
+    /// Each pose-graph node's stamp: that of the scan the node was made from (the
+    /// first scan recorded against it; a node's own scan sits at its pose).
+    pub fn node_stamps(&self) -> Vec<f64> {
+        let mut stamps = vec![f64::NAN; self.graph.nodes().len()];
+        for s in self.scans.iter().rev() {
+            if let Some(t) = stamps.get_mut(s.node) {
+                *t = s.stamp;
+            }
+        }
+        stamps
+    }
+
     pub fn stats(&self) -> SlamStats {
         let mut ms: Vec<f32> = self
             .frontend
