@@ -12,7 +12,9 @@ The cases, each run in its own process (its own peak memory; ``--timeout`` bound
   inject_drift_deg_per_m = 0.5`, `inject_scale = 0.02`: every tracking constraint
   turned and stretched), and Intel kidnapped (scans 6000-8999 cut out, the stamps of
   the rest continuing: the robot carried 26 m between two scans, as
-  `frontend/lost.rs`'s kidnapping test does in simulation), each in ``--variant-seeds`` runs;
+  `frontend/lost.rs`'s kidnapping test does in simulation), and Intel in stamp order
+  (the order a ROS 2 copy of the bag, which has no ``header.seq``, is read in: 2,591
+  scans up to 14 places from where they were taken), each in ``--variant-seeds`` runs;
 - the eleven corrected CARMEN logs (SOURCES.md, section 2), by the ATE RMSE against
   their corrected poses after the SE(2) least-squares alignment; each laser line is
   one scan and one reference pose, so the two are paired by order (their stamps are
@@ -60,6 +62,12 @@ class Case:
     every: int = 1
     drift: bool = False
     cut: tuple[int, int] | None = None  # scans [a, b) not fed: a kidnapping
+    stamp_order: bool = False  # the scans sorted by stamp, as a bag without header.seq gives them
+
+    @property
+    def variant(self) -> bool:
+        """Sparse, drifted, kidnapped or reordered: not the log as recorded."""
+        return self.every != 1 or self.drift or self.cut is not None or self.stamp_order
 
 
 def cases() -> list[Case]:
@@ -69,6 +77,7 @@ def cases() -> list[Case]:
     out += [Case(f"{key} every {k}th", "relations", key, every=k) for key in ("intel", "fr079") for k in SPARSE_EVERY]
     out.append(Case("intel, injected drift", "relations", "intel", drift=True))
     out.append(Case("intel, kidnapped", "relations", "intel", cut=KIDNAP))
+    out.append(Case("intel, stamp order", "relations", "intel", stamp_order=True))
     out += [Case(f"{key} corrected", "corrected", key) for key in LOGS]
     return out
 
@@ -96,6 +105,8 @@ def run_case(case: Case, seed: int, data: Path, maps: Path | None, config: str |
         bag = read_bag(data / DATASETS[case.log][1], odometry=False)
         offset = bag.info.laser_offset or offset
         scans = list(itertools.islice(bag, 0, None, case.every))
+        if case.stamp_order:
+            scans.sort(key=lambda s: s.timestamp)  # stable: equal stamps keep their order
     else:
         path = data / LOGS[case.log]
         scans = list(read_carmen(path))[:: case.every]
@@ -176,7 +187,7 @@ def table(rows: list[dict], by_case: list[Case], seeds: dict[str, int]) -> list[
         values = [r[key] for r in done]
         figure = "relations: m" if case.kind == "relations" else "ATE RMSE: m"
         goal = "-"
-        if case.kind == "relations" and case.every == 1 and not case.drift and not case.cut:
+        if case.kind == "relations" and not case.variant:
             g = RELATIONS_GOALS[case.log]
             goal = f"{g[0]} m, {g[1]} deg"
             rot = [r["rot_deg"] for r in done]
@@ -229,7 +240,7 @@ def main(argv: list[str] | None = None) -> None:
     def seeds_of(c: Case) -> int:
         if c.kind == "corrected":
             return args.corrected_seeds
-        return args.seeds if c.every == 1 and not c.drift and not c.cut else args.variant_seeds
+        return args.variant_seeds if c.variant else args.seeds
 
     seeds = {c.label: seeds_of(c) for c in chosen}
     runs = [(c.label, s) for c in chosen for s in range(seeds[c.label])]

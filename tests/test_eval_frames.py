@@ -143,3 +143,30 @@ def test_node_stamps_round_trip_through_the_g2o_text(tmp_path):
     (tmp_path / "bad.g2o").write_text("VERTEX_SE2 0 0 0 0\n# STAMP 0 x\n")
     with pytest.raises(Exception, match=r"bad.g2o:2: expected `# STAMP id t`"):
         read_node_stamps(tmp_path / "bad.g2o")
+
+
+def test_evo_reproduces_the_ate_of_both_alignments(tmp_path):
+    """evo's APE (translation part) on the same files, with --align_origin and --align, is
+    our ATE with "first" and "se2" (an oracle: skipped without evo)."""
+    pytest.importorskip("evo")
+    from evo.core import metrics as evo_metrics
+    from evo.core import sync
+    from evo.tools import file_interface
+
+    gt = turning()
+    rng = np.random.default_rng(1)
+    est = Trajectory(gt.timestamps, gt.poses + rng.normal(0.0, 0.02, gt.poses.shape) + [1.0, 2.0, 0.3])
+    write_tum(tmp_path / "gt.tum", gt)
+    write_tum(tmp_path / "est.tum", est)
+    for align, flag in (("first", "align_origin"), ("se2", "align")):
+        ref = file_interface.read_tum_trajectory_file(str(tmp_path / "gt.tum"))
+        mine = file_interface.read_tum_trajectory_file(str(tmp_path / "est.tum"))
+        ref, mine = sync.associate_trajectories(ref, mine, max_diff=0.01)
+        if flag == "align_origin":
+            mine.align_origin(ref)
+        else:
+            mine.align(ref)
+        ape = evo_metrics.APE(evo_metrics.PoseRelation.translation_part)
+        ape.process_data((ref, mine))
+        ours = metrics.ate(read_tum(tmp_path / "est.tum"), read_tum(tmp_path / "gt.tum"), align=align)["ate_rmse"]
+        assert ape.get_statistic(evo_metrics.StatisticsType.rmse) == pytest.approx(ours, rel=1e-9), align

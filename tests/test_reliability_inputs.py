@@ -4,6 +4,8 @@ status 2, or in a counted and reported skip. Through the command line, in proces
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -143,9 +145,27 @@ def test_equal_stamps_are_renumbered_and_said_so(tmp_path, capsys, scans):
     assert code == 0, err
     assert "warning: the log's 120 scans have only 1 distinct stamps" in err, err
     text = (tmp_path / "out" / "trajectory.tum").read_text().splitlines()
-    assert text[1].startswith("# stamps: the log's 120 scans have only 1 distinct stamps")
+    assert text[2].startswith("# stamps: the log's 120 scans have only 1 distinct stamps")
     t = read_tum(tmp_path / "out" / "trajectory.tum").timestamps
     assert np.array_equal(t, np.arange(120.0))
+
+
+def test_stamps_that_go_backwards_are_said_so_and_listed_in_time_order(tmp_path, capsys, scans):
+    k = itertools.count()
+
+    def back(line):
+        if next(k) != 50:
+            return line
+        f = line.split()
+        f[-3] = f[-1] = f"{float(f[-1]) - 0.15:.6f}"  # between the two scans before it
+        return " ".join(f)
+
+    log = log_with(tmp_path, scans, edit=back)
+    code, _, err = run_cli(capsys, "run", str(log), "--out", str(tmp_path / "out"), "--matcher", "pattern")
+    assert code == 0, err
+    assert "warning: 1 scan is stamped earlier than the scan before: the scans were tracked in the order read" in err, err
+    t = read_tum(tmp_path / "out" / "trajectory.tum").timestamps
+    assert len(t) == 120 and np.all(np.diff(t) > 0)
 
 
 def test_eval_refuses_to_match_poses_that_share_a_stamp(tmp_path, capsys):

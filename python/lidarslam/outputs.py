@@ -54,20 +54,26 @@ def aligned_ground_truth(est: Trajectory, gt: Trajectory, max_dt: float) -> np.n
     return compose(np.broadcast_to(t, gt.poses.shape), gt.poses)
 
 
-def _strictly_timed(traj: Trajectory) -> tuple[Trajectory, tuple[str, ...], str | None]:
+def _strictly_timed(traj: Trajectory) -> tuple[Trajectory, tuple[str, ...], list[str]]:
     """``traj`` (in tracking order) for trajectory.tum: in time order, with the file's
-    comments and a warning. A log where
+    comments and warnings. A log where
     most scans share their stamp with another (every stamp equal, or a few stamps for
     thousands of scans) cannot be matched by time: its poses are numbered instead (the
     first stamp plus the scan's index, in seconds), as the file's header says. A few
-    shared stamps are only warned of (``eval`` refuses to match those poses)."""
+    shared stamps are only warned of (``eval`` refuses to match those poses), as are stamps
+    that go backwards in the order tracked."""
     t = traj.timestamps
     shared = len(t) - len(np.unique(t))
+    back = int(np.count_nonzero(np.diff(t) < 0))
+    notes = [
+        f"{back} scan{'s are' if back > 1 else ' is'} stamped earlier than the scan before: the scans were tracked "
+        "in the order read (a ROS1 bag's header.seq, else the order recorded), and trajectory.tum lists them by stamp"
+    ] if back else []
     if shared == 0:
-        return traj.in_time_order(), (), None
+        return traj.in_time_order(), (), notes
     if 2 * shared <= len(t):
-        note = f"{shared} scans share their stamp with an earlier one: eval cannot match them by time"
-        return traj.in_time_order(), (), note
+        notes.insert(0, f"{shared} scans share their stamp with an earlier one: eval cannot match them by time")
+        return traj.in_time_order(), (), notes
     # Numbered in the order the scans were tracked (the sensor's), not sorted by stamp.
     t0 = float(t[0])
     renumbered = Trajectory(t0 + np.arange(len(t), dtype=np.float64), traj.poses)
@@ -76,7 +82,7 @@ def _strictly_timed(traj: Trajectory) -> tuple[Trajectory, tuple[str, ...], str 
                "plus the scan's index (0, 1, 2, ...), in seconds")
     note = (f"the log's {len(t)} scans have only {distinct} distinct stamps: trajectory.tum numbers its poses "
             f"{t0!r} + 0, 1, 2, ... s instead (see its header); pair it with a ground truth by order, not by time")
-    return renumbered, (comment,), note
+    return renumbered, (comment,), [note]
 
 
 def trajectory_frame(laser_offset: tuple[float, float, float]) -> str:
@@ -168,9 +174,8 @@ def write_outputs(
             "the map was started afresh there, and loop closure ties the new part to the old one only where it "
             "finds the place again; look at map.png"
         )
-    ordered, comments, note = _strictly_timed(traj)
-    if note:
-        m.setdefault("warnings", []).append(note)
+    ordered, comments, notes = _strictly_timed(traj)
+    m["warnings"].extend(notes)
     write_tum(out / "trajectory.tum", ordered, comments=(trajectory_frame(laser_offset), *comments))
     if result.graph_g2o is not None:
         with atomic_write(out / "graph.g2o") as f:
