@@ -21,7 +21,12 @@ own message definitions, so types that rosbags' built-in ROS1 store lacks (such 
   up to 14 places from where ``header.seq`` says they were taken, and tracking them
   in stamp order sends the robot back and forth. ROS1 scans are therefore put back
   in ``header.seq`` order through a bounded buffer (:data:`REORDER_WINDOW` scans;
-  streaming is kept). Timestamps are not changed, so they need not increase.
+  streaming is kept). ROS 2 headers have no ``seq``: their scans come in the order
+  the recorder logged them (the bag's log time), whatever their header stamps say. A
+  ROS 2 copy of a ROS1 bag keeps the stamp order and loses ``seq``, so a shuffle like
+  Intel's stays, and nothing in the copy can undo it (BENCHMARKS.md, "Scans out of
+  order"). Timestamps are not changed, so they need not increase (`run` warns when they go
+  backwards, and writes trajectory.tum in stamp order).
 - Odometry: with a ``nav_msgs/msg/Odometry`` topic, each scan gets the pose
   ``(x, y, yaw)`` of the latest odometry message stamped at or before it (the
   robot base in the odometry frame; None if there is none yet). The SLAM ignores
