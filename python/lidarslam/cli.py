@@ -13,13 +13,13 @@ from typing import Annotated, Any, Optional
 
 import typer
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
 from lidarslam import interrupt
 from lidarslam.config import Config, check_section, dump_config, load_config
 from lidarslam.cli_eval import GROUND_TRUTH_ROWS, evaluate_files
 from lidarslam.cli_input import Input, check_returns, load_input
+from lidarslam import cli_progress
 from lidarslam.errors import InputError
 from lidarslam.output_folder import RUN_FILES, RUN_FILES_IN_ORDER, SIMULATE_FILES, SWEEP_FILES, output_folder
 
@@ -117,17 +117,8 @@ def command(name: str | None = None) -> Callable[[Callable[..., None]], Callable
 ConfigOpt = Annotated[Optional[Path], typer.Option("--config", "-c", help="TOML file overriding the defaults (see `lidarslam config`).")]
 
 
-def _progress() -> Progress:
-    return Progress(
-        TextColumn("[bold]{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-        TimeRemainingColumn(),
-        console=err_console,
-        transient=True,
-        disable=not err_console.is_terminal,
-    )
+def _progress() -> cli_progress.Progress | cli_progress.LineProgress:
+    return cli_progress.progress(err_console, out_console)
 
 
 def _fmt(v: Any) -> str:
