@@ -141,3 +141,28 @@ def test_a_panic_after_a_signal_is_reported_as_the_interruption(monkeypatch):
     assert cli.failure(PanicException("boom"))[0] == 1
     monkeypatch.setattr(interrupt, "last_signal", int(signal.SIGTERM))
     assert cli.failure(PanicException("boom")) == (128 + signal.SIGTERM, "lidarslam: interrupted (SIGTERM)")
+
+
+def test_a_ctrl_c_wrapped_by_an_import_ends_as_the_interruption(monkeypatch, capsys):
+    """A Ctrl-C during the command line's imports can surface wrapped: Python turns an
+    exception in a class body's ``__set_name__`` (platform's, imported by typer) into a
+    RuntimeError whose cause it is. It still ends in the one line, status 130."""
+    import types
+
+    from lidarslam import _entry, interrupt
+
+    def wrapped(name):
+        try:
+            raise interrupt.Interrupted(signal.SIGINT)
+        except interrupt.Interrupted as inner:
+            raise RuntimeError("Error calling __set_name__ on 'cached_property' instance") from inner
+
+    cli = types.ModuleType("lidarslam.cli")
+    cli.__getattr__ = wrapped
+    monkeypatch.setitem(sys.modules, "lidarslam.cli", cli)
+    monkeypatch.setattr(interrupt, "install", lambda: None)
+    with pytest.raises(SystemExit) as exit_:
+        _entry.entry()
+    assert exit_.value.code == 130
+    assert capsys.readouterr().err.strip() == "lidarslam: interrupted"
+    assert interrupt.raised_by_signal(RuntimeError("another failure")) is None

@@ -14,8 +14,13 @@ def entry() -> None:
     try:
         interrupt.install()
         from lidarslam.cli import main
-    except KeyboardInterrupt as e:
-        status, message = interrupt.outcome(e.signum if isinstance(e, interrupt.Interrupted) else None)
+    except BaseException as e:
+        # A Ctrl-C in an import may arrive wrapped (a RuntimeError from a class's
+        # `__set_name__` whose cause it is): it is still the user's Ctrl-C.
+        signalled = interrupt.raised_by_signal(e)
+        if signalled is None and not isinstance(e, KeyboardInterrupt):
+            raise
+        status, message = interrupt.outcome(signalled.signum if signalled is not None else None)
         print(message, file=sys.stderr)
         sys.exit(status)
     code = main()

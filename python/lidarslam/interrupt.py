@@ -24,6 +24,19 @@ class Interrupted(KeyboardInterrupt):
 last_signal: int | None = None  # the latest signal :func:`install`'s handlers saw
 
 
+def raised_by_signal(e: BaseException) -> Interrupted | None:
+    """The :class:`Interrupted` that ``e`` is, or that caused it: a signal's exception
+    raised inside Python's own machinery can surface wrapped (during an import, a class
+    body's ``__set_name__`` turns it into a RuntimeError whose cause it is)."""
+    seen: set[int] = set()
+    while e is not None and id(e) not in seen:
+        if isinstance(e, Interrupted):
+            return e
+        seen.add(id(e))
+        e = e.__cause__ or e.__context__
+    return None
+
+
 def _raise(signum: int, frame: object) -> None:
     global last_signal
     last_signal = signum
