@@ -16,6 +16,7 @@ import pytest
 from lidarslam import metrics
 from lidarslam.io import read_tum, write_tum
 from lidarslam.io.g2o import read_node_stamps, with_node_stamps
+from lidarslam.se2 import relative
 from lidarslam.types import Trajectory
 
 
@@ -32,14 +33,9 @@ def turning(n: int = 40) -> Trajectory:
 
 def relations_of(traj: Trajectory, path: Path) -> None:
     """Relations between each pose and the one 3 later, exactly as ``traj`` moves."""
-    lines = []
-    for i in range(len(traj) - 3):
-        x1, y1, a1 = (float(v) for v in traj.poses[i])
-        x2, y2, a2 = (float(v) for v in traj.poses[i + 3])
-        c, s = math.cos(a1), math.sin(a1)
-        dx, dy = c * (x2 - x1) + s * (y2 - y1), -s * (x2 - x1) + c * (y2 - y1)
-        lines.append(f"{traj.timestamps[i]} {traj.timestamps[i + 3]} {dx!r} {dy!r} 0 0 0 {a2 - a1!r}\n")
-    path.write_text("".join(lines))
+    rel = relative(traj.poses[:-3], traj.poses[3:])
+    path.write_text("".join(f"{t1} {t2} {float(x)!r} {float(y)!r} 0 0 0 {float(yaw)!r}\n"
+                            for t1, t2, (x, y, yaw) in zip(traj.timestamps[:-3], traj.timestamps[3:], rel)))
 
 
 @pytest.fixture()
