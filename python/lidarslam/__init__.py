@@ -6,7 +6,21 @@ The compiled core (``lidarslam._core``) is loaded lazily, so the pure-Python par
 
 from __future__ import annotations
 
-__all__ = ["InputError", "Scan", "Trajectory", "__version__"]
+__all__ = ["Config", "InputError", "Log", "LogRun", "OccupancyMap", "Scan", "Slam", "Trajectory", "__version__", "read", "run"]
+
+# Public name -> the module that defines it.
+_HOMES = {
+    "Scan": "types",
+    "Trajectory": "types",
+    "InputError": "errors",
+    "Config": "config",
+    "Slam": "streaming",
+    "OccupancyMap": "occupancy_map",
+    "Log": "logs",
+    "LogRun": "logs",
+    "read": "logs",
+    "run": "logs",
+}
 
 
 def __getattr__(name: str):  # noqa: ANN202 - no typing import here (see below)
@@ -14,14 +28,10 @@ def __getattr__(name: str):  # noqa: ANN202 - no typing import here (see below)
     # command line's entry point (lidarslam._entry) takes over Ctrl-C before anything
     # slow is imported (numpy for Scan and Trajectory, importlib.metadata and typing
     # for the version).
-    if name in ("Scan", "Trajectory"):
-        from lidarslam import types
+    if name in _HOMES:
+        import importlib
 
-        return getattr(types, name)
-    if name == "InputError":
-        from lidarslam.errors import InputError
-
-        return InputError
+        return getattr(importlib.import_module(f"lidarslam.{_HOMES[name]}"), name)
     if name == "__version__":
         from importlib import metadata
 

@@ -219,11 +219,15 @@ def _check_seed(seed: int) -> None:
         raise InputError(f"--seed must be within [0, {SEED_MAX}], got {seed}")
 
 
-def _run_matcher(inp: Input, matcher: str, cfg: Config, label: str, odometry: bool = False):
+def _run_matcher(
+    inp: Input, matcher: str, cfg: Config, label: str, odometry: bool = False, resume: Any = None, save_state: bool = False
+):
     from lidarslam.pipeline import MATCHERS, map_range, run_slam, track
 
     if matcher not in MATCHERS:
         raise InputError(f"unknown matcher {matcher!r} (known: {', '.join(MATCHERS)})")
+    if matcher != "slam" and (resume is not None or save_state):
+        raise InputError("--resume and --save-state work with the slam matcher only")
     with _progress() as progress:
         task = progress.add_task(label, total=inp.count)
         update = lambda k: progress.update(task, completed=k)  # noqa: E731
@@ -238,6 +242,8 @@ def _run_matcher(inp: Input, matcher: str, cfg: Config, label: str, odometry: bo
                 odometry=odometry,
                 read_ahead_scans=READ_AHEAD_SCANS,
                 map_range=map_range(cfg, "slam"),
+                resume=resume,
+                save_state=save_state,
             )
         if odometry:
             raise InputError("--odometry works with the slam matcher only")
@@ -260,27 +266,47 @@ def run(
         ),
     ] = None,
     strict: Annotated[bool, typer.Option("--strict", help="Refuse a log's unreadable lines (default: skip and count them).")] = False,
+    save_state: Annotated[
+        Optional[Path], typer.Option("--save-state", help="Also save the SLAM system to this file, for --resume.")
+    ] = None,
+    resume: Annotated[
+        Optional[Path],
+        typer.Option(
+            "--resume",
+            help="Go on with the system saved by --save-state: INPUT extends its map (loops close against the saved "
+            "submaps); the outputs hold both logs.",
+        ),
+    ] = None,
     config: ConfigOpt = None,
 ) -> None:
     """Run SLAM on a log: writes trajectory.tum, map.pgm/.yaml/.png, graph.g2o (slam) and metrics.json into OUT."""
     from lidarslam.io.skipped import Skipped
     from lidarslam.outputs import write_outputs
+    from lidarslam.saved_state import resume as resume_state
+    from lidarslam.saved_state import write_state
 
     cfg = load_config(config)
     matcher = matcher or cfg.run.matcher
     skipped = Skipped(strict=strict)
     with output_folder(out, "run", RUN_FILES) as folder:
+        saved = resume_state(resume, cfg) if resume is not None else None
         inp = load_input(input, topic, laser_offset, odometry, angle_convention, skipped, note=_note)
-        result = _run_matcher(inp, matcher, cfg, matcher, odometry)
+        result = _run_matcher(inp, matcher, cfg, matcher, odometry, saved, save_state is not None)
         check_returns(result, inp.source)
         extra: dict[str, Any] = {"input": inp.source, "skipped_lines": skipped.count}
+        if resume is not None:
+            extra["resumed"] = {"state": str(resume), "scans": result.resumed_scans}
         if skipped.summary():
             extra["warnings"] = [skipped.summary()]
         with err_console.status("writing the map"):
             m = write_outputs(
                 folder, result, inp.scans, cfg, ground_truth=inp.ground_truth, extra=extra, laser_offset=inp.laser_offset
             )
+        if save_state is not None and result.state is not None:
+            write_state(save_state, result.state)
     _run_summary(m, out)
+    if save_state is not None:
+        out_console.print(f"saved the system to {save_state} (`lidarslam run --resume {save_state} NEXT_LOG` goes on with it)", highlight=False, markup=False, soft_wrap=True)
 
 
 @command("eval")

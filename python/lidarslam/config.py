@@ -20,7 +20,9 @@ import copy
 import dataclasses
 import difflib
 import math
+import os
 import tomllib
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -320,6 +322,34 @@ def load_config(path: str | Path | None = None) -> Config:
     except tomllib.TOMLDecodeError as e:
         raise InputError(f"not valid TOML: {e}", path) from None
     return apply_overrides(config, data, str(path))
+
+
+def as_config(config: Config | Mapping[str, Any] | str | os.PathLike[str] | None = None, **slam: Any) -> Config:
+    """The configuration the Python API is given: ``None`` (the defaults), a
+    :class:`Config`, the path of a TOML file, or a mapping of the file's tables
+    (``{"slam": {...}, "map": {"cell_m": 0.1}}``); then ``slam``'s keywords override its
+    ``[slam]`` table (``loop_closure={"enabled": False}``). Checked: a bad key or value
+    is an :class:`InputError` naming it."""
+    if config is None:
+        cfg = Config()
+    elif isinstance(config, Config):
+        cfg = config
+    elif isinstance(config, (str, os.PathLike)):
+        cfg = load_config(config)
+    elif isinstance(config, Mapping):
+        cfg = apply_overrides(Config(), copy.deepcopy(dict(config)), "config")
+    else:
+        raise TypeError(f"config must be a Config, a TOML file's path or a mapping of its tables, not {type(config).__name__}")
+    if slam:
+        cfg = apply_overrides(cfg, {"slam": copy.deepcopy(slam)}, "options")
+    else:  # checked now, not at the first scan
+        from lidarslam import _core
+
+        try:
+            slam_settings(cfg)
+        except _core.InputError as e:
+            raise InputError(str(e)) from None
+    return cfg
 
 
 def _toml_value(v: Any) -> str:

@@ -105,8 +105,10 @@ def write_outputs(
     ground_truth: Trajectory | None = None,
     extra: dict[str, Any] | None = None,
     laser_offset: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    built_map: tuple[np.ndarray, tuple[float, float]] | None = None,
 ) -> dict[str, Any]:
     """Writes every output file of a run into ``out``; returns the metrics written.
+    ``built_map``: the map's pixels and origin, if the caller has built them already.
 
     Runtime keys of metrics.json: ``wall_seconds`` (the tracking loop, reading included),
     ``ms_per_scan_mean`` / ``_median`` / ``_p95`` (matching time of every scan after the
@@ -122,10 +124,16 @@ def write_outputs(
     max_range = map_range(config, result.matcher)
     peak_before_map = peak_memory_mb()  # reading and matching, without the map's grids and images
     kept = result.map_points
-    if kept is not None and result.map_key == (max_range, tuple(laser_offset)) and len(kept) == len(traj):
+    if built_map is not None:
+        pixels, origin = built_map
+    elif kept is not None and result.map_key == (max_range, tuple(laser_offset)) and len(kept) == len(traj) - result.resumed_scans:
         # The returns run_slam kept for the map: no second pass over the input.
         result.map_points, result.map_key = None, None  # consumed (emptied) by the map
-        pixels, origin = build_map_pixels_from_points(traj.poses, kept, config.map)
+        poses = traj.poses
+        if result.map_prefix is not None:  # a resumed run: the saved part first
+            old_poses, old_points = result.map_prefix
+            poses, kept = np.concatenate([old_poses, poses[result.resumed_scans :]]), old_points + kept
+        pixels, origin = build_map_pixels_from_points(poses, kept, config.map)
     else:
         pixels, origin = build_map_pixels(traj.poses, scans, config.map, laser_offset=laser_offset, max_range=max_range)
     timed = result.seconds_per_scan[1:] if len(scans) > 1 else result.seconds_per_scan

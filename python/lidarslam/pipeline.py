@@ -19,6 +19,7 @@ import numpy as np
 from lidarslam import _core
 from lidarslam.config import Config, MapConfig, slam_settings
 from lidarslam.io.g2o import with_node_stamps
+from lidarslam.saved_state import Resumed
 from lidarslam.types import Scan, Trajectory
 
 STUDY_MATCHERS = ("pattern", "study-icp")
@@ -42,6 +43,12 @@ class RunResult:
     # ``map_key = (map_range, laser_offset)``), so that the map needs no second pass.
     map_points: list[np.ndarray] | None = None
     map_key: tuple[float, tuple[float, float, float]] | None = None
+    # A run that resumed a saved system: the trajectory's first ``resumed_scans`` poses
+    # are the saved run's, and ``map_prefix`` the saved part of the map (node poses and
+    # returns within the map's range, see `saved_state`), before ``map_points``.
+    resumed_scans: int = 0
+    map_prefix: tuple[np.ndarray, list[np.ndarray]] | None = None
+    state: bytes | None = None  # with run_slam's ``save_state``: the system, for `resume`
 
 
 def _match_function(matcher: str, config: Config) -> Callable[[np.ndarray, np.ndarray], _core.MatchResult]:
@@ -71,7 +78,11 @@ def slam_ranges(config: Config) -> tuple[float, float]:
 
 def base_points(scan: Scan, laser_offset: tuple[float, float, float], max_range: float) -> np.ndarray:
     """A scan's returns within ``max_range`` in the robot base frame."""
-    p = scan.points()
+    return to_base(scan.points(), laser_offset, max_range)
+
+
+def to_base(p: np.ndarray, laser_offset: tuple[float, float, float], max_range: float) -> np.ndarray:
+    """Points (N, 2) in the laser frame within ``max_range`` of it, in the robot base frame."""
     if len(p) and np.isfinite(max_range):
         p = p[np.hypot(p[:, 0], p[:, 1]) < max_range]
     x, y, th = laser_offset
@@ -157,6 +168,8 @@ def run_slam(
     odometry: bool = False,
     read_ahead_scans: int = 0,
     map_range: float | None = None,
+    resume: Resumed | None = None,
+    save_state: bool = False,
 ) -> RunResult:
     """The full SLAM pipeline over ``scans`` (streamed); one pose per scan, of the robot base.
     With ``odometry`` each scan's ``Scan.odometry`` (where present) predicts its motion
@@ -166,8 +179,10 @@ def run_slam(
     while the core tracks (it releases the GIL), at most that many scans ahead; ``progress``
     is still called as each scan is tracked. The results are the same either way.
     ``map_range``: also keep each scan's returns within it for the map
-    (``RunResult.map_points``), for :func:`build_map_pixels_from_points`."""
-    slam = _core.Slam(config.slam)
+    (``RunResult.map_points``), for :func:`build_map_pixels_from_points`.
+    ``resume``: go on with a saved system (``saved_state.resume``) instead of a new one;
+    ``save_state``: keep the system's state at the end (``RunResult.state``)."""
+    slam = resume.core if resume is not None else _core.Slam(config.slam)
     max_range = slam_ranges(config)[0]
     seconds: list[float] = []
     map_points: list[np.ndarray] | None = [] if map_range is not None else None
@@ -207,6 +222,9 @@ def run_slam(
     seconds[-1] += finish
     wall = time.perf_counter() - start
     stamps, poses = slam.trajectory()
+    prefix = None
+    if resume is not None and map_range is not None:
+        prefix = resume.map_input(map_range)
     result = RunResult(
         Trajectory(stamps, poses),
         "slam",
@@ -218,6 +236,9 @@ def run_slam(
         finish_seconds=finish,
         map_points=map_points,
         map_key=(map_range, tuple(laser_offset)) if map_range is not None else None,
+        resumed_scans=resume.scans if resume is not None else 0,
+        map_prefix=prefix,
+        state=bytes(slam.save_state()) if save_state else None,
     )
     # The system's memory (submaps, loop-closure grids) is freed now; hand it back, so
     # that what comes next (the map) does not add to it.

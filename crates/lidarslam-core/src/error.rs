@@ -31,6 +31,10 @@ pub enum Error {
     /// A text input (e.g. a g2o file) is malformed; `line` is 1-based.
     #[error("line {line}: {reason}")]
     Parse { line: usize, reason: String },
+    /// A saved system (`Slam::save_state`) cannot be read: not one, another format
+    /// version, truncated or corrupt.
+    #[error("{reason}")]
+    State { reason: String },
     /// Reading or writing a file failed.
     #[error("{path}: {reason}")]
     Io { path: String, reason: String },

@@ -6,6 +6,7 @@
 //! beside their component, with the [`options!`] macro (see [`options`]); the
 //! system is [`pipeline::Slam`]. README's "Layout" maps the modules.
 
+pub mod codec;
 pub mod error;
 pub mod frontend;
 pub mod geometry;

@@ -20,6 +20,9 @@ pub struct MapStore {
     scores: Vec<f64>,
     /// Path length (metres, along the nodes) from the first node to each node.
     path: Vec<f64>,
+    /// The nodes inserted into each submap and their poses in its frame, in order (what
+    /// a saved system rebuilds it from).
+    members: Vec<Vec<(usize, Pose2)>>,
 }
 
 impl MapStore {
@@ -65,10 +68,46 @@ impl MapStore {
 
     pub(crate) fn push_submap(&mut self, submap: Submap) -> usize {
         self.submaps.push(submap);
+        self.members.push(Vec::new());
         self.submaps.len() - 1
     }
 
     pub(crate) fn submap_mut(&mut self, s: usize) -> &mut Submap {
         &mut self.submaps[s]
+    }
+
+    /// Inserts node `node`'s returns into submap `s` at `pose`, the node's pose in the
+    /// submap's frame.
+    pub(crate) fn insert_node(&mut self, s: usize, node: usize, pose: &Pose2) -> crate::Result<()> {
+        self.submaps[s].insert(pose, &self.points[node])?;
+        self.members[s].push((node, *pose));
+        Ok(())
+    }
+
+    /// The nodes inserted into submap `s` and their poses in its frame, in order.
+    pub fn members(&self, s: usize) -> &[(usize, Pose2)] {
+        &self.members[s]
+    }
+
+    /// A saved map rebuilt (`pipeline/state.rs`): the nodes (local pose, returns,
+    /// tracking score) in order, then each submap (anchor, anchor's local pose, members
+    /// and their poses) filled by the same inserts, and finished.
+    pub(crate) fn restore(
+        nodes: Vec<(Pose2, Vec<[f64; 2]>, f64)>,
+        submaps: Vec<(usize, Pose2, Vec<(usize, Pose2)>)>,
+        options: &crate::submap::SubmapOptions,
+    ) -> crate::Result<MapStore> {
+        let mut map = MapStore::default();
+        for (local, points, score) in nodes {
+            map.push_node(local, points, score);
+        }
+        for (anchor, anchor_local, members) in submaps {
+            let s = map.push_submap(Submap::new(anchor, anchor_local, options)?);
+            for (node, pose) in members {
+                map.insert_node(s, node, &pose)?;
+            }
+            map.submap_mut(s).finish()?;
+        }
+        Ok(map)
     }
 }

@@ -46,7 +46,8 @@ pub(crate) fn core_error(e: Error) -> PyErr {
         | Error::NonFinite { .. }
         | Error::EmptyScan { .. }
         | Error::TooLarge { .. }
-        | Error::Parse { .. } => InputError::new_err(message),
+        | Error::Parse { .. }
+        | Error::State { .. } => InputError::new_err(message),
         Error::Io { .. } => IoError::new_err(message),
         Error::Numerical { .. } => NumericalError::new_err(message),
         Error::Internal { .. } => InternalError::new_err(message),

@@ -2,7 +2,7 @@
 
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray2};
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::types::{PyBytes, PyDict};
 
 use lidarslam_core::options::{from_toml_table, to_toml, to_toml_table};
 use lidarslam_core::pipeline::{Slam as CoreSlam, SlamOptions};
@@ -87,6 +87,12 @@ impl Slam {
         Ok((p.x, p.y, p.theta))
     }
 
+    /// Optimizes the graph now with every closure found so far; more scans may follow.
+    fn optimize(&mut self, py: Python<'_>) -> PyResult<()> {
+        let inner = &mut self.inner;
+        interruptible::run(py, || inner.optimize())
+    }
+
     /// The final optimization; call after the last scan.
     fn finish(&mut self, py: Python<'_>) -> PyResult<()> {
         let inner = &mut self.inner;
@@ -138,6 +144,44 @@ impl Slam {
         d.set_item("match_ms_median", s.match_ms_median)?;
         d.set_item("match_ms_p90", s.match_ms_p90)?;
         Ok(d)
+    }
+
+    /// The system as a state file's bytes (what `resume` reads); pending searches are
+    /// waited for first.
+    fn save_state<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+        let inner = &mut self.inner;
+        let bytes = interruptible::run(py, || inner.save_state())?;
+        Ok(PyBytes::new(py, &bytes))
+    }
+
+    /// The system saved by `save_state`, ready for more scans; a damaged, wrong or old
+    /// state raises InputError.
+    #[staticmethod]
+    fn resume(py: Python<'_>, state: &[u8]) -> PyResult<Self> {
+        let inner = py.detach(|| CoreSlam::resume(state)).map_err(core_error)?;
+        Ok(Slam { inner })
+    }
+
+    /// The effective `[slam]` options it runs with (every public key), as nested dicts.
+    fn options<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        py_value(py, &toml::Value::Table(to_toml_table(self.inner.options())))
+    }
+
+    /// (N, 3): each pose-graph node's pose now.
+    fn node_poses<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let nodes = self.inner.graph().nodes();
+        let flat: Vec<f64> = nodes.iter().flat_map(|p| [p.x, p.y, p.theta]).collect();
+        Ok(PyArray1::from_vec(py, flat).reshape([nodes.len(), 3])?)
+    }
+
+    /// (M, 2): node `k`'s returns in the robot frame.
+    fn node_points<'py>(&self, py: Python<'py>, k: usize) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let pts = self
+            .inner
+            .node_points(k)
+            .ok_or_else(|| pyo3::exceptions::PyIndexError::new_err(format!("no node {k}")))?;
+        let flat: Vec<f64> = pts.iter().flatten().copied().collect();
+        Ok(PyArray1::from_vec(py, flat).reshape([pts.len(), 2])?)
     }
 
     /// The pose graph in g2o format.

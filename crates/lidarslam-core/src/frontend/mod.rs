@@ -103,6 +103,8 @@ pub struct Frontend {
     lost_run: lost::LostRun,
     /// Wall time of each scan-to-submap match (step 2), seconds.
     match_seconds: Vec<f32>,
+    /// Going on with a saved map ([`Frontend::resumed`]) and no scan with returns since.
+    resumed: bool,
 }
 
 fn scale(v: [f64; 3], dt: f64) -> Pose2 {
@@ -129,7 +131,29 @@ impl Frontend {
             motion: regime::MotionHistory::default(),
             lost_run: lost::LostRun::default(),
             match_seconds: Vec::new(),
+            resumed: false,
         })
+    }
+
+    /// A frontend that goes on with a saved map (`pipeline/state.rs`), every submap
+    /// finished: its next scan with returns starts new submaps at `last`, the pose of
+    /// the saved run's last scan, as a frontend that was lost does (`lost.rs`), since
+    /// where the new log starts against the old map is for loop closure to find.
+    pub(crate) fn resumed(
+        options: FrontendOptions,
+        map: MapStore,
+        last: (f64, Pose2),
+    ) -> Result<Frontend> {
+        let mut frontend = Frontend::new(options)?;
+        frontend.map = map;
+        frontend.last = Some(last);
+        frontend.resumed = true;
+        Ok(frontend)
+    }
+
+    /// The last scan tracked: its stamp and local pose.
+    pub fn last(&self) -> Option<(f64, Pose2)> {
+        self.last
     }
 
     /// The submaps and nodes made so far.
@@ -199,6 +223,11 @@ impl Frontend {
             return Err(crate::Error::NonFinite {
                 what: "odometry pose",
             });
+        }
+        if self.resumed && !points.is_empty() {
+            self.resumed = false;
+            self.last_odometry = odometry.copied();
+            return self.start_afresh(stamp, points, 1.0);
         }
         let predicted = self.predict(stamp, odometry);
         // With odometry, the constant-velocity prediction is the fallback where the
@@ -319,9 +348,8 @@ impl Frontend {
             self.active.push(s);
         }
         for &s in &self.active {
-            let sub = self.map.submap_mut(s);
-            let pose = sub.anchor_local.between(&local);
-            sub.insert(&pose, points)?;
+            let pose = self.map.submaps()[s].anchor_local.between(&local);
+            self.map.insert_node(s, node, &pose)?;
         }
         if self.map.submaps()[self.active[0]].scans >= self.options.scans_per_submap {
             let s = self.active.remove(0);
@@ -349,7 +377,7 @@ impl Frontend {
             .map
             .push_submap(Submap::new(node, local, &self.options.submap)?);
         self.active.push(s);
-        self.map.submap_mut(s).insert(&Pose2::IDENTITY, points)?;
+        self.map.insert_node(s, node, &Pose2::IDENTITY)?;
         Ok(Tracked {
             local,
             node: Some(node),

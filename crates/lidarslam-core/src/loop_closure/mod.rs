@@ -189,6 +189,13 @@ impl LoopCloser {
         self.untied_from = Some(node);
     }
 
+    /// Going on with a saved map (`pipeline/state.rs`): its closures, as (anchor, node)
+    /// in the order found, are the accepted ones, and the estimate reflects them all.
+    pub fn resumed_with(&mut self, closures: Vec<(usize, usize)>) {
+        self.reflected = closures.len();
+        self.closure_log = closures;
+    }
+
     /// The graph's estimate now reflects the first `closures` accepted closures (an
     /// optimization that held them has put its poses into it).
     pub fn estimate_reflects(&mut self, closures: usize) {

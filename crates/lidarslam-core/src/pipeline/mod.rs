@@ -15,11 +15,13 @@
 //! and held until that point).
 //!
 //! Files: `executor.rs` (the background thread), `optimization.rs` (when the graph is
-//! optimized), `options.rs` (the system's options), `stats.rs` (the counters).
+//! optimized), `options.rs` (the system's options), `state.rs` (saving the system and
+//! going on with it), `stats.rs` (the counters).
 
 pub(crate) mod executor;
 mod optimization;
 mod options;
+mod state;
 mod stats;
 
 use std::time::Instant;
@@ -275,6 +277,25 @@ impl Slam {
         Ok(())
     }
 
+    /// Optimizes the graph now, with every closure found so far: the searches and the
+    /// background optimization still running are waited for first. More scans may follow
+    /// (a live source that wants its map corrected before the log ends); the result then
+    /// depends on where the calls fall, as it would on where the log had ended.
+    pub fn optimize(&mut self) -> Result<()> {
+        self.optimization
+            .apply_due(None, &mut self.graph, &mut self.stats)?;
+        if let Some(previous) = self.loop_search.take() {
+            self.collect_loops(previous)?;
+        }
+        if self.stats.loop_closures > 0 {
+            let iterations = self.options.pose_graph.final_iterations;
+            self.optimization
+                .optimize_now(&mut self.graph, iterations, &mut self.stats)?;
+            self.optimization.reflect(self.stats.loop_closures);
+        }
+        Ok(())
+    }
+
     /// Final optimization; call once after the last scan.
     pub fn finish(&mut self) -> Result<()> {
         self.optimization
@@ -324,6 +345,16 @@ impl Slam {
                 None => (s.stamp, s.relative),
             })
             .collect()
+    }
+
+    /// The options the system runs with.
+    pub fn options(&self) -> &SlamOptions {
+        &self.options
+    }
+
+    /// Node `k`'s returns (robot frame), if there is such a node.
+    pub fn node_points(&self, k: usize) -> Option<&[[f64; 2]]> {
+        (k < self.frontend.map().nodes_local().len()).then(|| self.frontend.map().node_points(k))
     }
 
     pub fn graph(&self) -> &PoseGraph {

@@ -46,6 +46,11 @@ impl Schedule {
         self.pending_closures += 1;
     }
 
+    /// Is an optimization running in the background?
+    pub(crate) fn running(&self) -> bool {
+        self.running.is_some()
+    }
+
     /// How many of the accepted closures (the first, in order) the graph's poses reflect.
     pub(crate) fn absorbed(&self) -> usize {
         self.absorbed
@@ -104,6 +109,12 @@ impl Schedule {
         self.pending_closures = 0;
         self.nodes_since_optimize = 0;
         stats.optimize_seconds += t0.elapsed().as_secs_f64();
+    }
+
+    /// The graph's poses now reflect the first `closures` accepted closures (an
+    /// optimization of the whole graph has run here).
+    pub(crate) fn reflect(&mut self, closures: usize) {
+        self.absorbed = closures;
     }
 
     /// Optimizes `graph` here and now, with `iterations` Levenberg–Marquardt iterations.

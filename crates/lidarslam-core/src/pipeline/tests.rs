@@ -3,10 +3,26 @@ use crate::testing::{furnished_room, thread_pool as pool};
 
 /// Two laps of a circle in a furnished room, scans every 3 cm: loops close.
 fn two_laps(options: SlamOptions) -> (Vec<(f64, Pose2)>, SlamStats) {
+    let (trajectory, stats, _) = two_laps_optimized_at(options, &[]);
+    (trajectory, stats)
+}
+
+/// [`two_laps`] with [`Slam::optimize`] called after each scan count of `at`; also
+/// returns the trajectory so far just before and just after each call.
+#[allow(clippy::type_complexity)]
+fn two_laps_optimized_at(
+    options: SlamOptions,
+    at: &[usize],
+) -> (
+    Vec<(f64, Pose2)>,
+    SlamStats,
+    Vec<(Vec<(f64, Pose2)>, Vec<(f64, Pose2)>)>,
+) {
     use crate::sim::scan_points;
     let world = furnished_room(vec![[6.0, 4.5, 0.6], [10.0, 2.0, 0.3], [2.5, 7.5, 0.4]]);
     let mut slam = Slam::new(options).unwrap();
     let steps = 2 * 1000;
+    let mut snapshots = Vec::new();
     for k in 0..steps {
         let a = k as f64 * std::f64::consts::TAU / 1000.0;
         let pose = Pose2::new(
@@ -16,9 +32,14 @@ fn two_laps(options: SlamOptions) -> (Vec<(f64, Pose2)>, SlamStats) {
         );
         slam.add_scan(k as f64 * 0.1, &scan_points(&world, &pose, 360, 20.0))
             .unwrap();
+        if at.contains(&(k + 1)) {
+            let before = slam.trajectory();
+            slam.optimize().unwrap();
+            snapshots.push((before, slam.trajectory()));
+        }
     }
     slam.finish().unwrap();
-    (slam.trajectory(), slam.stats())
+    (slam.trajectory(), slam.stats(), snapshots)
 }
 
 #[test]
@@ -254,4 +275,32 @@ fn a_kidnapped_robot_is_found_lost_and_relocalized() {
         worst < 0.05,
         "worst error {worst} m after the kidnap, {stats:?}"
     );
+}
+
+/// `optimize` in the middle of a run corrects the map so far at once (the drift of
+/// [`injected_drift_is_undone_by_loop_closure`], after a lap and a half), the run goes on
+/// after it, and the result is still the same with one thread and with two.
+#[test]
+fn optimize_mid_run_corrects_the_map_so_far_and_the_run_goes_on() {
+    let mut options = SlamOptions::default();
+    options.pose_graph.inject_drift_deg_per_m = 3.0;
+    options.pose_graph.inject_scale = 0.02;
+    let at = [1500];
+    let (one, stats, snapshots) = pool(1).install(|| two_laps_optimized_at(options, &at));
+    let (two, _, _) = pool(2).install(|| two_laps_optimized_at(options, &at));
+    assert_eq!(format!("{one:?}"), format!("{two:?}"));
+    let (before, after) = &snapshots[0];
+    let (before, after) = (
+        worst_error_of_two_laps(before),
+        worst_error_of_two_laps(after),
+    );
+    assert!(
+        after < 0.1,
+        "worst error {after} m after optimize (before: {before} m)"
+    );
+    assert!(
+        before > 2.0 * after,
+        "optimize changed little: {before} m -> {after} m"
+    );
+    assert!(worst_error_of_two_laps(&one) < 0.1, "{stats:?}");
 }
