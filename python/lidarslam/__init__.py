@@ -6,7 +6,7 @@ The compiled core (``lidarslam._core``) is loaded lazily, so the pure-Python par
 
 from __future__ import annotations
 
-__all__ = ["Config", "InputError", "Log", "LogRun", "OccupancyMap", "Scan", "Slam", "Trajectory", "__version__", "read", "run"]
+__all__ = ["Config", "InputError", "Localizer", "Log", "LogRun", "OccupancyMap", "Scan", "Slam", "Trajectory", "__version__", "localize", "read", "run"]
 
 # Public name -> the module that defines it.
 _HOMES = {
@@ -15,6 +15,8 @@ _HOMES = {
     "InputError": "errors",
     "Config": "config",
     "Slam": "streaming",
+    "Localizer": "localization",
+    "localize": "localization",
     "OccupancyMap": "occupancy_map",
     "Log": "logs",
     "LogRun": "logs",

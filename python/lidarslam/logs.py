@@ -65,7 +65,7 @@ def read(
     from lidarslam.streaming import _pose
 
     skipped = Skipped(strict=strict)
-    note = lambda text: warnings.warn(text, stacklevel=3)  # noqa: E731
+    note = lambda text: warnings.warn(text, stacklevel=4)  # noqa: E731 (the caller of read)
     inp = load_input(Path(path), topic, None, odometry, angle_convention, skipped, note=note)
     offset = inp.laser_offset if laser_offset is None else _pose(laser_offset, "laser_offset")
     return Log(inp.source, offset, inp.ground_truth, inp.scans, inp.count, skipped.count)

@@ -12,6 +12,7 @@ pub mod frontend;
 pub mod geometry;
 pub mod grid;
 pub mod interrupt;
+pub mod localization;
 pub mod loop_closure;
 pub mod map_store;
 pub mod matching;

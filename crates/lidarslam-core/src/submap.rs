@@ -236,6 +236,18 @@ impl Submap {
         })
     }
 
+    /// A submap that is a given map (the localizer's, `localization.rs`): `points`, its
+    /// occupied places in the map's frame, are its fused points and its grid's hits. It
+    /// is anchored at node 0 at the origin and is not inserted into by the localizer.
+    pub fn fixed(points: Vec<[f64; 2]>, options: &SubmapOptions) -> Result<Submap> {
+        let mut submap = Submap::new(0, Pose2::IDENTITY, options)?;
+        let grid = ProbabilityGrid::from_points(&points, 1.0 / options.cell_m, options.grid())?;
+        submap.grid = Some(grid);
+        submap.points = points;
+        submap.scans = 1;
+        Ok(submap)
+    }
+
     /// Inserts a scan (`points` in the robot frame) taken at `pose` in the submap frame.
     pub fn insert(&mut self, pose: &Pose2, points: &[[f64; 2]]) -> Result<()> {
         let Some(grid) = self.grid.as_mut() else {
@@ -352,6 +364,20 @@ impl Submap {
             resolution,
             coarse_grid_options(self.grid_options, resolution),
             self.depth,
+        )
+    }
+
+    /// [`Submap::coarse_bnb_target`] with a pyramid of `depth` levels.
+    pub fn coarse_bnb_target_at_depth(
+        &self,
+        resolution: f64,
+        depth: usize,
+    ) -> Result<BranchAndBoundTarget> {
+        bnb_from_points(
+            self.points(),
+            resolution,
+            coarse_grid_options(self.grid_options, resolution),
+            depth,
         )
     }
 

@@ -8,6 +8,7 @@ mod convert;
 mod errors;
 mod graphs;
 mod interruptible;
+mod localization;
 mod maps;
 mod matching;
 mod sim;
@@ -51,6 +52,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("InternalError", py.get_type::<errors::InternalError>())?;
     m.add_class::<matching::MatchResult>()?;
     m.add_class::<slam::Slam>()?;
+    m.add_class::<localization::Localizer>()?;
     m.add_function(wrap_pyfunction!(slam::slam_options, m)?)?;
     m.add_function(wrap_pyfunction!(slam::slam_config_toml, m)?)?;
     m.add_function(wrap_pyfunction!(sim::cast_rays, m)?)?;

@@ -105,6 +105,16 @@ pub struct Frontend {
     match_seconds: Vec<f32>,
     /// Going on with a saved map ([`Frontend::resumed`]) and no scan with returns since.
     resumed: bool,
+    /// Tracking on a fixed map ([`Frontend::on_map`]): nothing is inserted, no node made.
+    fixed: bool,
+}
+
+/// Before any motion is seen, the prior spans the wide window.
+fn initial_spread(options: &FrontendOptions) -> [f64; 2] {
+    [
+        (0.5 * options.wide_window_m).powi(2),
+        (0.5 * options.wide_window_deg.rad()).powi(2),
+    ]
 }
 
 fn scale(v: [f64; 3], dt: f64) -> Pose2 {
@@ -123,15 +133,12 @@ impl Frontend {
             last_node_stamp: f64::NEG_INFINITY,
             last_odometry: None,
             stats: FrontendStats::default(),
-            // Before any motion is seen, the prior spans the wide window.
-            spread: [
-                (0.5 * options.wide_window_m).powi(2),
-                (0.5 * options.wide_window_deg.rad()).powi(2),
-            ],
+            spread: initial_spread(&options),
             motion: regime::MotionHistory::default(),
             lost_run: lost::LostRun::default(),
             match_seconds: Vec::new(),
             resumed: false,
+            fixed: false,
         })
     }
 
@@ -149,6 +156,40 @@ impl Frontend {
         frontend.last = Some(last);
         frontend.resumed = true;
         Ok(frontend)
+    }
+
+    /// A frontend that tracks on a fixed map (`localization.rs`): `map` is its one
+    /// submap, always active; scans are tracked by the same ladder, but none is inserted
+    /// or becomes a node, and a run of poor matches is reported lost (`lost_after` in a
+    /// row, at least one) for the caller to find the robot again ([`Frontend::place`]).
+    pub(crate) fn on_map(options: FrontendOptions, map: Submap) -> Result<Frontend> {
+        let mut frontend = Frontend::new(FrontendOptions {
+            lost_after: options.lost_after.max(1),
+            ..options
+        })?;
+        frontend.active.push(frontend.map.push_submap(map));
+        frontend.fixed = true;
+        Ok(frontend)
+    }
+
+    /// The robot is at `pose` (on the fixed map) at `stamp`: the next scan is predicted
+    /// from there, with no motion (the recent motion and its statistics are forgotten).
+    pub(crate) fn place(&mut self, stamp: f64, pose: Pose2) {
+        self.last = Some((stamp, pose));
+        self.velocity = [0.0; 3];
+        self.last_odometry = None;
+        self.spread = initial_spread(&self.options);
+        self.motion = regime::MotionHistory::default();
+        self.lost_run = lost::LostRun::default();
+    }
+
+    pub fn options(&self) -> &FrontendOptions {
+        &self.options
+    }
+
+    /// The fixed map's submap (`on_map`).
+    pub(crate) fn fixed_map_mut(&mut self) -> &mut Submap {
+        self.map.submap_mut(0)
     }
 
     /// The last scan tracked: its stamp and local pose.
@@ -270,7 +311,12 @@ impl Frontend {
                     }
                 }
                 self.match_seconds.push(t0.elapsed().as_secs_f32());
-                let scans = self.map.submaps()[self.active[0]].scans;
+                // A fixed map is whole from the start.
+                let scans = if self.fixed {
+                    usize::MAX
+                } else {
+                    self.map.submaps()[self.active[0]].scans
+                };
                 match self.lost_run.record(score, scans, self.options.lost_after) {
                     lost::Verdict::Found => {}
                     lost::Verdict::Held => {
@@ -282,6 +328,16 @@ impl Frontend {
                             node: None,
                             score,
                             lost: false,
+                        });
+                    }
+                    lost::Verdict::Lost if self.fixed => {
+                        self.stats.held_scans += 1;
+                        self.stats.lost += 1;
+                        return Ok(Tracked {
+                            local: pose,
+                            node: None,
+                            score,
+                            lost: true,
                         });
                     }
                     lost::Verdict::Lost => {
@@ -319,7 +375,7 @@ impl Frontend {
             score,
             lost: false,
         };
-        if points.is_empty() {
+        if points.is_empty() || self.fixed {
             return Ok(out);
         }
         // Step 3: motion filter.
