@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 import json
@@ -221,14 +222,21 @@ def _check_seed(seed: int) -> None:
 
 
 def _run_matcher(
-    inp: Input, matcher: str, cfg: Config, label: str, odometry: bool = False, resume: Any = None, save_state: bool = False
+    inp: Input,
+    matcher: str,
+    cfg: Config,
+    label: str,
+    odometry: bool = False,
+    resume: Any = None,
+    save_state: bool = False,
+    view: Any = None,
 ):
     from lidarslam.pipeline import MATCHERS, map_range, run_slam, track
 
     if matcher not in MATCHERS:
         raise InputError(f"unknown matcher {matcher!r} (known: {', '.join(MATCHERS)})")
-    if matcher != "slam" and (resume is not None or save_state):
-        raise InputError("--resume and --save-state work with the slam matcher only")
+    if matcher != "slam" and (resume is not None or save_state or view is not None):
+        raise InputError("--resume, --save-state and --viz work with the slam matcher only")
     with _progress() as progress:
         task = progress.add_task(label, total=inp.count)
         update = lambda k: progress.update(task, completed=k)  # noqa: E731
@@ -245,6 +253,7 @@ def _run_matcher(
                 map_range=map_range(cfg, "slam"),
                 resume=resume,
                 save_state=save_state,
+                view=view,
             )
         if odometry:
             raise InputError("--odometry works with the slam matcher only")
@@ -278,6 +287,10 @@ def run(
             "submaps); the outputs hold both logs.",
         ),
     ] = None,
+    viz: Annotated[bool, typer.Option("--viz", help="Show the run live in a rerun viewer (needs lidarslam[viz]).")] = False,
+    viz_save: Annotated[
+        Optional[Path], typer.Option("--viz-save", help="Record the live view to this .rrd file instead (rerun FILE.rrd opens it).")
+    ] = None,
     config: ConfigOpt = None,
 ) -> None:
     """Run SLAM on a log: writes trajectory.tum, map.pgm/.yaml/.png, graph.g2o (slam) and metrics.json into OUT."""
@@ -289,10 +302,11 @@ def run(
     cfg = load_config(config)
     matcher = matcher or cfg.run.matcher
     skipped = Skipped(strict=strict)
-    with output_folder(out, "run", RUN_FILES) as folder:
+    with output_folder(out, "run", RUN_FILES) as folder, contextlib.ExitStack() as stack:
+        view = _view(viz, viz_save, stack)
         saved = resume_state(resume, cfg) if resume is not None else None
         inp = load_input(input, topic, laser_offset, odometry, angle_convention, skipped, note=_note)
-        result = _run_matcher(inp, matcher, cfg, matcher, odometry, saved, save_state is not None)
+        result = _run_matcher(inp, matcher, cfg, matcher, odometry, saved, save_state is not None, view)
         check_returns(result, inp.source)
         extra: dict[str, Any] = {"input": inp.source, "skipped_lines": skipped.count}
         if resume is not None:
@@ -305,9 +319,26 @@ def run(
             )
         if save_state is not None and result.state is not None:
             write_state(save_state, result.state)
+        if view is not None:
+            from lidarslam.occupancy_map import OccupancyMap
+
+            view.map(OccupancyMap.load(folder / "map.yaml").occupied_points())
     _run_summary(m, out)
     if save_state is not None:
         out_console.print(f"saved the system to {save_state} (`lidarslam run --resume {save_state} NEXT_LOG` goes on with it)", highlight=False, markup=False, soft_wrap=True)
+
+
+def _view(viz: bool, viz_save: Path | None, stack: contextlib.ExitStack) -> Any:
+    """The rerun view of `run --viz` / `--viz-save` (None without them), closed by ``stack``."""
+    if not viz and viz_save is None:
+        return None
+    from lidarslam.viz import RerunView
+
+    if viz_save is not None and viz_save.suffix != ".rrd":
+        raise InputError(f"--viz-save must name an .rrd file, got {viz_save}")
+    view = RerunView(viz_save, option="--viz-save" if viz_save is not None else "--viz")
+    stack.callback(view.close)
+    return view
 
 
 @command()

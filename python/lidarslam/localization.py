@@ -27,7 +27,7 @@ import numpy.typing as npt
 from lidarslam import _core
 from lidarslam.config import Config, as_config
 from lidarslam.errors import InputError
-from lidarslam.io.mapfile import OCCUPIED_THRESH, _parse_yaml, probabilities_to_pixels, read_pgm_yaml
+from lidarslam.io.mapfile import OCCUPIED_THRESH, _parse_yaml
 from lidarslam.occupancy_map import OccupancyMap
 from lidarslam.pipeline import slam_ranges, to_base
 from lidarslam.types import Scan, Trajectory
@@ -37,22 +37,24 @@ def read_map(yaml_path: str | os.PathLike[str]) -> tuple[OccupancyMap, np.ndarra
     """A map_server map, and the centres of its occupied cells (map frame, (N, 2)):
     those whose occupancy exceeds the YAML's ``occupied_thresh`` (0.65 by default)."""
     yml = Path(yaml_path)
-    probabilities, res, origin = read_pgm_yaml(yml)
+    occupancy = OccupancyMap.load(yml)
     meta = _parse_yaml(yml)
     try:
         threshold = float(meta.get("occupied_thresh", OCCUPIED_THRESH))
-        yaw = float(meta["origin"].strip("[]").split(",")[2]) if meta["origin"].count(",") >= 2 else 0.0
+        origin = meta["origin"].strip("[]").split(",")
+        yaw = float(origin[2]) if len(origin) >= 3 else 0.0
     except ValueError:
         raise InputError("map YAML: occupied_thresh or the origin's yaw is not a number", yml) from None
-    if not (math.isfinite(res) and res > 0 and all(math.isfinite(v) for v in (*origin, yaw))):
+    if not (math.isfinite(occupancy.cell_m) and occupancy.cell_m > 0 and all(math.isfinite(v) for v in (*occupancy.origin, yaw))):
         raise InputError("map YAML: resolution must be > 0, origin finite", yml)
     if yaw != 0.0:
         raise InputError(f"map YAML: an origin turned by {yaw} rad is not supported (only 0, as mapping tools write)", yml)
-    rows, cols = np.nonzero(np.nan_to_num(probabilities, nan=0.0) > threshold)
+    p = (255.0 - occupancy.pixels) / 255.0
+    rows, cols = np.nonzero(~occupancy.unknown & (p > threshold))
     if len(rows) < 3:
         raise InputError(f"the map has {len(rows)} occupied cells (above occupied_thresh {threshold}): nothing to match", yml)
-    points = np.column_stack(((cols + 0.5) * res, (rows + 0.5) * res)) + origin
-    return OccupancyMap(probabilities_to_pixels(probabilities), res, origin), np.ascontiguousarray(points)
+    points = np.column_stack(((cols + 0.5) * occupancy.cell_m, (rows + 0.5) * occupancy.cell_m)) + occupancy.origin
+    return occupancy, np.ascontiguousarray(points)
 
 
 @dataclass(frozen=True)
@@ -90,7 +92,7 @@ class Localizer:
         self.config = as_config(config, **slam)
         if isinstance(map, OccupancyMap):
             self.map = map
-            points = _occupied_centres(map)
+            points = map.occupied_points()
         else:
             self.map, points = read_map(map)
         self.laser_offset = _pose(laser_offset, "laser_offset")
@@ -155,11 +157,6 @@ class Localizer:
         """scans, global_searches, found (searches that found the robot), lost (times
         the tracking was lost), unlocalized (scans whose pose was not known)."""
         return dict(self._core.stats())
-
-
-def _occupied_centres(m: OccupancyMap) -> np.ndarray:
-    rows, cols = np.nonzero(m.occupied)
-    return np.ascontiguousarray(np.column_stack(((cols + 0.5) * m.cell_m, (rows + 0.5) * m.cell_m)) + m.origin)
 
 
 @dataclass

@@ -9,7 +9,14 @@ from pathlib import Path
 
 import numpy as np
 
-from lidarslam.io.mapfile import FREE_THRESH, OCCUPIED_THRESH, UNKNOWN, write_map_pixels
+from lidarslam.io.mapfile import (
+    FREE_THRESH,
+    OCCUPIED_THRESH,
+    UNKNOWN,
+    probabilities_to_pixels,
+    read_pgm_yaml,
+    write_map_pixels,
+)
 
 
 @dataclass(frozen=True)
@@ -62,6 +69,19 @@ class OccupancyMap:
     def free(self) -> np.ndarray:
         """(H, W) bool: cells map_server takes for free space (p below ``free_thresh``)."""
         return ~self.unknown & ((255.0 - self.pixels) / 255.0 < FREE_THRESH)
+
+    def occupied_points(self) -> np.ndarray:
+        """(N, 2): the centres of the :attr:`occupied` cells, world frame (metres)."""
+        rows, cols = np.nonzero(self.occupied)
+        centres = np.column_stack(((cols + 0.5) * self.cell_m, (rows + 0.5) * self.cell_m)) + self.origin
+        return np.ascontiguousarray(centres, dtype=np.float64)
+
+    @classmethod
+    def load(cls, yaml_path: str | os.PathLike[str]) -> OccupancyMap:
+        """A map_server map (``map.yaml`` and its image), as :func:`read_pgm_yaml`
+        reads it; bad files raise InputError naming them."""
+        probabilities, resolution, origin = read_pgm_yaml(yaml_path)
+        return cls(probabilities_to_pixels(probabilities), float(resolution), (float(origin[0]), float(origin[1])))
 
     def cell_of(self, x: float, y: float) -> tuple[int, int]:
         """(row, col) of the cell holding the world point (x, y); it may lie outside."""

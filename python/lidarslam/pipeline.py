@@ -12,7 +12,7 @@ import threading
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
-from typing import TypeVar
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -170,6 +170,7 @@ def run_slam(
     map_range: float | None = None,
     resume: Resumed | None = None,
     save_state: bool = False,
+    view: Any = None,
 ) -> RunResult:
     """The full SLAM pipeline over ``scans`` (streamed); one pose per scan, of the robot base.
     With ``odometry`` each scan's ``Scan.odometry`` (where present) predicts its motion
@@ -181,7 +182,9 @@ def run_slam(
     ``map_range``: also keep each scan's returns within it for the map
     (``RunResult.map_points``), for :func:`build_map_pixels_from_points`.
     ``resume``: go on with a saved system (``saved_state.resume``) instead of a new one;
-    ``save_state``: keep the system's state at the end (``RunResult.state``)."""
+    ``save_state``: keep the system's state at the end (``RunResult.state``).
+    ``view``: a :class:`lidarslam.viz.RerunView` that each scan, and the end, are
+    logged to (outside the timed part)."""
     slam = resume.core if resume is not None else _core.Slam(config.slam)
     max_range = slam_ranges(config)[0]
     seconds: list[float] = []
@@ -206,8 +209,10 @@ def run_slam(
             if map_points is not None:
                 map_points.append(mpts)
             t0 = time.perf_counter()
-            slam.add_scan(float(scan.timestamp), pts, scan.odometry if odometry else None)
+            pose = slam.add_scan(float(scan.timestamp), pts, scan.odometry if odometry else None)
             seconds.append(time.perf_counter() - t0)
+            if view is not None:
+                view.scan(k, float(scan.timestamp), pose, pts, slam)
             if progress is not None:
                 progress(k + 1)
     finally:
@@ -220,6 +225,9 @@ def run_slam(
     slam.finish()
     finish = time.perf_counter() - t0
     seconds[-1] += finish
+    if view is not None:
+        stamps_so_far, _ = slam.trajectory()
+        view.finish(len(seconds) - 1, float(stamps_so_far[-1]), slam)
     wall = time.perf_counter() - start
     stamps, poses = slam.trajectory()
     prefix = None

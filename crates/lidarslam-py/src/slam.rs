@@ -184,6 +184,38 @@ impl Slam {
         Ok(PyArray1::from_vec(py, flat).reshape([pts.len(), 2])?)
     }
 
+    /// Submaps made so far.
+    fn submap_count(&self) -> usize {
+        self.inner.submap_count()
+    }
+
+    /// Submap `s`: (its anchor's pose now, its fused returns (N, 2) in the anchor's
+    /// frame, finished?).
+    fn submap<'py>(
+        &self,
+        py: Python<'py>,
+        s: usize,
+    ) -> PyResult<((f64, f64, f64), Bound<'py, PyArray2<f64>>, bool)> {
+        let (anchor, pts, finished) = self
+            .inner
+            .submap(s)
+            .ok_or_else(|| pyo3::exceptions::PyIndexError::new_err(format!("no submap {s}")))?;
+        let flat: Vec<f64> = pts.iter().flatten().copied().collect();
+        let n = pts.len();
+        Ok((
+            (anchor.x, anchor.y, anchor.theta),
+            PyArray1::from_vec(py, flat).reshape([n, 2])?,
+            finished,
+        ))
+    }
+
+    /// (M, 2) int: the loop closures in the graph as (from, to) node pairs.
+    fn closures<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<i64>>> {
+        let c = self.inner.closures();
+        let flat: Vec<i64> = c.iter().flat_map(|&(a, b)| [a as i64, b as i64]).collect();
+        Ok(PyArray1::from_vec(py, flat).reshape([c.len(), 2])?)
+    }
+
     /// The pose graph in g2o format.
     fn graph_g2o(&self) -> PyResult<String> {
         g2o::write(self.inner.graph(), None).map_err(core_error)

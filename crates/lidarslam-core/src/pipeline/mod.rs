@@ -352,6 +352,30 @@ impl Slam {
         &self.options
     }
 
+    /// Submaps made so far.
+    pub fn submap_count(&self) -> usize {
+        self.frontend.map().submaps().len()
+    }
+
+    /// Submap `s`: its anchor node's pose now, its fused returns within the grid range
+    /// (anchor frame), and whether it is finished; `None` if there is no such submap.
+    pub fn submap(&self, s: usize) -> Option<(Pose2, &[[f64; 2]], bool)> {
+        let sub = self.frontend.map().submaps().get(s)?;
+        let anchor = self.graph.nodes().get(sub.anchor).copied()?;
+        Some((anchor, sub.points(), sub.is_finished()))
+    }
+
+    /// The loop closures in the graph, as (from, to) node pairs (the edges that do not
+    /// join neighbours).
+    pub fn closures(&self) -> Vec<(usize, usize)> {
+        self.graph
+            .edges()
+            .iter()
+            .filter(|e| e.to > e.from + 1)
+            .map(|e| (e.from, e.to))
+            .collect()
+    }
+
     /// Node `k`'s returns (robot frame), if there is such a node.
     pub fn node_points(&self, k: usize) -> Option<&[[f64; 2]]> {
         (k < self.frontend.map().nodes_local().len()).then(|| self.frontend.map().node_points(k))
