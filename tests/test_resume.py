@@ -80,6 +80,13 @@ def test_a_resumed_map_keeps_its_options(room, tmp_path) -> None:
     state = tmp_path / "s.state"
     slam.save_state(state)
     assert lidarslam.Slam.resume(state)._core.options()["loop_closure"]["enabled"] is False
+    # The saved options hold on the Python side too (its range filters), config or none.
+    ranged = lidarslam.Slam(cfg, max_range_m=3.0, loop_closure={"enabled": False})
+    for s in scans[:30]:
+        ranged.add(s)
+    ranged.save_state(tmp_path / "ranged.state")
+    back = lidarslam.Slam.resume(tmp_path / "ranged.state")
+    assert back.config.slam["max_range_m"] == 3.0 and back._max_range == 3.0
     assert len(lidarslam.Slam.resume(state, loop_closure={"enabled": False})) == 30  # agrees: fine
     with pytest.raises(lidarslam.InputError, match=r"s\.state: .*loop_closure\.enabled = True \(saved: False\)"):
         lidarslam.Slam.resume(state, loop_closure={"enabled": True})
@@ -90,6 +97,10 @@ def test_a_wrong_old_truncated_or_corrupt_state_is_an_input_error_naming_the_fil
     slam = lidarslam.Slam(cfg)
     for s in scans[:30]:
         slam.add(s)
+    with pytest.raises(lidarslam.InputError, match="finish"):  # searches running: saving would change the run
+        slam.save_state(tmp_path / "early.state")
+    assert not (tmp_path / "early.state").exists()
+    slam.finish()
     good = tmp_path / "good.state"
     slam.save_state(good)
     data = good.read_bytes()
@@ -140,3 +151,6 @@ def test_run_save_state_then_resume_on_the_command_line(room, tmp_path) -> None:
     assert len(read_tum(tmp_path / "o2" / "trajectory.tum")) == SCANS
     p = cli("run", str(tmp_path / "second"), "--out", str(tmp_path / "o3"), "--resume", str(state), "--matcher", "pattern")
     assert p.returncode == 2 and "slam matcher only" in p.stderr, p.stderr
+    # A place the state cannot go is refused before any work.
+    p = cli("run", str(tmp_path / "second"), "--out", str(tmp_path / "o4"), "--save-state", str(tmp_path))
+    assert p.returncode == 2 and "--save-state: is a directory" in p.stderr and not (tmp_path / "o4").exists(), p.stderr

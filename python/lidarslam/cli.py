@@ -297,14 +297,18 @@ def run(
     from lidarslam.io.skipped import Skipped
     from lidarslam.outputs import write_outputs
     from lidarslam.saved_state import resume as resume_state
-    from lidarslam.saved_state import write_state
+    from lidarslam.saved_state import check_state_path, write_state
 
     cfg = load_config(config)
     matcher = matcher or cfg.run.matcher
     skipped = Skipped(strict=strict)
+    if save_state is not None:
+        check_state_path(save_state)
     with output_folder(out, "run", RUN_FILES) as folder, contextlib.ExitStack() as stack:
         view = _view(viz, viz_save, stack)
         saved = resume_state(resume, cfg) if resume is not None else None
+        if saved is not None:
+            cfg = saved.config  # the saved [slam] options, on the Python side too
         inp = load_input(input, topic, laser_offset, odometry, angle_convention, skipped, note=_note)
         result = _run_matcher(inp, matcher, cfg, matcher, odometry, saved, save_state is not None, view)
         check_returns(result, inp.source)
@@ -317,12 +321,13 @@ def run(
             m = write_outputs(
                 folder, result, inp.scans, cfg, ground_truth=inp.ground_truth, extra=extra, laser_offset=inp.laser_offset
             )
-        if save_state is not None and result.state is not None:
-            write_state(save_state, result.state)
         if view is not None:
             from lidarslam.occupancy_map import OccupancyMap
 
             view.map(OccupancyMap.load(folder / "map.yaml").occupied_points())
+    # After the outputs are in place: a state that cannot be written loses nothing else.
+    if save_state is not None and result.state is not None:
+        write_state(save_state, result.state)
     _run_summary(m, out)
     if save_state is not None:
         out_console.print(f"saved the system to {save_state} (`lidarslam run --resume {save_state} NEXT_LOG` goes on with it)", highlight=False, markup=False, soft_wrap=True)

@@ -30,6 +30,7 @@ from lidarslam.errors import InputError
 from lidarslam.io.mapfile import OCCUPIED_THRESH, _parse_yaml
 from lidarslam.occupancy_map import OccupancyMap
 from lidarslam.pipeline import slam_ranges, to_base
+from lidarslam.scan_input import checked_points, checked_pose, scan_returns
 from lidarslam.types import Scan, Trajectory
 
 
@@ -87,17 +88,15 @@ class Localizer:
         initial_pose: tuple[float, float, float] | None = None,
         **slam: Any,
     ) -> None:
-        from lidarslam.streaming import _pose
-
         self.config = as_config(config, **slam)
         if isinstance(map, OccupancyMap):
             self.map = map
             points = map.occupied_points()
         else:
             self.map, points = read_map(map)
-        self.laser_offset = _pose(laser_offset, "laser_offset")
+        self.laser_offset = checked_pose(laser_offset, "laser_offset")
         self._core = _core.Localizer(points, self.config.slam)
-        self._initial = None if initial_pose is None else _pose(initial_pose, "initial_pose")
+        self._initial = None if initial_pose is None else checked_pose(initial_pose, "initial_pose")
         self._max_range = slam_ranges(self.config)[0]
         self._stamps: list[float] = []
         self._poses: list[tuple[float, float, float]] = []
@@ -114,11 +113,7 @@ class Localizer:
         range_max: float = math.inf,
     ) -> Localized:
         """Localizes one scan (arguments as :meth:`lidarslam.Slam.add_scan`)."""
-        r = np.asarray(ranges, dtype=np.float64)
-        if r.ndim != 1:
-            raise InputError(f"ranges must be a 1-D array, got shape {r.shape}")
-        scan = Scan(float(stamp), r, float(angle_min), float(angle_increment), float(range_min), float(range_max))
-        return self.add_points(scan.points(), scan.timestamp)
+        return self.add_points(scan_returns(ranges, angle_min, angle_increment, stamp, range_min, range_max), stamp)
 
     def add(self, scan: Scan) -> Localized:
         """:meth:`add_scan` of a :class:`~lidarslam.Scan`."""
@@ -126,13 +121,7 @@ class Localizer:
 
     def add_points(self, points: npt.ArrayLike, stamp: float) -> Localized:
         """:meth:`add_scan` of the returns as points ((N, 2), laser frame)."""
-        p = np.asarray(points, dtype=np.float64)
-        if p.size == 0:
-            p = p.reshape(0, 2)
-        if p.ndim != 2 or p.shape[1] != 2:
-            raise InputError(f"points must be an (N, 2) array, got shape {p.shape}")
-        if not math.isfinite(float(stamp)):
-            raise InputError(f"stamp must be finite, got {stamp!r}")
+        p = checked_points(points, stamp)
         if self._initial is not None:
             self._core.set_pose(float(stamp), self._initial)
             self._initial = None

@@ -62,12 +62,12 @@ def read(
     naming the file (and line); a bag's problems may surface as it is iterated."""
     from lidarslam.cli_input import load_input
     from lidarslam.io.skipped import Skipped
-    from lidarslam.streaming import _pose
+    from lidarslam.scan_input import checked_pose
 
     skipped = Skipped(strict=strict)
     note = lambda text: warnings.warn(text, stacklevel=4)  # noqa: E731 (the caller of read)
     inp = load_input(Path(path), topic, None, odometry, angle_convention, skipped, note=note)
-    offset = inp.laser_offset if laser_offset is None else _pose(laser_offset, "laser_offset")
+    offset = inp.laser_offset if laser_offset is None else checked_pose(laser_offset, "laser_offset")
     return Log(inp.source, offset, inp.ground_truth, inp.scans, inp.count, skipped.count)
 
 

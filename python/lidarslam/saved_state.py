@@ -10,6 +10,7 @@ filter kept), within the map's range of the base rather than of the laser.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,6 +24,19 @@ from lidarslam.errors import InputError
 from lidarslam.io._files import atomic_write, check_readable
 
 PathLike = str | os.PathLike[str]
+
+
+def check_state_path(path: PathLike, option: str = "--save-state") -> Path:
+    """A place a state file can be written, checked before any work: not a folder, in a
+    folder that exists."""
+    p = Path(path)
+    if p.is_dir():
+        raise InputError(f"{option}: is a directory, not a file", p)
+    if not p.parent.is_dir():
+        raise InputError(f"{option}: no such folder {p.parent}", p)
+    if not os.access(p.parent, os.W_OK):
+        raise InputError(f"{option}: the folder {p.parent} is not writable", p)
+    return p
 
 
 def write_state(path: PathLike, state: bytes) -> None:
@@ -55,6 +69,9 @@ class Resumed:
     core: Any  # _core.Slam
     scans: int  # scans of the saved run (the first of the trajectory)
     nodes: int  # pose-graph nodes of the saved run
+    # The configuration given, its [slam] table the saved one: what the Python side
+    # (its range filters, the map's range) must use, as the core does.
+    config: Config
 
     def map_input(self, map_range: float) -> tuple[np.ndarray, list[np.ndarray]]:
         """The saved part of the map: each saved node's pose now and its returns within
@@ -91,4 +108,4 @@ def resume(path: PathLike, config: Config) -> Resumed:
                 p,
             )
     stamps, _ = core.trajectory()
-    return Resumed(core, len(stamps), len(core.node_stamps()))
+    return Resumed(core, len(stamps), len(core.node_stamps()), dataclasses.replace(config, slam=dict(core.options())))

@@ -33,18 +33,9 @@ from lidarslam.io.g2o import with_node_stamps
 from lidarslam.occupancy_map import OccupancyMap
 from lidarslam.pipeline import build_map_pixels_from_points, slam_ranges, to_base
 from lidarslam.saved_state import Resumed, write_state
+from lidarslam.scan_input import checked_points, checked_pose, scan_returns
 from lidarslam.saved_state import resume as resume_state
 from lidarslam.types import Scan, Trajectory
-
-
-def _pose(value: Any, what: str) -> tuple[float, float, float]:
-    try:
-        x, y, th = (float(v) for v in value)
-    except (TypeError, ValueError):
-        raise InputError(f"{what} must be (x, y, theta), got {value!r}") from None
-    if not all(math.isfinite(v) for v in (x, y, th)):
-        raise InputError(f"{what} must be finite, got {value!r}")
-    return (x, y, th)
 
 
 class Slam:
@@ -75,7 +66,7 @@ class Slam:
 
     def _setup(self, cfg: Config, core: Any, laser_offset: Any, keep_map: bool, saved: Resumed | None) -> None:
         self.config = cfg
-        self.laser_offset = _pose(laser_offset, "laser_offset")
+        self.laser_offset = checked_pose(laser_offset, "laser_offset")
         self._core = core
         self._saved = saved
         self._max_range = slam_ranges(cfg)[0]
@@ -100,16 +91,20 @@ class Slam:
         against the saved submaps; where the new log starts on the old map is found by
         loop closure, not assumed). The saved ``[slam]`` options are kept: ``config``'s
         must agree with them. A damaged, wrong or old file is an InputError naming it."""
-        cfg = as_config(config, **slam)
-        saved = resume_state(path, cfg)
+        saved = resume_state(path, as_config(config, **slam))
         self = cls.__new__(cls)
-        self._setup(cfg, saved.core, laser_offset, keep_map, saved)
+        self._setup(saved.config, saved.core, laser_offset, keep_map, saved)
         return self
 
     def save_state(self, path: str | os.PathLike[str]) -> None:
-        """Saves the system (written atomically) for :meth:`resume`. Searches still
-        running are waited for first; call it after :meth:`finish` for the final map."""
-        write_state(path, self._core.save_state())
+        """Saves the system (written atomically) for :meth:`resume`, after :meth:`finish`
+        (or :meth:`optimize`, to save mid-run): with loop-closure searches still
+        running it is an InputError, since waiting for them would change the run."""
+        try:
+            state = self._core.save_state()
+        except _core.InputError as e:
+            raise InputError(str(e)) from None
+        write_state(path, state)
 
     def __len__(self) -> int:
         """Scans added so far (with those of a saved system resumed)."""
@@ -133,16 +128,8 @@ class Slam:
         ``odometry`` (x, y, theta), if given, predicts the motion since the previous
         scan. Returns the base's pose estimate now, shape (3,); :meth:`trajectory`
         gives every scan's, corrected by the closures found since."""
-        r = np.asarray(ranges, dtype=np.float64)
-        if r.ndim != 1:
-            raise InputError(f"ranges must be a 1-D array, got shape {r.shape}")
-        for name, v in (("angle_min", angle_min), ("angle_increment", angle_increment)):
-            if not math.isfinite(float(v)):
-                raise InputError(f"{name} must be finite, got {v!r}")
-        if math.isnan(float(range_min)) or math.isnan(float(range_max)):
-            raise InputError(f"range_min and range_max must be numbers, got {range_min!r}, {range_max!r}")
-        scan = Scan(float(stamp), r, float(angle_min), float(angle_increment), float(range_min), float(range_max))
-        return self.add_points(scan.points(), scan.timestamp, odometry=odometry)
+        points = scan_returns(ranges, angle_min, angle_increment, stamp, range_min, range_max)
+        return self.add_points(points, stamp, odometry=odometry)
 
     def add(self, scan: Scan, *, use_odometry: bool = False) -> np.ndarray:
         """:meth:`add_scan` of a :class:`~lidarslam.Scan`, what the readers give. Its
@@ -155,14 +142,8 @@ class Slam:
     ) -> np.ndarray:
         """:meth:`add_scan` of the returns already as points: (N, 2) metres in the
         laser's frame (no returns: an empty (0, 2) array; the pose is then held)."""
-        p = np.asarray(points, dtype=np.float64)
-        if p.size == 0:
-            p = p.reshape(0, 2)
-        if p.ndim != 2 or p.shape[1] != 2:
-            raise InputError(f"points must be an (N, 2) array, got shape {p.shape}")
-        if not math.isfinite(float(stamp)):
-            raise InputError(f"stamp must be finite, got {stamp!r}")
-        odo = None if odometry is None else _pose(odometry, "odometry")
+        p = checked_points(points, stamp)
+        odo = None if odometry is None else checked_pose(odometry, "odometry")
         pts = to_base(p, self.laser_offset, self._max_range)
         pose = self._core.add_scan(float(stamp), pts, odo)
         self._scans += 1

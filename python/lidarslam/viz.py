@@ -55,10 +55,14 @@ class RerunView:
     def __init__(self, save: str | os.PathLike[str] | None = None, *, option: str = "--viz", every: int = 25) -> None:
         self.rr = require_rerun(option)
         self.recording = self.rr.RecordingStream("lidarslam")
-        if save is not None:
-            self.recording.save(os.fspath(save))
-        else:
-            self.recording.spawn()
+        try:
+            if save is not None:
+                self.recording.save(os.fspath(save))
+            else:
+                self.recording.spawn()
+        except (OSError, RuntimeError) as e:
+            where = f"cannot write {save}" if save is not None else "cannot start a rerun viewer (--viz-save records instead)"
+            raise InputError(f"{option}: {where}: {str(e).splitlines()[0] if str(e) else type(e).__name__}") from None
         self.every = max(1, int(every))
         self._submaps_logged = 0
 

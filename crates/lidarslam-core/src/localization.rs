@@ -48,6 +48,12 @@ crate::options! {
         /// A verified candidate is taken if ICP keeps at least this fraction of the
         /// scan's returns on the map.
         internal accept_score: f64 = 0.7 => fraction;
+        /// While the robot is not found, the global search runs on every n-th scan
+        /// (the first at once): it costs about a second on a building's map.
+        internal search_every: usize = 10 => count_within(1, 100_000);
+        /// Most cells of the map's grid (at the tracking's cell size): a map larger than
+        /// this is refused rather than filling the memory (4 bytes a cell).
+        internal max_cells: usize = 1 << 27 => count_within(1, 1 << 30);
     }
 }
 
@@ -85,6 +91,8 @@ pub struct Localizer {
     coarse: Option<BranchAndBoundTarget>,
     located: bool,
     last: Pose2,
+    /// Scans since the last global search while not located.
+    since_search: usize,
     stats: LocalizationStats,
 }
 
@@ -104,6 +112,19 @@ impl Localizer {
         }
         crate::error::finite_points("map points", &points)?;
         let bounds = crate::grid::bounding_box(points.iter().copied())?;
+        let cells = ((bounds[2] - bounds[0]) / frontend.submap.cell_m + 1.0)
+            * ((bounds[3] - bounds[1]) / frontend.submap.cell_m + 1.0);
+        if cells > options.max_cells as f64 {
+            return Err(Error::TooLarge {
+                what: format!(
+                    "a map of {:.0} x {:.0} m: {cells:.0} cells at {} m, more than the {} a localizer holds",
+                    bounds[2] - bounds[0],
+                    bounds[3] - bounds[1],
+                    frontend.submap.cell_m,
+                    options.max_cells
+                ),
+            });
+        }
         let map = Submap::fixed(points, &frontend.submap)?;
         Ok(Localizer {
             options,
@@ -118,6 +139,7 @@ impl Localizer {
             coarse: None,
             located: false,
             last: Pose2::IDENTITY,
+            since_search: usize::MAX,
             stats: LocalizationStats::default(),
         })
     }
@@ -148,18 +170,29 @@ impl Localizer {
         if self.located {
             let tracked = self.frontend.add(stamp, points, None)?;
             if !tracked.lost {
-                self.last = tracked.local;
+                // A held scan (a poor match, `frontend/lost.rs`) is not localized: the
+                // tracking goes on from the last good one.
+                if tracked.held {
+                    self.stats.unlocalized += 1;
+                } else {
+                    self.last = tracked.local;
+                }
                 return Ok(Localized {
                     pose: tracked.local,
                     score: tracked.score,
-                    localized: true,
+                    localized: !tracked.held,
                     found: false,
                 });
             }
             self.stats.lost += 1;
             self.located = false;
+            self.since_search = usize::MAX; // searched for at once
         }
-        if !points.is_empty() {
+        // While the robot is not found, the global search (the costliest step) runs on
+        // every `search_every`-th scan only.
+        self.since_search = self.since_search.saturating_add(1);
+        if !points.is_empty() && self.since_search >= self.options.search_every {
+            self.since_search = 0;
             if let Some((pose, score)) = self.search(points)? {
                 self.stats.found += 1;
                 self.frontend.place(stamp, pose);

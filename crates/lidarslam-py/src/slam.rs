@@ -146,11 +146,10 @@ impl Slam {
         Ok(d)
     }
 
-    /// The system as a state file's bytes (what `resume` reads); pending searches are
-    /// waited for first.
-    fn save_state<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
-        let inner = &mut self.inner;
-        let bytes = interruptible::run(py, || inner.save_state())?;
+    /// The system as a state file's bytes (what `resume` reads), after `finish` or
+    /// `optimize` (with searches running: InputError).
+    fn save_state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+        let bytes = self.inner.save_state().map_err(core_error)?;
         Ok(PyBytes::new(py, &bytes))
     }
 

@@ -60,6 +60,9 @@ pub struct Tracked {
     /// The frontend was lost at this scan (`lost.rs`): its node starts a new map, and
     /// its pose relative to the node before says nothing.
     pub lost: bool,
+    /// Held back: its best match was poor (`lost.rs`), it was neither inserted nor
+    /// tracked from, and its pose is that poor match.
+    pub held: bool,
 }
 
 /// Counters of what the frontend did.
@@ -328,6 +331,7 @@ impl Frontend {
                             node: None,
                             score,
                             lost: false,
+                            held: true,
                         });
                     }
                     lost::Verdict::Lost if self.fixed => {
@@ -338,6 +342,7 @@ impl Frontend {
                             node: None,
                             score,
                             lost: true,
+                            held: true,
                         });
                     }
                     lost::Verdict::Lost => {
@@ -374,6 +379,7 @@ impl Frontend {
             node: None,
             score,
             lost: false,
+            held: false,
         };
         if points.is_empty() || self.fixed {
             return Ok(out);
@@ -439,6 +445,7 @@ impl Frontend {
             node: Some(node),
             score,
             lost: true,
+            held: false,
         })
     }
 }

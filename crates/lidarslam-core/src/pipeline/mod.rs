@@ -48,6 +48,18 @@ fn information(sigma: [f64; 2]) -> [[f64; 3]; 3] {
     [[t, 0.0, 0.0], [0.0, t, 0.0], [0.0, 0.0, r]]
 }
 
+/// The loop closures of a graph as (from, to) pairs, in their order in it: the edges
+/// that do not join neighbours (tracking edges do; closures span at least
+/// `min_node_gap` nodes).
+fn closure_pairs(graph: &PoseGraph) -> Vec<(usize, usize)> {
+    graph
+        .edges()
+        .iter()
+        .filter(|e| e.to > e.from + 1)
+        .map(|e| (e.from, e.to))
+        .collect()
+}
+
 struct ScanRecord {
     stamp: f64,
     /// The node at or before this scan, and the scan's pose relative to it (local frame).
@@ -368,12 +380,7 @@ impl Slam {
     /// The loop closures in the graph, as (from, to) node pairs (the edges that do not
     /// join neighbours).
     pub fn closures(&self) -> Vec<(usize, usize)> {
-        self.graph
-            .edges()
-            .iter()
-            .filter(|e| e.to > e.from + 1)
-            .map(|e| (e.from, e.to))
-            .collect()
+        closure_pairs(&self.graph)
     }
 
     /// Node `k`'s returns (robot frame), if there is such a node.

@@ -48,13 +48,19 @@ fn read_pose(r: &mut Reader, what: &'static str) -> Result<Pose2> {
 }
 
 impl Slam {
-    /// The system as a state file's bytes. Searches and an optimization still running
-    /// are waited for and their closures put into the graph first (as
-    /// [`Slam::optimize`] does), so that the file holds everything found; after
-    /// [`Slam::finish`] nothing is pending and the graph is saved as it is.
-    pub fn save_state(&mut self) -> Result<Vec<u8>> {
+    /// The system as a state file's bytes, after [`Slam::finish`] or [`Slam::optimize`]
+    /// (with searches still running it is an error: waiting for them here would put
+    /// their closures in the graph earlier than the run would, so that saving would
+    /// change the run).
+    pub fn save_state(&self) -> Result<Vec<u8>> {
         if self.loop_search.is_some() || self.optimization.running() {
-            self.optimize()?;
+            return Err(Error::InvalidParameter {
+                name: "save_state",
+                reason:
+                    "loop-closure searches are still running: call optimize() or finish() first \
+                         (saving waits for nothing, so that saving never changes the run)"
+                        .into(),
+            });
         }
         let mut w = Writer::default();
         w.str(env!("CARGO_PKG_VERSION"));
@@ -146,7 +152,7 @@ impl Slam {
         for _ in 0..n {
             graph.add_node(read_pose(&mut r, "graph pose")?)?;
         }
-        let edges = r.count(8 * 17)?;
+        let edges = r.count(8 * 16)?;
         for _ in 0..edges {
             let from = r.index(n, "edge node")?;
             let to = r.index(n, "edge node")?;
@@ -185,6 +191,11 @@ impl Slam {
         let mut scans = Vec::with_capacity(count);
         for _ in 0..count {
             let stamp = r.f64()?;
+            if !stamp.is_finite() {
+                return Err(Error::State {
+                    reason: format!("a non-finite scan stamp in the {WHAT}"),
+                });
+            }
             let node = r.index(n.max(1), "scan node")?;
             let relative = read_pose(&mut r, "scan pose")?;
             scans.push(ScanRecord {
@@ -194,16 +205,16 @@ impl Slam {
             });
         }
         let last = (r.f64()?, read_pose(&mut r, "last pose")?);
+        if !last.0.is_finite() {
+            return Err(Error::State {
+                reason: format!("a non-finite last stamp in the {WHAT}"),
+            });
+        }
         let scan_count = r.u64()? as usize;
         r.end()?;
-        // The closures the map holds, in the order found: the edges that do not join
-        // neighbours (tracking edges do).
-        let closures: Vec<(usize, usize)> = graph
-            .edges()
-            .iter()
-            .filter(|e| e.to > e.from + 1)
-            .map(|e| (e.from, e.to))
-            .collect();
+        // The closures the map holds, in the order they entered the graph (that of
+        // their acceptance, less those dropped since).
+        let closures = super::closure_pairs(&graph);
         let map = MapStore::restore(nodes, parts, &options.frontend.submap)?;
         let mut slam = Slam::new(options)?;
         slam.frontend = Frontend::resumed(options.frontend, map, last)?;
@@ -336,6 +347,12 @@ mod tests {
             let (t, pts, _) = lap_scan(k);
             slam.add_scan(t, &pts).unwrap();
         }
+        let pending = slam
+            .save_state()
+            .err()
+            .expect("searches are running mid-run");
+        assert!(pending.to_string().contains("finish"), "{pending}");
+        slam.finish().unwrap();
         let saved = slam.save_state().unwrap();
         for cut in [
             0,
