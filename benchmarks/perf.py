@@ -98,7 +98,7 @@ def lidarslam_exe() -> list[str]:
     found = shutil.which("lidarslam")
     if found:
         return [found]
-    return [sys.executable, "-c", "from lidarslam.cli import entry; entry()"]
+    return [sys.executable, "-c", "from lidarslam._entry import entry; entry()"]
 
 
 def stale_extension_warning() -> str | None:

@@ -8,7 +8,6 @@ import functools
 import json
 import sys
 import time
-import warnings
 from pathlib import Path
 from collections.abc import Callable
 from typing import Annotated, Any, Optional
@@ -21,6 +20,7 @@ from lidarslam import interrupt
 from lidarslam.config import Config, check_section, dump_config, load_config
 from lidarslam.cli_eval import GROUND_TRUTH_ROWS, evaluate_files
 from lidarslam.cli_input import Input, check_returns, load_input
+from lidarslam.cli_options import ConfigOpt
 from lidarslam import cli_progress
 from lidarslam.errors import InputError
 from lidarslam.output_folder import RUN_FILES, RUN_FILES_IN_ORDER, SIMULATE_FILES, SWEEP_FILES, output_folder
@@ -116,7 +116,6 @@ def command(name: str | None = None) -> Callable[[Callable[..., None]], Callable
     return register
 
 
-ConfigOpt = Annotated[Optional[Path], typer.Option("--config", "-c", help="TOML file overriding the defaults (see `lidarslam config`).")]
 
 
 def _progress() -> cli_progress.Progress | cli_progress.LineProgress:
@@ -298,6 +297,7 @@ def run(
     from lidarslam.outputs import write_outputs
     from lidarslam.saved_state import resume as resume_state
     from lidarslam.saved_state import check_state_path, write_state
+    from lidarslam.viz import open_view
 
     cfg = load_config(config)
     matcher = matcher or cfg.run.matcher
@@ -305,7 +305,7 @@ def run(
     if save_state is not None:
         check_state_path(save_state)
     with output_folder(out, "run", RUN_FILES) as folder, contextlib.ExitStack() as stack:
-        view = _view(viz, viz_save, stack)
+        view = open_view(viz, viz_save, stack)
         saved = resume_state(resume, cfg) if resume is not None else None
         if saved is not None:
             cfg = saved.config  # the saved [slam] options, on the Python side too
@@ -331,70 +331,6 @@ def run(
     _run_summary(m, out)
     if save_state is not None:
         out_console.print(f"saved the system to {save_state} (`lidarslam run --resume {save_state} NEXT_LOG` goes on with it)", highlight=False, markup=False, soft_wrap=True)
-
-
-def _view(viz: bool, viz_save: Path | None, stack: contextlib.ExitStack) -> Any:
-    """The rerun view of `run --viz` / `--viz-save` (None without them), closed by ``stack``."""
-    if not viz and viz_save is None:
-        return None
-    from lidarslam.viz import RerunView
-
-    if viz_save is not None and viz_save.suffix != ".rrd":
-        raise InputError(f"--viz-save must name an .rrd file, got {viz_save}")
-    view = RerunView(viz_save, option="--viz-save" if viz_save is not None else "--viz")
-    stack.callback(view.close)
-    return view
-
-
-@command()
-def localize(
-    input: Annotated[Path, typer.Argument(help="A ROS1/ROS2 bag, a CARMEN log or a `simulate` folder.")],
-    map_yaml: Annotated[Path, typer.Option("--map", help="The map to localize on: a map_server YAML (ours or any).")],
-    out: Annotated[Path, typer.Option(help="Output folder.")] = Path("lidarslam-localize"),
-    initial_pose: Annotated[
-        Optional[str],
-        typer.Option(help="The robot's pose on the map at the first scan, x,y,yaw (default: searched for over the whole map)."),
-    ] = None,
-    topic: Annotated[Optional[str], typer.Option(help="LaserScan topic of a bag (default: the only one).")] = None,
-    laser_offset: Annotated[Optional[str], typer.Option(help="Laser pose on the robot, x,y,yaw (default: the bag's tf_static, else 0,0,0).")] = None,
-    config: ConfigOpt = None,
-) -> None:
-    """Localize a log on a saved map: writes trajectory.tum (poses on the map), map.pgm/.yaml/.png and metrics.json into OUT."""
-    from lidarslam.cli_input import parse_offset
-    from lidarslam.localization import localize as run_localize
-
-    cfg = load_config(config)
-    if not map_yaml.exists():
-        raise InputError("no such file", map_yaml)
-    pose = parse_offset(initial_pose, "--initial-pose")
-    offset = parse_offset(laser_offset)
-    tasks: dict[str, int] = {}
-    with _progress() as progress, warnings.catch_warnings():
-        warnings.showwarning = lambda message, *_args, **_kw: _note(str(message))  # the reader's notes, as `run` prints them
-
-        def update(k: int, n: int) -> None:
-            if "localize" not in tasks:
-                tasks["localize"] = progress.add_task("localize", total=n)
-            progress.update(tasks["localize"], completed=k)
-
-        result = run_localize(
-            input, map_yaml, cfg, out=out, initial_pose=pose, topic=topic, laser_offset=offset, progress=update, out_option="--out"
-        )
-    m = result.metrics
-    s = m["localization"]
-    _summary(
-        f"lidarslam localize: {m['input']}",
-        [
-            ("scans localized", f"{m['localized_scans']} of {m['scans']}", ""),
-            ("found by the global search", s["found"], "times"),
-            ("lost", s["lost"], "times"),
-            ("time per scan, median", m["ms_per_scan_median"], "ms"),
-            *([("ATE RMSE", m["ate_rmse"], "m")] if "ate_rmse" in m else []),
-        ],
-    )
-    for w in m["warnings"]:
-        _note(f"warning: {w}")
-    out_console.print(f"wrote {out}/: trajectory.tum, map.yaml, map.pgm, map.png, metrics.json", highlight=False, markup=False)
 
 
 @command("eval")
@@ -573,6 +509,12 @@ def main(argv: list[str] | None = None) -> int:
         print(message, file=sys.stderr)
         return status
     return code if isinstance(code, int) else 0
+
+
+# Commands in modules of their own (they use the helpers above).
+from lidarslam.cli_localize import localize as _localize  # noqa: E402
+
+command("localize")(_localize)
 
 
 if __name__ == "__main__":  # `python -m lidarslam.cli`, as `python -m lidarslam`

@@ -17,7 +17,9 @@ stamp, seconds):
 
 from __future__ import annotations
 
+import contextlib
 import os
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -114,3 +116,15 @@ class RerunView:
         disconnect = getattr(self.recording, "disconnect", None)
         if disconnect is not None:
             disconnect()
+
+
+def open_view(viz: bool, viz_save: Path | None, stack: contextlib.ExitStack) -> RerunView | None:
+    """The view of `run --viz` / `--viz-save FILE.rrd` (None without either), closed
+    by ``stack``; a bad file name or no rerun-sdk is an InputError before any work."""
+    if not viz and viz_save is None:
+        return None
+    if viz_save is not None and viz_save.suffix != ".rrd":
+        raise InputError(f"--viz-save must name an .rrd file, got {viz_save}")
+    view = RerunView(viz_save, option="--viz-save" if viz_save is not None else "--viz")
+    stack.callback(view.close)
+    return view
