@@ -8,7 +8,7 @@ stamp, seconds):
 - ``world/scan``: each scan's returns where the SLAM puts them, as it is tracked;
 - ``world/robot``: the robot's pose (an arrow along its heading);
 - ``world/trajectory``: the estimate so far, corrected as closures arrive (every
-  ``every`` scans, and at the end);
+  ``every`` scans, or a twentieth of the run so far if longer, and at the end);
 - ``world/submaps/N``: each submap's fused returns once it is finished, at its anchor's
   pose then; all of them again at the end, at the final poses;
 - ``world/loop_closures``: a segment between the two nodes of every closure in the graph;
@@ -51,7 +51,7 @@ def _world(pose: np.ndarray, points: np.ndarray) -> np.ndarray:
 
 class RerunView:
     """Logs a run to rerun (see the module documentation). ``save``: write the recording
-    to this ``.rrd`` file; otherwise a viewer is spawned. ``every``: scans between two
+    to this ``.rrd`` file; otherwise a viewer is spawned. ``every``: the fewest scans between two
     logs of the trajectory, the submaps finished and the closures."""
 
     def __init__(self, save: str | os.PathLike[str] | None = None, *, option: str = "--viz", every: int = 25) -> None:
@@ -66,6 +66,7 @@ class RerunView:
             where = f"cannot write {save}" if save is not None else "cannot start a rerun viewer (--viz-save records instead)"
             raise InputError(f"{option}: {where}: {str(e).splitlines()[0] if str(e) else type(e).__name__}") from None
         self.every = max(1, int(every))
+        self._next_graph = 0
         self._submaps_logged = 0
 
     def _set_time(self, k: int, stamp: float) -> None:
@@ -81,8 +82,12 @@ class RerunView:
         rec.log("world/scan", rr.Points2D(_world(pose, points), radii=0.02, colors=SCAN_COLOR))
         heading = 0.5 * np.array([np.cos(pose[2]), np.sin(pose[2])])
         rec.log("world/robot", rr.Arrows2D(origins=[pose[:2]], vectors=[heading], colors=TRAJECTORY_COLOR))
-        if k % self.every == 0:
+        if k >= self._next_graph:
             self._graph(core, final=False)
+            # Every `every` scans, then at a twentieth of the run so far: the whole
+            # trajectory is logged again each time (closures move all of it), so a
+            # fixed rhythm would make the recording grow with the square of the scans.
+            self._next_graph = k + max(self.every, k // 20)
 
     def _graph(self, core: Any, final: bool) -> None:
         rr, rec = self.rr, self.recording
