@@ -15,7 +15,11 @@
 //! The file's format is versioned ([`FORMAT`]) and checksummed (`codec.rs`): a wrong,
 //! old, truncated or corrupt file is an [`crate::Error::State`] that says which.
 //! Internal constants are not saved (they are the code's); a state is read by the
-//! lidarslam whose format version it has.
+//! lidarslam whose format version it has. Loop closure's own bookkeeping is not saved
+//! either: its accepted closures are read back from the graph (in graph order), and a
+//! saved run that was lost and not yet tied to its older map is, once resumed, tied
+//! or not only by the closures the new log finds (the new log's first node is untied
+//! itself).
 
 use super::{ScanRecord, Slam, SlamOptions};
 use crate::codec::{Reader, Writer};
