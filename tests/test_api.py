@@ -10,13 +10,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import sim_room
 
 import lidarslam
 from lidarslam import metrics
 from lidarslam.config import Config
 from lidarslam.io import read_pgm_yaml, read_tum, write_carmen, write_tum
 from lidarslam.pipeline import build_map_pixels_from_points, map_range, run_slam
-from lidarslam.sim import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 SCANS = 300
@@ -25,17 +25,8 @@ OFFSET = (0.12, -0.05, 0.2)  # a laser mounted off the base's centre, turned
 
 @pytest.fixture(scope="module")
 def room() -> tuple[Config, list[lidarslam.Scan], lidarslam.Trajectory]:
-    """The first 300 scans of the simulated room, the robot turning along its path,
-    a 360-beam lidar (a short, cheap log whose loops close)."""
-    cfg = Config()
-    cfg = dataclasses.replace(
-        cfg,
-        lidar=dataclasses.replace(cfg.lidar, beams=360),
-        sim=dataclasses.replace(cfg.sim, world="room", heading="follow"),
-    )
-    sim = simulate(cfg, seed=3)
-    gt = lidarslam.Trajectory(sim.ground_truth.timestamps[:SCANS], sim.ground_truth.poses[:SCANS])
-    return cfg, sim.scans[:SCANS], gt
+    """The first 300 scans of the simulated room (`sim_room`)."""
+    return sim_room.room(seed=3, scans=SCANS)
 
 
 def test_streaming_gives_the_pipelines_trajectory_graph_and_map_bit_for_bit(room) -> None:

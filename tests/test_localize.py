@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import subprocess
 import sys
@@ -11,30 +10,22 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import sim_room
 
 import lidarslam
 from lidarslam.config import Config
 from lidarslam.io import read_pgm_yaml, read_tum, write_carmen, write_tum
 from lidarslam.se2 import relative
-from lidarslam.sim import simulate
 
 SCANS = 400
 
 
 @pytest.fixture(scope="module")
 def mapped(tmp_path_factory) -> tuple[Config, list[lidarslam.Scan], lidarslam.Trajectory, Path]:
-    """The simulated room (a 360-beam lidar, the robot turning), its first 400 scans
-    mapped by the SLAM: the map's YAML (ground truth frame: the first pose is the
-    ground truth's, which the map's frame is not; see `in_map_frame`)."""
-    cfg = Config()
-    cfg = dataclasses.replace(
-        cfg,
-        lidar=dataclasses.replace(cfg.lidar, beams=360),
-        sim=dataclasses.replace(cfg.sim, world="room", heading="follow"),
-    )
-    sim = simulate(cfg, seed=7)
-    scans = sim.scans[:SCANS]
-    gt = lidarslam.Trajectory(sim.ground_truth.timestamps[:SCANS], sim.ground_truth.poses[:SCANS])
+    """The first 400 scans of the simulated room (`sim_room`) mapped by the SLAM, and
+    the map's YAML. The map's frame is the SLAM's (its origin the first scan's pose),
+    not the ground truth's."""
+    cfg, scans, gt = sim_room.room(seed=7, scans=SCANS)
     slam = lidarslam.Slam(cfg)
     for s in scans:
         slam.add(s)

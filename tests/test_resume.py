@@ -3,20 +3,18 @@
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+import sim_room
 
 import lidarslam
 from lidarslam import metrics
 from lidarslam.config import Config
 from lidarslam.io import read_tum, write_carmen, write_tum
-from lidarslam.sim import simulate
 
 SCANS = 300
 HALF = 150
@@ -24,15 +22,8 @@ HALF = 150
 
 @pytest.fixture(scope="module")
 def room() -> tuple[Config, list[lidarslam.Scan], lidarslam.Trajectory]:
-    """The first 300 scans of the simulated room, a 360-beam lidar, the robot turning."""
-    cfg = Config()
-    cfg = dataclasses.replace(
-        cfg,
-        lidar=dataclasses.replace(cfg.lidar, beams=360),
-        sim=dataclasses.replace(cfg.sim, world="room", heading="follow"),
-    )
-    sim = simulate(cfg, seed=5)
-    return cfg, sim.scans[:SCANS], lidarslam.Trajectory(sim.ground_truth.timestamps[:SCANS], sim.ground_truth.poses[:SCANS])
+    """The first 300 scans of the simulated room (`sim_room`)."""
+    return sim_room.room(seed=5, scans=SCANS)
 
 
 def closures_across(g2o: str, first_nodes: int) -> int:

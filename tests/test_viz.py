@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import re
 import subprocess
 import sys
@@ -11,23 +10,18 @@ from collections import Counter
 from pathlib import Path
 
 import pytest
+import sim_room
 
-from lidarslam.config import Config
 from lidarslam.io import write_carmen
-from lidarslam.sim import simulate
 
 SCANS = 300
 
 
 @pytest.fixture(scope="module")
 def log(tmp_path_factory) -> Path:
-    """The first 300 scans of the simulated room (360 beams, turning): loops close."""
-    cfg = Config()
-    cfg = dataclasses.replace(
-        cfg, lidar=dataclasses.replace(cfg.lidar, beams=360), sim=dataclasses.replace(cfg.sim, world="room", heading="follow")
-    )
+    """The first 300 scans of the simulated room (`sim_room`) as a CARMEN log: loops close."""
     folder = tmp_path_factory.mktemp("log")
-    write_carmen(folder / "scans.log", simulate(cfg, seed=2).scans[:SCANS])
+    write_carmen(folder / "scans.log", sim_room.room(seed=2, scans=SCANS)[1])
     return folder
 
 

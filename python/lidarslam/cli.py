@@ -52,7 +52,6 @@ def _root(
 ) -> None:
     pass
 
-READ_AHEAD_SCANS = 64  # `run`: scans read and prepared ahead of the SLAM by a background thread
 
 def _first_line(e: BaseException) -> str:
     return str(e).splitlines()[0] if str(e) else type(e).__name__
@@ -230,7 +229,7 @@ def _run_matcher(
     save_state: bool = False,
     view: Any = None,
 ):
-    from lidarslam.pipeline import MATCHERS, map_range, run_slam, track
+    from lidarslam.pipeline import MATCHERS, READ_AHEAD_SCANS, map_range, run_slam, track
 
     if matcher not in MATCHERS:
         raise InputError(f"unknown matcher {matcher!r} (known: {', '.join(MATCHERS)})")

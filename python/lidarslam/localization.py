@@ -50,12 +50,10 @@ def read_map(yaml_path: str | os.PathLike[str]) -> tuple[OccupancyMap, np.ndarra
         raise InputError("map YAML: resolution must be > 0, origin finite", yml)
     if yaw != 0.0:
         raise InputError(f"map YAML: an origin turned by {yaw} rad is not supported (only 0, as mapping tools write)", yml)
-    p = (255.0 - occupancy.pixels) / 255.0
-    rows, cols = np.nonzero(~occupancy.unknown & (p > threshold))
-    if len(rows) < 3:
-        raise InputError(f"the map has {len(rows)} occupied cells (above occupied_thresh {threshold}): nothing to match", yml)
-    points = np.column_stack(((cols + 0.5) * occupancy.cell_m, (rows + 0.5) * occupancy.cell_m)) + occupancy.origin
-    return occupancy, np.ascontiguousarray(points)
+    points = occupancy.occupied_points(threshold)
+    if len(points) < 3:
+        raise InputError(f"the map has {len(points)} occupied cells (above occupied_thresh {threshold}): nothing to match", yml)
+    return occupancy, points
 
 
 @dataclass(frozen=True)

@@ -23,8 +23,6 @@ from lidarslam.errors import InputError
 from lidarslam.occupancy_map import OccupancyMap
 from lidarslam.types import Scan, Trajectory
 
-READ_AHEAD_SCANS = 64  # scans read and prepared ahead of the SLAM by a background thread
-
 
 @dataclasses.dataclass(frozen=True)
 class Log:
@@ -106,7 +104,7 @@ def run(
     is replaced only once every file is complete. ``progress(done, total)`` is called
     after each scan."""
     from lidarslam.cli_input import check_returns
-    from lidarslam.pipeline import build_map_pixels_from_points, map_range, run_slam
+    from lidarslam.pipeline import READ_AHEAD_SCANS, build_map_pixels_from_points, map_range, run_slam
 
     cfg = as_config(config, **slam)
     log = read(path, topic=topic, laser_offset=laser_offset, odometry=odometry, angle_convention=angle_convention, strict=strict)

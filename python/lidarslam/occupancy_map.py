@@ -70,9 +70,10 @@ class OccupancyMap:
         """(H, W) bool: cells map_server takes for free space (p below ``free_thresh``)."""
         return ~self.unknown & ((255.0 - self.pixels) / 255.0 < FREE_THRESH)
 
-    def occupied_points(self) -> np.ndarray:
-        """(N, 2): the centres of the :attr:`occupied` cells, world frame (metres)."""
-        rows, cols = np.nonzero(self.occupied)
+    def occupied_points(self, threshold: float = OCCUPIED_THRESH) -> np.ndarray:
+        """(N, 2): the centres of the cells whose occupancy exceeds ``threshold`` (by
+        default the :attr:`occupied` ones), world frame (metres)."""
+        rows, cols = np.nonzero(~self.unknown & ((255.0 - self.pixels) / 255.0 > threshold))
         centres = np.column_stack(((cols + 0.5) * self.cell_m, (rows + 0.5) * self.cell_m)) + self.origin
         return np.ascontiguousarray(centres, dtype=np.float64)
 

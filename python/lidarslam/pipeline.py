@@ -99,6 +99,7 @@ def map_range(config: Config, matcher: str) -> float:
 
 T = TypeVar("T")
 _END = object()
+READ_AHEAD_SCANS = 64  # what `run` (and lidarslam.run) read and prepare ahead of the SLAM, in scans
 READ_AHEAD_BATCH = 16  # scans handed from the reading thread to the SLAM at once
 
 
@@ -225,11 +226,10 @@ def run_slam(
     slam.finish()
     finish = time.perf_counter() - t0
     seconds[-1] += finish
-    if view is not None:
-        stamps_so_far, _ = slam.trajectory()
-        view.finish(len(seconds) - 1, float(stamps_so_far[-1]), slam)
     wall = time.perf_counter() - start
     stamps, poses = slam.trajectory()
+    if view is not None:
+        view.finish(len(seconds) - 1, float(stamps[-1]), slam)
     prefix = None
     if resume is not None and map_range is not None:
         prefix = resume.map_input(map_range)

@@ -31,7 +31,7 @@ from lidarslam.config import Config, as_config
 from lidarslam.errors import InputError
 from lidarslam.io.g2o import with_node_stamps
 from lidarslam.occupancy_map import OccupancyMap
-from lidarslam.pipeline import build_map_pixels_from_points, slam_ranges, to_base
+from lidarslam.pipeline import build_map_pixels_from_points, map_range, slam_ranges, to_base
 from lidarslam.saved_state import Resumed, write_state
 from lidarslam.scan_input import checked_points, checked_pose, scan_returns
 from lidarslam.saved_state import resume as resume_state
@@ -70,7 +70,7 @@ class Slam:
         self._core = core
         self._saved = saved
         self._max_range = slam_ranges(cfg)[0]
-        self._map_range = min(slam_ranges(cfg))
+        self._map_range = map_range(cfg, "slam")
         self._map_points: list[np.ndarray] | None = [] if keep_map else None
         self._added_since_finish = 0
         self._scans = saved.scans if saved is not None else 0

@@ -359,12 +359,7 @@ impl Submap {
     /// A coarse branch-and-bound target over the fused points (see
     /// [`LoopTarget::build_coarse_bnb`]): the frontend's wide search.
     pub fn coarse_bnb_target(&self, resolution: f64) -> Result<BranchAndBoundTarget> {
-        bnb_from_points(
-            self.points(),
-            resolution,
-            coarse_grid_options(self.grid_options, resolution),
-            self.depth,
-        )
+        self.coarse_bnb_target_at_depth(resolution, self.depth)
     }
 
     /// [`Submap::coarse_bnb_target`] with a pyramid of `depth` levels.
