@@ -144,7 +144,7 @@ def test_bad_input_file_is_one_line_and_exit_2(tmp_path):
         (["config", "--config", "{tmp}/missing.toml"], "missing.toml"),
         (["run", "{sim}", "--config", "{tmp}/bad_slam.toml"], "bad_slam.toml: [slam.frontend] prediction: unknown variant `sometimes`"),
         (["run", "{sim}", "--config", "{tmp}/bad_bar.toml"], "bad_bar.toml: [slam.loop_closure] min_score = 1.5: must be within [0, 1]"),
-        (["run", "{sim}", "--config", "{tmp}/internal.toml"], "internal.toml: [slam.loop_closure.global] verify_min_score is not an option: it is fixed at 0.55 (internal)"),
+        (["run", "{sim}", "--config", "{tmp}/internal.toml"], "internal.toml: [slam.loop_closure.global] query_points is not an option: it is fixed at 100 (internal)"),
         (["run", "{sim}", "--config", "{tmp}/bad_key.toml"], "bad_key.toml: [slam.loop_closure] dummy: unknown key"),
         (["run", "{sim}", "--config", "{tmp}/bad_map.toml"], "bad_map.toml: [map] cell_m = 0.0: must be within [0.001, 100] metres"),
         (["simulate", "--laps", "100000000", "--out", "{tmp}/s"], "[sim] laps = 100000000: must be within [1, 10000]"),
@@ -159,7 +159,7 @@ def test_bad_input_file_is_one_line_and_exit_2(tmp_path):
 def test_bad_arguments_exit_2(args, needle, tmp_path, simulated):
     (tmp_path / "bad_slam.toml").write_text('[slam.frontend]\nprediction = "sometimes"\n')
     (tmp_path / "bad_bar.toml").write_text("[slam.loop_closure]\nmin_score = 1.5\n")
-    (tmp_path / "internal.toml").write_text("[slam.loop_closure.global]\nverify_min_score = 0.6\n")
+    (tmp_path / "internal.toml").write_text("[slam.loop_closure.global]\nquery_points = 50\n")
     (tmp_path / "bad_key.toml").write_text("[slam.loop_closure]\ndummy = 1\n")
     (tmp_path / "bad_map.toml").write_text("[map]\ncell_m = 0.0\n")
     (tmp_path / "junk.bag").write_text("junk\n")

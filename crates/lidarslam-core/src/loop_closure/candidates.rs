@@ -8,8 +8,7 @@ use rayon::prelude::*;
 
 use super::place::{self, places_of, QuerySignature};
 use super::{
-    global_query, global_search, place_search, search, Found, LoopCloser, LoopClosureOptions,
-    Planned, State, Tentative,
+    global_query, global_search, place_search, search, Found, LoopCloser, Planned, State, Tentative,
 };
 use crate::error::Result;
 use crate::geometry::Pose2;
@@ -19,14 +18,12 @@ use crate::submap::LoopTarget;
 
 /// One search of a node against a finished submap.
 enum LoopJob {
-    /// In a window around the initial pose, on the submap's (cached) target. `fused`:
-    /// around where a waiting global closure puts the node, with the node's scan fused
-    /// with the nodes before it and the lower bar of `hypothesis_min_score` (see
-    /// [`LoopCloser::hypotheses`]); otherwise around the current estimate, with its own scan.
+    /// In a window around the initial pose (the current estimate, or where a waiting
+    /// global closure puts the node: [`LoopCloser::hypotheses`]), on the submap's
+    /// (cached) target.
     Local {
         bnb: super::BnbCell,
         window: SearchWindow,
-        fused: bool,
     },
     /// Over the submap near its own path: its nodes' positions in its frame
     /// ([`global_search`]).
@@ -125,10 +122,10 @@ impl LoopCloser {
             }
         }
         let mut heres = vec![here; jobs.len()];
-        let base = jobs.len();
         // Where waiting global closures say the node is: the nearest submaps there are
-        // searched in the base window, around that pose. If the closure was right, the
-        // node matches them, and that closure confirms it.
+        // searched in the base window, around that pose, even those searched around the
+        // current estimate as well (whose window may not reach that far). If the closure
+        // was right, the node matches them, and that closure confirms it.
         let hypotheses = self.hypotheses(state, node);
         let view = if hypotheses.is_empty() {
             [0.0, 0.0]
@@ -142,7 +139,7 @@ impl LoopCloser {
             let mut near: Vec<(f64, usize)> = (0..submaps.len())
                 .filter_map(|s| {
                     let submap = &submaps[s];
-                    if !self.searchable(state, s, node) || jobs.iter().any(|&(t, _)| t == s) {
+                    if !self.searchable(state, s, node) {
                         return None;
                     }
                     let c = estimate[submap.anchor].transform_point(submap.view_centroid()?);
@@ -157,7 +154,6 @@ impl LoopCloser {
             }
         }
         let locals = jobs.len();
-        let hypothesis_jobs = base..locals;
         let global = self.global_candidates(state, node, &jobs);
         if let Some(&last) = global.last() {
             self.global_cursor = submaps[last].anchor;
@@ -182,7 +178,6 @@ impl LoopCloser {
                 Some(window) => LoopJob::Local {
                     bnb: self.cache_target(s),
                     window,
-                    fused: hypothesis_jobs.contains(&k),
                 },
                 None => {
                     // The submap's nodes relative to its anchor, from the graph's estimate
@@ -205,28 +200,10 @@ impl LoopCloser {
         }
         let points = map.node_points(node).to_vec();
         let first = (node + 1).saturating_sub(lc.global.query_nodes.max(1));
-        let fuse = |resolution: f64| fused_query(map, first, node, self.grid_range, resolution);
         let query = if jobs.len() > locals {
-            fuse(lc.global.cell_m)
+            fused_query(map, first, node, self.grid_range, lc.global.cell_m)
         } else {
             Vec::new()
-        };
-        let fused_points = if hypothesis_jobs.is_empty() {
-            Vec::new()
-        } else {
-            fuse(self.voxel)
-        };
-        // The fused scans reach beyond what the old pass saw: a lower bar in the small
-        // window around one hypothesis.
-        let relaxed = LoopClosureOptions {
-            min_score: lc.hypothesis_min_score,
-            wide_min_score: lc.hypothesis_min_score,
-            min_icp_score: lc.hypothesis_min_icp_score,
-            // The fused scans reach beyond what the old pass saw by design, and the bar
-            // is low for it; scoring only where it saw on top confirmed wrong global
-            // closures on the hospital (a 96 m one among them).
-            min_seen: 0.0,
-            ..lc
         };
         // The searches are independent: run them in parallel; what they found is decided
         // on in candidate order (the same graph whatever the thread count and timing).
@@ -240,14 +217,9 @@ impl LoopCloser {
                 .map(|(target, initial, kind)| {
                     cancel.check()?;
                     match kind {
-                        LoopJob::Local { bnb, window, fused } => {
+                        LoopJob::Local { bnb, window } => {
                             let bnb = built(bnb, target)?;
-                            let (options, scan) = if *fused {
-                                (&relaxed, &fused_points)
-                            } else {
-                                (&lc, &points)
-                            };
-                            search(options, target, bnb, scan, initial, *window)
+                            search(&lc, target, bnb, &points, initial, *window)
                         }
                         LoopJob::Global { path } => {
                             global_search(&lc, target, &query, &points, initial.theta, path)
@@ -274,9 +246,10 @@ impl LoopCloser {
 
     /// The finished submaps node `node` is searched against globally, if it is due
     /// (see [`super::GlobalSearchOptions`]): beyond the local searches `jobs` and the
-    /// local reach, within it plus the drift the unclosed path allows, anchors at least
-    /// `spacing_m` apart; first those near waiting global closures, then the others in
-    /// turns after `global_cursor`, at most `max_candidates`.
+    /// local reach, within it plus the drift the unclosed path allows, and those searched
+    /// locally in the widest window; anchors at least `spacing_m` apart; first those near
+    /// waiting global closures and those searched in the widest window, then the others
+    /// in turns after `global_cursor`, at most `max_candidates`.
     fn global_candidates(
         &self,
         state: State<'_>,
@@ -292,10 +265,24 @@ impl LoopCloser {
         let here = estimate[node];
         let reach = lc.reach();
         let untied = self.untied(node);
+        // Submaps searched locally in the widest window: the drift the unclosed path
+        // allows may reach beyond it (a window cannot grow without bound), so they are
+        // searched globally too. The hospital's return to its start: 7.6 m off the
+        // estimate, against a widest window of 5 m.
+        let saturated = |s: usize| {
+            jobs.iter()
+                .any(|&(t, w)| t == s && w.is_some_and(|w| w.linear >= lc.wide_window_m))
+        };
         // Submaps are in anchor order.
         let candidates = (0..submaps.len()).filter(|&s| {
             let submap = &submaps[s];
-            if !self.searchable(state, s, node) || jobs.iter().any(|&(t, _)| t == s) {
+            if !self.searchable(state, s, node) {
+                return false;
+            }
+            if saturated(s) {
+                return true;
+            }
+            if jobs.iter().any(|&(t, _)| t == s) {
                 return false;
             }
             // Lost and not tied since: every older submap, wherever the estimate puts it.
@@ -332,17 +319,10 @@ impl LoopCloser {
                 .iter()
                 .any(|b| (a.x - b.x).hypot(a.y - b.y) < 2.0 * g.spacing_m)
         };
-        let mut chosen: Vec<usize> = spaced
-            .iter()
-            .copied()
-            .filter(|&s| near_waiting(s))
-            .collect();
+        let first = |s: usize| near_waiting(s) || saturated(s);
+        let mut chosen: Vec<usize> = spaced.iter().copied().filter(|&s| first(s)).collect();
         chosen.truncate(g.max_candidates);
-        let rest: Vec<usize> = spaced
-            .iter()
-            .copied()
-            .filter(|&s| !near_waiting(s))
-            .collect();
+        let rest: Vec<usize> = spaced.iter().copied().filter(|&s| !first(s)).collect();
         if !rest.is_empty() {
             // `rest` is in anchor order: go on after the last anchor searched.
             let start = rest

@@ -21,9 +21,8 @@ use crate::submap::LoopTarget;
 /// at headings within `global.heading_window_deg` of `heading` on a coarse grid, each
 /// sector of at most `sector_deg` for its own best; the best `verified` of those
 /// reaching `global.min_score` are searched again at full resolution in a small window,
-/// with the node's own scan `points`, and checked as [`search`] checks, with the bar of
-/// `global.verify_min_score` and `global.verify_min_icp_score`; the verified one
-/// scoring best is returned.
+/// with the node's own scan `points`, and checked as [`search`] checks a local closure;
+/// the verified one scoring best is returned.
 pub fn global_search(
     options: &LoopClosureOptions,
     submap: &LoopTarget,
@@ -155,7 +154,12 @@ fn coarse_match(
 }
 
 /// The options and window a coarse candidate is verified with: a small window at full
-/// resolution, the global search's lower bars, every point counting.
+/// resolution, with the node's own scan and the local search's checks, bars and scoring
+/// (only where the submap saw, `min_seen`). A node that comes back to a place sees much
+/// of it from beyond the edge of what the old pass saw, so over all of its points even
+/// the right pose scores low (the hospital's return: 0.17 over all points, 0.70 where the
+/// submap saw); a look-alike is left to the confirmation that every global closure waits
+/// for (`acceptance.rs`).
 fn verification(
     options: &LoopClosureOptions,
     submap: &LoopTarget,
@@ -167,15 +171,8 @@ fn verification(
         angular: (2.0 * step).max(2f64.to_radians()),
     };
     let verify = LoopClosureOptions {
-        min_score: g.verify_min_score,
-        wide_min_score: g.verify_min_score,
-        min_icp_score: g.verify_min_icp_score,
         window_m: local.linear,
         window_deg: Angle::radians(local.angular),
-        // Its bars are lowered for the edge of the old pass's view already (measured
-        // with every point counting; scoring only where the submap saw, on top,
-        // accepted wrong global closures on the hospital).
-        min_seen: 0.0,
         ..*options
     };
     (verify, local)

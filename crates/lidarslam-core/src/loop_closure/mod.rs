@@ -125,10 +125,9 @@ const BNB_CACHE: usize = 4;
 /// Plans the loop-closure searches of nodes and decides on what they found.
 pub struct LoopCloser {
     options: LoopClosureOptions,
-    /// What loop closure needs of the frontend's options: the range of the grids' returns,
-    /// the voxel of a fused query, and the nodes per submap.
+    /// What loop closure needs of the frontend's options: the range of the grids' returns
+    /// and the nodes per submap.
     grid_range: f64,
-    voxel: f64,
     scans_per_submap: usize,
     /// Branch-and-bound targets of recently searched submaps, least recently used first.
     bnb_cache: Vec<(usize, BnbCell)>,
@@ -161,7 +160,6 @@ impl LoopCloser {
         LoopCloser {
             options,
             grid_range: frontend.submap.grid_range_m,
-            voxel: frontend.submap.voxel_m,
             scans_per_submap: frontend.scans_per_submap,
             bnb_cache: Vec::new(),
             closure_log: Vec::new(),

@@ -71,13 +71,6 @@ crate::options! {
         /// right pose only a third to a half of its points land where the old pass looked,
         /// and they alone say how well it fits.
         internal min_seen: f64 = 0.3 => fraction;
-        /// The minimum branch-and-bound score of a search around where a waiting global
-        /// closure puts the node: its query, the node's scan fused with the nodes before
-        /// it, covers more than the old pass saw, so it scores lower than a single scan
-        /// would (the hospital's confirming match: 0.598)...
-        internal hypothesis_min_score: f64 = 0.5 => fraction;
-        /// ...and its minimum ICP inlier fraction (there: 0.875).
-        internal hypothesis_min_icp_score: f64 = 0.6 => fraction;
         /// ICP refinement of a closure against the submap's fused points.
         internal icp: IcpOptions = IcpOptions {
             max_correspondence_m: 0.3,
@@ -140,13 +133,6 @@ crate::options! {
         /// submap's extent, searched as the square centred on that box whose side is the
         /// box's longer one (0 = over the submap's whole extent).
         internal path_margin_m: f64 = 5.0 => within(0.0, 100.0);
-        /// The minimum branch-and-bound score of a coarse candidate verified with the
-        /// node's own scan, below the local search's: a node that comes back to a place
-        /// sees it from the edge of what the old pass saw, and the closure waits for a
-        /// second one anyway...
-        internal verify_min_score: f64 = 0.55 => fraction;
-        /// ...and its minimum ICP inlier fraction.
-        internal verify_min_icp_score: f64 = 0.7 => fraction;
         /// The query is the node's scan fused with this many nodes before it (their
         /// tracked poses): a few metres of travel tell places apart better than one scan.
         internal query_nodes: usize = 20 => count_within(0, 1000);

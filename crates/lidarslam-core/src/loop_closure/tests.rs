@@ -173,6 +173,56 @@ fn a_pass_the_other_way_round_is_scored_where_the_old_pass_saw() {
         .is_none());
 }
 
+/// A node that turned round looks back over the west of the room, which a submap of a
+/// drive east with a lidar looking ahead saw only in part. Its coarse candidate is
+/// verified with the node's own scan as a local closure is, scored where the submap saw,
+/// and the global search finds it from an estimate turned 115 degrees. Verified over all
+/// of its points (the old verification: every point counting, a bar of 0.55), it ends on
+/// a look-alike instead.
+#[test]
+fn the_global_search_verifies_where_the_submap_saw() {
+    let world = room();
+    let poses: Vec<Pose2> = (0..30)
+        .map(|k| Pose2::new(2.5 + 0.25 * k as f64, 3.0 + 0.05 * k as f64, 0.1))
+        .collect();
+    let mut submap = Submap::new(0, Pose2::IDENTITY, &SubmapOptions::default()).unwrap();
+    for p in &poses {
+        submap
+            .insert(&poses[0].between(p), &ahead(&world, p))
+            .unwrap();
+    }
+    submap.finish().unwrap();
+    let target = submap.loop_target().unwrap();
+    let truth_world = Pose2::new(5.0, 4.0, std::f64::consts::PI - 0.2);
+    let truth = poses[0].between(&truth_world);
+    let points = ahead(&world, &truth_world);
+    // The query: the node's scan fused with one from before it turned round.
+    let before_world = Pose2::new(5.2, 4.0, 0.1);
+    let before = ahead(&world, &before_world);
+    let query = global_query(
+        &[(before_world, &before[..]), (truth_world, &points[..])],
+        30.0,
+        0.2,
+    );
+    let estimate = truth.theta + 2.0;
+    let options = LoopClosureOptions::default();
+    let found = global_search(&options, &target, &query, &points, estimate, &[])
+        .unwrap()
+        .expect("a closure");
+    assert_near(&found.pose, &truth, 0.05, 1.0);
+    let every_point = LoopClosureOptions {
+        min_seen: 0.0,
+        min_score: 0.55,
+        wide_min_score: 0.55,
+        ..options
+    };
+    let other = global_search(&every_point, &target, &query, &points, estimate, &[]).unwrap();
+    assert!(
+        other.is_none_or(|c| truth.between(&c.pose).x.hypot(truth.between(&c.pose).y) > 0.5),
+        "{other:?}"
+    );
+}
+
 /// A node 5 m away and turned 110 degrees from where the estimate puts it (far
 /// beyond any local window) is found, at the exact pose, by the global search over
 /// every heading, and not when the heading window leaves the truth out.

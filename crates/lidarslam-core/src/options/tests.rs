@@ -99,10 +99,10 @@ fn a_value_out_of_range_is_rejected_with_its_key_path() {
     );
     // Checked by the system itself, too, for options built in code.
     let mut o = SlamOptions::default();
-    o.loop_closure.global.verify_min_score = 2.0;
+    o.loop_closure.global.min_score = 2.0;
     assert_eq!(
         crate::pipeline::Slam::new(o).err().map(|e| e.to_string()),
-        Some("[slam.loop_closure.global] verify_min_score = 2.0: must be within [0, 1]".into())
+        Some("[slam.loop_closure.global] min_score = 2.0: must be within [0, 1]".into())
     );
 }
 
