@@ -267,8 +267,8 @@ impl LoopCloser {
         let untied = self.untied(node);
         // Submaps searched locally in the widest window: the drift the unclosed path
         // allows may reach beyond it (a window cannot grow without bound), so they are
-        // searched globally too. The hospital's return to its start: 7.6 m off the
-        // estimate, against a widest window of 5 m.
+        // searched globally too (the hospital's return to its start: BENCHMARKS.md,
+        // "The hospital's unstable return").
         let saturated = |s: usize| {
             jobs.iter()
                 .any(|&(t, w)| t == s && w.is_some_and(|w| w.linear >= lc.wide_window_m))

@@ -157,9 +157,9 @@ fn coarse_match(
 /// resolution, with the node's own scan and the local search's checks, bars and scoring
 /// (only where the submap saw, `min_seen`). A node that comes back to a place sees much
 /// of it from beyond the edge of what the old pass saw, so over all of its points even
-/// the right pose scores low (the hospital's return: 0.17 over all points, 0.70 where the
-/// submap saw); a look-alike is left to the confirmation that every global closure waits
-/// for (`acceptance.rs`).
+/// the right pose scores low (the hospital's return: BENCHMARKS.md, "The hospital's
+/// unstable return"); a look-alike is left to the confirmation that every global closure
+/// waits for (`acceptance.rs`).
 fn verification(
     options: &LoopClosureOptions,
     submap: &LoopTarget,

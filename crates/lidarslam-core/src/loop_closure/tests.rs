@@ -10,10 +10,19 @@ fn room() -> World {
 
 /// A finished submap of scans along a short drive, anchored at the first pose.
 fn submap_of(world: &World, poses: &[Pose2]) -> LoopTarget {
+    submap_scanned(world, poses, |w, p| scan_points(w, p, 360, 20.0))
+}
+
+/// [`submap_of`] with the scans `scan` takes at each pose.
+fn submap_scanned(
+    world: &World,
+    poses: &[Pose2],
+    scan: impl Fn(&World, &Pose2) -> Vec<[f64; 2]>,
+) -> LoopTarget {
     let mut submap = Submap::new(0, Pose2::IDENTITY, &SubmapOptions::default()).unwrap();
     for p in poses {
         submap
-            .insert(&poses[0].between(p), &scan_points(world, p, 360, 20.0))
+            .insert(&poses[0].between(p), &scan(world, p))
             .unwrap();
     }
     submap.finish().unwrap();
@@ -125,14 +134,7 @@ fn a_pass_the_other_way_round_is_scored_where_the_old_pass_saw() {
     let poses: Vec<Pose2> = (0..30)
         .map(|k| Pose2::new(2.0 + 0.2 * k as f64, 1.5, 0.0))
         .collect();
-    let mut submap = Submap::new(0, Pose2::IDENTITY, &SubmapOptions::default()).unwrap();
-    for p in &poses {
-        submap
-            .insert(&poses[0].between(p), &ahead(&world, p))
-            .unwrap();
-    }
-    submap.finish().unwrap();
-    let target = submap.loop_target().unwrap();
+    let target = submap_scanned(&world, &poses, ahead);
     let bnb = target.build_bnb().unwrap();
     let truth_world = Pose2::new(3.6, 1.4, std::f64::consts::PI - 0.05);
     let truth = poses[0].between(&truth_world);
@@ -185,14 +187,7 @@ fn the_global_search_verifies_where_the_submap_saw() {
     let poses: Vec<Pose2> = (0..30)
         .map(|k| Pose2::new(2.5 + 0.25 * k as f64, 3.0 + 0.05 * k as f64, 0.1))
         .collect();
-    let mut submap = Submap::new(0, Pose2::IDENTITY, &SubmapOptions::default()).unwrap();
-    for p in &poses {
-        submap
-            .insert(&poses[0].between(p), &ahead(&world, p))
-            .unwrap();
-    }
-    submap.finish().unwrap();
-    let target = submap.loop_target().unwrap();
+    let target = submap_scanned(&world, &poses, ahead);
     let truth_world = Pose2::new(5.0, 4.0, std::f64::consts::PI - 0.2);
     let truth = poses[0].between(&truth_world);
     let points = ahead(&world, &truth_world);
