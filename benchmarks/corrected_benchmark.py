@@ -110,6 +110,8 @@ def main() -> None:
         return
     if args.jobs < 1:
         ap.error("--jobs must be >= 1")
+    if args.save:
+        Path(args.save).mkdir(parents=True, exist_ok=True)
     print("| log | scans | median step (m) | ATE RMSE (m) | ATE max (m) | closures | wide matches | wall (s) | peak (MiB) |")
     print("|---|---|---|---|---|---|---|---|---|")
     rmses = []

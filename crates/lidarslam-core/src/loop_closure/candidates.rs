@@ -470,3 +470,6 @@ impl LoopCloser {
             .collect()
     }
 }
+
+#[cfg(test)]
+mod tests;
