@@ -26,6 +26,16 @@ pub struct MapStore {
 }
 
 impl MapStore {
+    /// For tests: a map of nodes at `poses` (no returns, tracking score 1, no submaps).
+    #[cfg(test)]
+    pub(crate) fn of_poses(poses: &[Pose2]) -> MapStore {
+        let mut map = MapStore::default();
+        for p in poses {
+            map.push_node(*p, Vec::new(), 1.0);
+        }
+        map
+    }
+
     pub fn submaps(&self) -> &[Submap] {
         &self.submaps
     }

@@ -10,11 +10,7 @@ fn closer() -> LoopCloser {
 /// A map of `poses` as nodes (no submaps, no points); returns it and the poses as
 /// the graph's estimate.
 fn map_of(poses: &[Pose2]) -> (MapStore, Vec<Pose2>) {
-    let mut map = MapStore::default();
-    for p in poses {
-        map.push_node(*p, Vec::new(), 1.0);
-    }
-    (map, poses.to_vec())
+    (MapStore::of_poses(poses), poses.to_vec())
 }
 
 /// `n` nodes 0.5 m apart along x.

@@ -8,17 +8,16 @@ use crate::submap::{Submap, SubmapOptions};
 /// that node 200 ends beside node 0 after 100 m of travel; a finished submap anchored
 /// at every 20th node (a short wall ahead of it). Returns the map and its estimate.
 fn out_and_back() -> (MapStore, Vec<Pose2>) {
-    let mut map = MapStore::default();
-    let mut estimate = Vec::new();
-    for k in 0..=200usize {
-        let pose = if k <= 100 {
-            Pose2::new(0.5 * k as f64, 0.0, 0.0)
-        } else {
-            Pose2::new(0.5 * (200 - k) as f64, 2.0, std::f64::consts::PI)
-        };
-        map.push_node(pose, Vec::new(), 1.0);
-        estimate.push(pose);
-    }
+    let estimate: Vec<Pose2> = (0..=200usize)
+        .map(|k| {
+            if k <= 100 {
+                Pose2::new(0.5 * k as f64, 0.0, 0.0)
+            } else {
+                Pose2::new(0.5 * (200 - k) as f64, 2.0, std::f64::consts::PI)
+            }
+        })
+        .collect();
+    let mut map = MapStore::of_poses(&estimate);
     let wall: Vec<[f64; 2]> = (0..20).map(|i| [1.5, -0.5 + 0.05 * i as f64]).collect();
     for anchor in (0..=140).step_by(20) {
         let mut submap = Submap::new(anchor, estimate[anchor], &SubmapOptions::default()).unwrap();

@@ -72,11 +72,8 @@ fn the_largest_clique_matches_brute_force_on_random_graphs() {
 
 /// Nodes 1 m apart along x.
 fn line(n: usize) -> MapStore {
-    let mut map = MapStore::default();
-    for k in 0..n {
-        map.push_node(Pose2::new(k as f64, 0.0, 0.0), Vec::new(), 1.0);
-    }
-    map
+    let poses: Vec<Pose2> = (0..n).map(|k| Pose2::new(k as f64, 0.0, 0.0)).collect();
+    MapStore::of_poses(&poses)
 }
 
 #[test]
