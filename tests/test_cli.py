@@ -214,13 +214,16 @@ def test_optimize_reaches_the_optimum_of_a_consistent_graph(tmp_path):
         f"EDGE_SE2 0 1 1 0 1.5707963267948966 {info}\nEDGE_SE2 1 2 1 0 1.5707963267948966 {info}\n"
         f"EDGE_SE2 2 3 1 0 1.5707963267948966 {info}\nEDGE_SE2 3 0 1 0 1.5707963267948966 {info}\n"
     )
-    p = cli("optimize", str(g), "--json", "--out", str(tmp_path / "o.g2o"))
-    assert p.returncode == 0, p.stderr
-    r = json.loads(p.stdout)
-    assert r["vertices"] == 4 and r["edges"] == 4
-    assert r["initial_chi2"] > 1.0 and r["final_chi2"] < 1e-12
-    v = {int(f[1]): [float(x) for x in f[2:5]] for f in (l.split() for l in (tmp_path / "o.g2o").read_text().splitlines()) if f[0] == "VERTEX_SE2"}
-    np.testing.assert_allclose(v[2][:2], [1.0, 1.0], atol=1e-9)
+    for method in ("dogleg", "levenberg-marquardt"):
+        p = cli("optimize", str(g), "--json", "--out", str(tmp_path / "o.g2o"), "--method", method)
+        assert p.returncode == 0, p.stderr
+        r = json.loads(p.stdout)
+        assert r["vertices"] == 4 and r["edges"] == 4 and r["converged"], r
+        assert r["initial_chi2"] > 1.0 and r["final_chi2"] < 1e-12
+        v = {int(f[1]): [float(x) for x in f[2:5]] for f in (l.split() for l in (tmp_path / "o.g2o").read_text().splitlines()) if f[0] == "VERTEX_SE2"}
+        np.testing.assert_allclose(v[2][:2], [1.0, 1.0], atol=1e-9)
+    p = cli("optimize", str(g), "--method", "newton")
+    assert p.returncode == 2 and "--method must be dogleg or levenberg-marquardt" in p.stderr, p.stderr
 
 
 def test_optimize_bad_file_names_the_line(tmp_path):

@@ -56,9 +56,10 @@ def occupancy_pixels(
     p_clamp: float,
 ) -> tuple[npt.NDArray[np.uint8], tuple[float, float]]: ...
 def optimize_g2o(
-    text: str, max_iterations: int = 100, strict: bool = False
+    text: str, max_iterations: int = 100, strict: bool = False, method: str = "dogleg"
 ) -> tuple[str, dict[str, float | int | bool | str | None]]:
-    """Optimizes a g2o 2D pose graph; (optimized text, report). The report's
+    """Optimizes a g2o 2D pose graph; (optimized text, report). ``method`` is "dogleg"
+    or "levenberg-marquardt" (ValueError otherwise). The report's
     ``skipped_lines`` counts lines with unknown tags (``first_skipped``: "line N: TAG"
     or None); ``strict`` makes them a parse error. Interruptible (KeyboardInterrupt)."""
 def release_free_memory() -> bool: ...

@@ -432,20 +432,25 @@ def optimize(
     graph: Annotated[Path, typer.Argument(help="A 2D pose graph in g2o format (VERTEX_SE2 / EDGE_SE2; edges only is fine).")],
     out: Annotated[Optional[Path], typer.Option(help="Write the optimized graph here (g2o).")] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
-    iterations: Annotated[int, typer.Option(help="Largest number of Levenberg-Marquardt iterations.")] = 100,
+    iterations: Annotated[int, typer.Option(help="Largest number of iterations (Cholesky factorizations).")] = 100,
     strict: Annotated[bool, typer.Option("--strict", help="Refuse lines with unknown tags (default: skip and count them).")] = False,
+    method: Annotated[
+        str, typer.Option(help="Step rule: dogleg (Powell's, in a trust region) or levenberg-marquardt.")
+    ] = "dogleg",
 ) -> None:
-    """Optimize a pose graph (SE(2) Levenberg-Marquardt, first vertex fixed)."""
+    """Optimize a pose graph (SE(2), first vertex fixed; dogleg or Levenberg-Marquardt)."""
     from lidarslam import _core
     from lidarslam.io._files import atomic_write, check_output_file, read_text
 
     if not 0 <= iterations <= 1_000_000:
         raise InputError(f"--iterations must be within [0, 1000000], got {iterations}")
+    if method not in ("dogleg", "levenberg-marquardt"):
+        raise InputError(f"--method must be dogleg or levenberg-marquardt, got {method!r}")
     if out is not None:
         check_output_file(out)
     text = read_text(graph)
     try:
-        optimized, report = _core.optimize_g2o(text, iterations, strict)
+        optimized, report = _core.optimize_g2o(text, iterations, strict, method)
     except ValueError as e:
         raise InputError(str(e), graph) from None
     except _core.NumericalError as e:

@@ -2,18 +2,20 @@
 //!
 //! `cargo bench -p lidarslam-core --bench pose_graph`; data from `$LIDARSLAM_DATA`, else
 //! `<workspace>/../shared/data`. Each sample optimizes a fresh copy of the file's initial
-//! poses; the `cached` variants keep one optimizer, so the symbolic factorization is reused.
+//! poses; the `cached` variants keep one optimizer, so the symbolic factorization is reused;
+//! the `lm` variants use Levenberg-Marquardt instead of the default dogleg.
 
 use std::hint::black_box;
 use std::path::PathBuf;
 use std::time::Duration;
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
-use lidarslam_core::pose_graph::{g2o, LevenbergMarquardt, LmOptions};
+use lidarslam_core::pose_graph::{g2o, Method, Optimizer, OptimizerOptions};
 
-const GRAPHS: [(&str, &str); 2] = [
+const GRAPHS: [(&str, &str); 3] = [
     ("intel", "se-sync/intel.g2o"),
     ("m3500", "carlone/input_M3500_g2o.g2o"),
+    ("mit", "se-sync/MIT.g2o"),
 ];
 
 fn data_dir() -> PathBuf {
@@ -37,15 +39,21 @@ fn bench(c: &mut Criterion) {
                 continue;
             }
         };
-        let options = LmOptions::default();
-        group.bench_function(format!("{name}/optimize"), |b| {
-            b.iter_batched(
-                || file.graph.clone(),
-                |mut g| black_box(g.optimize(&options).map(|r| r.final_chi2)),
-                BatchSize::LargeInput,
-            )
-        });
-        let mut lm = LevenbergMarquardt::new(options).expect("default options are valid");
+        let options = OptimizerOptions::default();
+        let lm_options = OptimizerOptions {
+            method: Method::LevenbergMarquardt,
+            ..options
+        };
+        for (variant, opts) in [("optimize", options), ("optimize_lm", lm_options)] {
+            group.bench_function(format!("{name}/{variant}"), |b| {
+                b.iter_batched(
+                    || file.graph.clone(),
+                    |mut g| black_box(g.optimize(&opts).map(|r| r.final_chi2)),
+                    BatchSize::LargeInput,
+                )
+            });
+        }
+        let mut lm = Optimizer::new(options).expect("default options are valid");
         group.bench_function(format!("{name}/optimize_cached"), |b| {
             b.iter_batched(
                 || file.graph.clone(),

@@ -12,7 +12,7 @@ use lidarslam_core::grid::GridGeometry;
 use lidarslam_core::interrupt;
 use lidarslam_core::matching::search::SearchWindow;
 use lidarslam_core::matching::ScanMatcher;
-use lidarslam_core::pose_graph::{Edge, LevenbergMarquardt, LmOptions, PoseGraph};
+use lidarslam_core::pose_graph::{Edge, Optimizer, OptimizerOptions, PoseGraph};
 use lidarslam_core::{Error, Pose2};
 
 static LOCK: Mutex<()> = Mutex::new(());
@@ -81,7 +81,7 @@ fn a_requested_stop_interrupts_searches_optimization_and_ray_casting() {
         bnb.match_scan(&target, &scan, &id).unwrap_err(),
         Error::Interrupted
     );
-    let mut lm = LevenbergMarquardt::new(LmOptions::with_iterations(50)).unwrap();
+    let mut lm = Optimizer::new(OptimizerOptions::with_iterations(50)).unwrap();
     assert_eq!(lm.optimize(&mut pg).unwrap_err(), Error::Interrupted);
     assert_eq!(
         lidarslam_core::sim::scan_many(&world, &poses, &[0.0, 1.0], 10.0).unwrap_err(),

@@ -10,7 +10,7 @@
 //! one initial guess.
 
 mod pose_graph_real {
-    use lidarslam_core::pose_graph::{g2o, Edge, LevenbergMarquardt, LmOptions, PoseGraph};
+    use lidarslam_core::pose_graph::{g2o, Edge, Optimizer, OptimizerOptions, PoseGraph};
     use std::path::PathBuf;
 
     fn data_file(rel: &str) -> Option<PathBuf> {
@@ -35,14 +35,13 @@ mod pose_graph_real {
         (a - b).abs() / b.abs()
     }
 
-    /// Optimizes from the file's poses and from the odometry chain; both must reach `optimum`.
-    fn reaches(rel: &str, optimum: f64, tolerance: f64, max_iterations: usize) {
+    /// Optimizes, with the default options, from the file's poses and from the odometry
+    /// chain; both must reach `optimum` in at most `at_most` iterations (GTSAM's count from
+    /// the file's poses where it reaches that optimum, else the default cap).
+    fn reaches(rel: &str, optimum: f64, tolerance: f64, at_most: usize) {
         let Some(path) = data_file(rel) else { return };
         let file = g2o::read(&path).unwrap();
-        let options = LmOptions {
-            max_iterations,
-            ..LmOptions::default()
-        };
+        let options = OptimizerOptions::default();
         for start in ["file", "chain"] {
             let mut graph = file.graph.clone();
             if start == "chain" {
@@ -60,6 +59,10 @@ mod pose_graph_real {
                 report.seconds
             );
             assert!(report.converged, "{rel} from {start}: {report:?}");
+            assert!(
+                report.iterations <= at_most,
+                "{rel} from {start}: {report:?}"
+            );
             assert!((report.final_chi2 - graph.chi2()).abs() <= 1e-12 * optimum);
             // Lower is fine (a better optimum); higher by more than the tolerance is not.
             assert!(
@@ -98,18 +101,20 @@ mod pose_graph_real {
 
     #[test]
     fn mit_se_sync() {
-        // Slow tail: the relative-decrease stop leaves it ~4e-10 above GTSAM's value.
-        reaches("se-sync/MIT.g2o", 770.6635017902513, 1e-8, 300);
+        // GTSAM's Levenberg-Marquardt: 31 iterations. (Ours with Nielsen's damping stalls
+        // at chi2 2335.8 after 100; the dogleg's radius grows above rho = 3/4: 51.)
+        reaches("se-sync/MIT.g2o", 770.6635017902513, 1e-8, 31);
     }
 
     /// Carlone's INTEL has information entries up to 2.7e12 on pure-rotation edges, which makes
     /// it badly conditioned: GTSAM's LM makes no step from the given guess (and is still at
     /// chi2 2.8e5 after 2000 iterations with an unbounded lambda). Our Marquardt-scaled LM gets
-    /// there in ~580 iterations; GTSAM started from our result finds no descent (0 iterations),
-    /// so the reference is our own value, a stationary point reached from both starts.
+    /// there in ~580 iterations, the dogleg in under 20; GTSAM started from our result finds
+    /// no descent (0 iterations), so the reference is our own value, a stationary point
+    /// reached from both starts.
     #[test]
     fn intel_carlone_ill_conditioned() {
-        reaches("carlone/input_INTEL_g2o.g2o", 215.83023494616, 1e-8, 1000);
+        reaches("carlone/input_INTEL_g2o.g2o", 215.83023494616, 1e-8, 100);
     }
 
     #[test]
@@ -136,8 +141,8 @@ mod pose_graph_real {
         };
         let file = g2o::read(&path).unwrap();
         let (mut a, mut b) = (file.graph.clone(), file.graph.clone());
-        a.optimize(&LmOptions::default()).unwrap();
-        b.optimize(&LmOptions::default()).unwrap();
+        a.optimize(&OptimizerOptions::default()).unwrap();
+        b.optimize(&OptimizerOptions::default()).unwrap();
         let bits = |g: &PoseGraph| -> Vec<u64> {
             g.nodes()
                 .iter()
@@ -156,7 +161,7 @@ mod pose_graph_real {
         };
         let full = g2o::read(&path).unwrap().graph;
         let n = full.nodes().len();
-        let mut lm = LevenbergMarquardt::new(LmOptions::default()).unwrap();
+        let mut lm = Optimizer::new(OptimizerOptions::default()).unwrap();
         let mut graph = PoseGraph::new();
         let mut next_edge = 0;
         let mut edges: Vec<Edge> = full.edges().to_vec();

@@ -9,7 +9,7 @@ use lidarslam_core::matching::icp::{Icp, IcpOptions, IcpTarget};
 use lidarslam_core::matching::search::SearchWindow;
 use lidarslam_core::matching::ScanMatcher;
 use lidarslam_core::pipeline::{Slam, SlamOptions};
-use lidarslam_core::pose_graph::{g2o, Edge, LevenbergMarquardt, LmOptions, PoseGraph};
+use lidarslam_core::pose_graph::{g2o, Edge, Optimizer, OptimizerOptions, PoseGraph};
 use lidarslam_core::Pose2;
 use proptest::prelude::*;
 
@@ -112,7 +112,7 @@ proptest! {
             let info = [[w, 0.0, 0.0], [0.0, w, 0.0], [0.0, 0.0, w]];
             let _ = g.add_edge(Edge::new(i, j, m, info));
         }
-        let mut lm = LevenbergMarquardt::new(LmOptions::with_iterations(20)).unwrap();
+        let mut lm = Optimizer::new(OptimizerOptions::with_iterations(20)).unwrap();
         let _ = lm.optimize(&mut g);
     }
 
@@ -128,7 +128,7 @@ proptest! {
     )) {
         let text: String = lines.iter().map(|(tag, f)| format!("{tag} {}\n", f.join(" "))).collect();
         if let Ok(mut g) = g2o::parse(&text) {
-            let mut lm = LevenbergMarquardt::new(LmOptions::with_iterations(10)).unwrap();
+            let mut lm = Optimizer::new(OptimizerOptions::with_iterations(10)).unwrap();
             let _ = lm.optimize(&mut g.graph);
             let _ = g2o::write(&g.graph, Some(&g.ids));
         }

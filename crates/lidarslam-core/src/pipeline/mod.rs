@@ -2,7 +2,7 @@
 //!
 //! `Slam::add_scan` tracks a scan and returns its pose; nodes and constraints go into
 //! a pose graph (chain constraints from tracking, loop closures from
-//! [`crate::loop_closure`]), re-optimized by Levenberg–Marquardt every
+//! [`crate::loop_closure`]), re-optimized (Powell's dogleg, `pose_graph::optimizer`) every
 //! `optimize_every` nodes once new closures have arrived, and once more by
 //! [`Slam::finish`]. Every scan keeps its pose relative to the node before it, so the
 //! final trajectory has one optimized pose per input scan.

@@ -11,7 +11,7 @@ use super::executor::{Background, Pending};
 use super::stats::SlamStats;
 use crate::error::Result;
 use crate::geometry::Pose2;
-use crate::pose_graph::levenberg_marquardt::{LevenbergMarquardt, LmOptions};
+use crate::pose_graph::optimizer::{Optimizer, OptimizerOptions};
 use crate::pose_graph::PoseGraph;
 
 /// A periodic optimization of a copy of the graph, running in the background; its
@@ -96,9 +96,9 @@ impl Schedule {
         }
         let t0 = Instant::now();
         let mut copy = graph.clone();
-        let options = LmOptions::with_iterations(iterations);
+        let options = OptimizerOptions::with_iterations(iterations);
         let pending = background.submit(move || -> Result<(Vec<Pose2>, f64)> {
-            let report = LevenbergMarquardt::new(options)?.optimize(&mut copy)?;
+            let report = Optimizer::new(options)?.optimize(&mut copy)?;
             Ok((copy.nodes().to_vec(), report.seconds))
         });
         self.running = Some(Running {
@@ -117,7 +117,7 @@ impl Schedule {
         self.absorbed = closures;
     }
 
-    /// Optimizes `graph` here and now, with `iterations` Levenberg–Marquardt iterations.
+    /// Optimizes `graph` here and now, with at most `iterations` optimizer iterations.
     pub(crate) fn optimize_now(
         &mut self,
         graph: &mut PoseGraph,
@@ -129,8 +129,8 @@ impl Schedule {
         }
         // A fresh optimizer per call: nodes arrive between calls, so the structure cache
         // of a kept one would never be reused.
-        let mut lm = LevenbergMarquardt::new(LmOptions::with_iterations(iterations))?;
-        let report = lm.optimize(graph)?;
+        let mut optimizer = Optimizer::new(OptimizerOptions::with_iterations(iterations))?;
+        let report = optimizer.optimize(graph)?;
         stats.optimizations += 1;
         stats.optimize_seconds += report.seconds;
         stats.optimize_run_seconds += report.seconds;

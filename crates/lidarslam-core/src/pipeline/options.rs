@@ -20,7 +20,7 @@ crate::options! {
 }
 
 crate::options! {
-    /// The pose graph: chain constraints from tracking, loop closures, Levenberg-Marquardt.
+    /// The pose graph: chain constraints from tracking, loop closures, the optimizer.
     pub struct PoseGraphOptions {
         /// Standard deviation of a tracking (chain) constraint, metres...
         pub tracking_sigma_m: f64 = 0.02 => positive;
@@ -46,7 +46,7 @@ crate::options! {
         /// many loop-search rounds after it started (a point fixed by the node count, so
         /// that the result does not depend on timing).
         internal apply_lag: usize = 2 => count_within(1, 1000);
-        /// Levenberg-Marquardt iterations of a periodic optimization...
+        /// Optimizer iterations (Cholesky factorizations) of a periodic optimization...
         internal iterations: usize = 10 => count_within(0, 1000);
         /// ...and of the final optimization.
         internal final_iterations: usize = 50 => count_within(0, 1000);

@@ -13,15 +13,18 @@
 //! robust kernel. [`PoseGraph::chi2`] is `sum e^T Omega e` (no factor 1/2, no kernel):
 //! the number g2o and the `lidarslam optimize` command report.
 //!
-//! - [`levenberg_marquardt`]: the optimizer (sparse normal equations, faer Cholesky).
+//! - [`optimizer`]: the optimizer (sparse normal equations, faer Cholesky), with its two
+//!   step rules [`dogleg`] (the default) and [`levenberg_marquardt`].
 //! - [`g2o`]: reading and writing g2o / TORO files.
 //!
 //! The graph keeps its invariants by construction (edges name existing nodes, information
 //! matrices are symmetric positive definite), so the cost functions here cannot fail;
 //! poses set through [`PoseGraph::nodes_mut`] are checked for finiteness by the optimizer.
 
+pub mod dogleg;
 pub mod g2o;
 pub mod levenberg_marquardt;
+pub mod optimizer;
 mod sparse;
 
 use std::collections::{BTreeSet, VecDeque};
@@ -29,9 +32,7 @@ use std::collections::{BTreeSet, VecDeque};
 use crate::error::{Error, Result};
 use crate::geometry::{wrap_angle, Pose2};
 
-pub use levenberg_marquardt::{
-    Damping, LevenbergMarquardt, LmOptions, OptimizeReport, Termination,
-};
+pub use optimizer::{Damping, Method, OptimizeReport, Optimizer, OptimizerOptions, Termination};
 
 /// A 3x3 matrix, row-major.
 pub type Mat3 = [[f64; 3]; 3];

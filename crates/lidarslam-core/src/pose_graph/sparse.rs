@@ -308,3 +308,19 @@ impl BlockSystem {
         Ok(rhs.iter().all(|v| v.is_finite()))
     }
 }
+
+impl BlockSystem {
+    /// `y = H x` (the undamped `H`, from its upper triangle).
+    pub fn mul_vec(&self, x: &[f64], y: &mut [f64]) {
+        y.fill(0.0);
+        for c in 0..self.dim() {
+            for k in self.col_ptr[c]..self.col_ptr[c + 1] {
+                let (r, v) = (self.row_idx[k], self.values[k]);
+                y[r] += v * x[c];
+                if r != c {
+                    y[c] += v * x[r];
+                }
+            }
+        }
+    }
+}

@@ -123,7 +123,7 @@ fn graph_rejects_bad_edges() {
     assert!(g.chi2() < 1e-30);
     g.nodes_mut()[1].y = f64::NAN;
     assert!(matches!(
-        g.optimize(&LmOptions::default()),
+        g.optimize(&OptimizerOptions::default()),
         Err(Error::NonFinite { .. })
     ));
 }
@@ -152,6 +152,13 @@ fn graph_from(truth: &[Pose2], pairs: &[(usize, usize)], init: &[Pose2]) -> Pose
 
 const SQUARE_EDGES: [(usize, usize); 5] = [(0, 1), (1, 2), (2, 3), (3, 0), (0, 2)];
 
+const BOTH_METHODS_BOTH_SCALINGS: [(Method, Damping); 4] = [
+    (Method::Dogleg, Damping::Diagonal),
+    (Method::Dogleg, Damping::Identity),
+    (Method::LevenbergMarquardt, Damping::Diagonal),
+    (Method::LevenbergMarquardt, Damping::Identity),
+];
+
 #[test]
 fn consistent_square_reaches_zero_chi2_at_the_truth() {
     let truth = square_truth();
@@ -161,12 +168,13 @@ fn consistent_square_reaches_zero_chi2_at_the_truth() {
         Pose2::new(0.7, 1.4, 2.8),
         Pose2::new(-0.3, 0.8, -1.2),
     ];
-    for damping in [Damping::Diagonal, Damping::Identity] {
+    for (method, damping) in BOTH_METHODS_BOTH_SCALINGS {
         let mut g = graph_from(&truth, &SQUARE_EDGES, &init);
         let report = g
-            .optimize(&LmOptions {
+            .optimize(&OptimizerOptions {
+                method,
                 damping,
-                ..LmOptions::default()
+                ..OptimizerOptions::default()
             })
             .unwrap();
         assert!(report.converged, "{report:?}");
@@ -311,16 +319,17 @@ fn noisy_ring(n: usize, loop_every: usize, noise: f64, seed: u64) -> (PoseGraph,
 
 #[test]
 fn inconsistent_graph_matches_dense_gauss_newton() {
-    let cases = [
-        (1, noisy_ring(12, 3, 0.05, 1).0, Damping::Diagonal),
-        (2, graph_noisy_square(), Damping::Identity),
-    ];
-    for (seed, g0, damping) in cases {
+    let graphs = [(1, noisy_ring(12, 3, 0.05, 1).0), (2, graph_noisy_square())];
+    for ((seed, g0), (method, damping)) in graphs
+        .iter()
+        .flat_map(|c| BOTH_METHODS_BOTH_SCALINGS.map(|m| (c, m)))
+    {
         let mut g = g0.clone();
         let report = g
-            .optimize(&LmOptions {
+            .optimize(&OptimizerOptions {
+                method,
                 damping,
-                ..LmOptions::default()
+                ..OptimizerOptions::default()
             })
             .unwrap();
         assert!(report.converged, "seed {seed}: {report:?}");
@@ -343,8 +352,8 @@ fn inconsistent_graph_matches_dense_gauss_newton() {
             }
         }
         assert!(worst < 1e-4, "seed {seed}: gradient {worst}");
-        let reference = dense_gauss_newton(&g0, 30);
-        let chi2_ref = chi2_at(&g0, &reference);
+        let reference = dense_gauss_newton(g0, 30);
+        let chi2_ref = chi2_at(g0, &reference);
         assert!(
             (report.final_chi2 - chi2_ref).abs() <= 1e-9 * chi2_ref,
             "{} vs {chi2_ref}",
@@ -385,9 +394,9 @@ fn robust_kernel_down_weights_a_wrong_loop_closure() {
             .zip(&truth)
             .fold(0.0f64, |m, (p, t)| m.max((p.x - t.x).hypot(p.y - t.y)))
     };
-    let opts = LmOptions {
+    let opts = OptimizerOptions {
         max_iterations: 300,
-        ..LmOptions::default()
+        ..OptimizerOptions::default()
     };
     let mut plain = with_outlier.clone();
     plain.optimize(&opts).unwrap();
@@ -431,14 +440,14 @@ fn optimization_is_deterministic_and_cache_reuse_changes_nothing() {
             .collect()
     };
     let (mut a, mut b) = (g0.clone(), g0.clone());
-    let ra = a.optimize(&LmOptions::default()).unwrap();
-    let rb = b.optimize(&LmOptions::default()).unwrap();
+    let ra = a.optimize(&OptimizerOptions::default()).unwrap();
+    let rb = b.optimize(&OptimizerOptions::default()).unwrap();
     assert_eq!(bits(&a), bits(&b));
     assert_eq!(ra.final_chi2.to_bits(), rb.final_chi2.to_bits());
     assert_eq!(ra.iterations, rb.iterations);
 
     // Same structure: the cached symbolic factorization is reused, with identical results.
-    let mut lm = LevenbergMarquardt::new(LmOptions::default()).unwrap();
+    let mut lm = Optimizer::new(OptimizerOptions::default()).unwrap();
     let mut c = g0.clone();
     assert!(!lm.optimize(&mut c).unwrap().reused_symbolic);
     let mut d = g0.clone();
@@ -457,7 +466,7 @@ fn optimization_is_deterministic_and_cache_reuse_changes_nothing() {
 
 #[test]
 fn degenerate_graphs_do_not_fail() {
-    let opts = LmOptions::default();
+    let opts = OptimizerOptions::default();
     let mut empty = PoseGraph::new();
     let r = empty.optimize(&opts).unwrap();
     assert_eq!((r.iterations, r.final_chi2), (0, 0.0));
@@ -495,8 +504,8 @@ fn degenerate_graphs_do_not_fail() {
     let r = free.optimize(&opts).unwrap();
     assert!(r.final_chi2 < 1e-12, "{r:?}");
 
-    assert!(LevenbergMarquardt::new(LmOptions { tau: 0.0, ..opts }).is_err());
-    assert!(LevenbergMarquardt::new(LmOptions {
+    assert!(Optimizer::new(OptimizerOptions { tau: 0.0, ..opts }).is_err());
+    assert!(Optimizer::new(OptimizerOptions {
         relative_cost_tolerance: f64::NAN,
         ..opts
     })
