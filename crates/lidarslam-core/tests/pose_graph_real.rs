@@ -102,7 +102,8 @@ mod pose_graph_real {
     #[test]
     fn mit_se_sync() {
         // GTSAM's Levenberg-Marquardt: 31 iterations. (Ours with Nielsen's damping stalls
-        // at chi2 2335.8 after 100; the dogleg's radius grows above rho = 3/4: 51.)
+        // at chi2 2335.8 after 100; the dogleg growing its radius above rho = 3/4, the
+        // textbook's threshold, instead of 1/2: 51.)
         reaches("se-sync/MIT.g2o", 770.6635017902513, 1e-8, 31);
     }
 

@@ -12,10 +12,13 @@
 //!    steepest descent (`alpha = g^T D^-1 g / (D^-1 g)^T H (D^-1 g)`);
 //! 3. the step in the trust region of radius `r`: `h_gn` if `|h_gn|_D <= r`; else `h_sd`
 //!    cut to `r` if `|h_sd|_D >= r`; else the point of the segment `h_sd -> h_gn` at `r`;
-//! 4. gain ratio `rho` = actual over predicted decrease: accept if `rho > 0`;
-//!    `rho > 1/2`: `r = max(r, 3 |h|_D)`; `rho < 1/4`: `r = |h|_D / 2`;
+//! 4. gain ratio `rho` = actual over predicted decrease: accept if `rho > 0` (and the
+//!    model predicts a decrease); accepted with `rho > 1/2`: `r = max(r, 3 |h|_D)`;
+//!    rejected or `rho < 1/4`: `r = |h|_D / 2` (the text halves `r`; halving the step
+//!    taken shrinks at once to below a Gauss–Newton step that fell inside `r`);
 //! 5. a rejected step is re-chosen from 3 with the smaller radius, with no new
-//!    factorization; an accepted one relinearizes.
+//!    factorization, until a step is accepted or falls below the step tolerance (each
+//!    rejection halves the step, so this ends); an accepted one relinearizes.
 //!
 //! The first radius is `|h_gn|_D`: the first step tried is the full Gauss–Newton step.
 //!
@@ -53,7 +56,7 @@ fn dogleg_step(gn: &[f64], sd: &[f64], scale: &[f64], radius: f64, h: &mut [f64]
     if n_gn <= radius {
         h.copy_from_slice(gn);
     } else if n_sd >= radius {
-        let f = radius / n_sd;
+        let f = if n_sd > 0.0 { radius / n_sd } else { 0.0 };
         h.iter_mut().zip(sd).for_each(|(a, b)| *a = f * b);
     } else {
         // beta in (0, 1] with |sd + beta (gn - sd)|_D = radius (the text's equation 3.22,
@@ -86,7 +89,7 @@ pub(super) fn run(p: &mut Problem, report: &mut OptimizeReport) -> Result<Termin
     let mut radius = f64::NAN;
     let mut mu = 0.0f64;
     'linearized: loop {
-        // Step 1: Gauss-Newton, regularized only where H does not factorize.
+        // Step 1: Gauss-Newton, regularized where H did not factorize (from mu / 10).
         mu = if mu / 10.0 < FIRST_MU { 0.0 } else { mu / 10.0 };
         loop {
             if report.iterations >= opts.max_iterations {
@@ -123,7 +126,7 @@ pub(super) fn run(p: &mut Problem, report: &mut OptimizeReport) -> Result<Termin
         if radius.is_nan() {
             radius = scaled_norm(&gn, &p.scale);
         }
-        // Steps 3-5; each rejection at least halves the radius, down to a small step.
+        // Steps 3-5; each rejection halves the radius to below the step, down to a small step.
         loop {
             crate::interrupt::check()?;
             dogleg_step(&gn, &sd, &p.scale, radius, &mut h);
@@ -136,12 +139,15 @@ pub(super) fn run(p: &mut Problem, report: &mut OptimizeReport) -> Result<Termin
             let predicted = -(2.0 * dot(&p.g, &h) + dot(&h, &hv));
             let gain = (p.cost - cost_new) / predicted;
             let step = scaled_norm(&h, &p.scale);
-            if gain > GROW_ABOVE {
+            // A model that predicts no decrease (rounding in a singular H's null space)
+            // counts as a rejection, which always shrinks: the loop cannot repeat a step.
+            let accepted = cost_new.is_finite() && predicted > 0.0 && gain > 0.0;
+            if accepted && gain > GROW_ABOVE {
                 radius = radius.max(3.0 * step);
-            } else if gain < SHRINK_BELOW || gain.is_nan() {
+            } else if !accepted || gain < SHRINK_BELOW {
                 radius = step / 2.0;
             }
-            if cost_new.is_finite() && predicted > 0.0 && gain > 0.0 {
+            if accepted {
                 report.accepted += 1;
                 if let Some(done) = p.accept(&mut x_new, cost_new) {
                     return Ok(done);

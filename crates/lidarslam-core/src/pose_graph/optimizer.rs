@@ -58,7 +58,9 @@ pub struct OptimizerOptions {
     /// The step rule.
     pub method: Method,
     /// Maximum number of Cholesky factorizations: one per linearization with
-    /// [`Method::Dogleg`], one per damping tried with [`Method::LevenbergMarquardt`].
+    /// [`Method::Dogleg`] (more where `H` must be regularized to factorize), one per
+    /// damping tried with [`Method::LevenbergMarquardt`]. The dogleg's rejected steps
+    /// cost a cost evaluation each, no factorization ([`OptimizeReport::tried`]).
     pub max_iterations: usize,
     /// Stop when an accepted step lowers the cost by less than this fraction.
     pub relative_cost_tolerance: f64,
@@ -132,7 +134,8 @@ pub enum Termination {
     NothingToOptimize,
     /// `max_iterations` factorizations were done.
     MaxIterations,
-    /// The damping exceeded `max_lambda` without an acceptable step.
+    /// The damping exceeded `max_lambda` without an acceptable step (Levenberg–Marquardt),
+    /// or `H + mu D` did not factorize for any `mu <= max_lambda` (dogleg).
     DampingOverflow,
 }
 
