@@ -79,6 +79,17 @@ fn dogleg_step(gn: &[f64], sd: &[f64], scale: &[f64], radius: f64, h: &mut [f64]
     }
 }
 
+/// The radius after a step of scaled length `step` with gain ratio `gain` (step 4).
+fn next_radius(radius: f64, step: f64, gain: f64, accepted: bool) -> f64 {
+    if accepted && gain > GROW_ABOVE {
+        radius.max(3.0 * step)
+    } else if !accepted || gain < SHRINK_BELOW {
+        step / 2.0
+    } else {
+        radius
+    }
+}
+
 /// Runs the dogleg from `p.x` (linearized); returns why it stopped.
 pub(super) fn run(p: &mut Problem, report: &mut OptimizeReport) -> Result<Termination> {
     let opts = p.options;
@@ -142,11 +153,7 @@ pub(super) fn run(p: &mut Problem, report: &mut OptimizeReport) -> Result<Termin
             // A model that predicts no decrease (rounding in a singular H's null space)
             // counts as a rejection, which always shrinks: the loop cannot repeat a step.
             let accepted = cost_new.is_finite() && predicted > 0.0 && gain > 0.0;
-            if accepted && gain > GROW_ABOVE {
-                radius = radius.max(3.0 * step);
-            } else if !accepted || gain < SHRINK_BELOW {
-                radius = step / 2.0;
-            }
+            radius = next_radius(radius, step, gain, accepted);
             if accepted {
                 report.accepted += 1;
                 if let Some(done) = p.accept(&mut x_new, cost_new) {
@@ -169,6 +176,18 @@ mod tests {
         let mut h = [0.0; 2];
         dogleg_step(&GN, &SD, &scale, radius, &mut h);
         h
+    }
+
+    #[test]
+    fn the_radius_grows_on_a_good_step_and_shrinks_on_every_rejection() {
+        assert_eq!(next_radius(1.0, 1.0, 0.9, true), 3.0);
+        assert_eq!(next_radius(1.0, 1.0, 0.4, true), 1.0);
+        assert_eq!(next_radius(1.0, 0.5, 0.1, true), 0.25);
+        // A rejection shrinks below the step whatever the ratio says: a model predicting
+        // no decrease gives a rejected step a positive (or infinite, or NaN) ratio.
+        for gain in [-3.0, 0.4, 0.9, f64::INFINITY, f64::NAN] {
+            assert_eq!(next_radius(1.0, 1.0, gain, false), 0.5, "{gain}");
+        }
     }
 
     #[test]
