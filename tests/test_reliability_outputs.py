@@ -36,8 +36,13 @@ def cli(*args: str, **kw) -> subprocess.CompletedProcess:
 
 @pytest.fixture(scope="module")
 def sim(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("rel") / "sim"
-    p = cli("simulate", "--out", str(out), "--seed", "3")
+    """A short simulated run (the robot at 2 m/s: about 230 scans, a few seconds of SLAM,
+    still long enough to interrupt while tracking): these tests are about the output
+    folder and signals, not accuracy."""
+    folder = tmp_path_factory.mktemp("rel")
+    (folder / "fast.toml").write_text("[sim]\nspeed = 2.0\n")
+    out = folder / "sim"
+    p = cli("simulate", "--out", str(out), "--seed", "3", "--config", str(folder / "fast.toml"))
     assert p.returncode == 0, p.stderr
     return out
 
