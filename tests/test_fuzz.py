@@ -16,7 +16,7 @@ sys.path.insert(0, str(FUZZ))
 
 from targets import TARGETS  # noqa: E402
 
-CI_RUNS = 500  # inputs per target, from a fixed seed: the same inputs every run (a smoke test; RELIABILITY.md has the long runs)
+CI_RUNS = 2000  # inputs per target, from a fixed seed: the same inputs every run
 
 
 def kept_inputs() -> list[tuple[str, Path]]:

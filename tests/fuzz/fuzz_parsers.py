@@ -20,7 +20,9 @@ import atheris
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-with atheris.instrument_imports():
+# Only our modules are instrumented: instrumenting numpy and the rest of what the readers
+# import took 15 s before the first input, and their coverage is not what is fuzzed.
+with atheris.instrument_imports(include=["lidarslam"]):
     import lidarslam.io  # noqa: F401  (the readers, instrumented for coverage)
 
 from targets import TARGETS  # noqa: E402
