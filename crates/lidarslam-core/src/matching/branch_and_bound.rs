@@ -17,7 +17,9 @@
 //! 4. Algorithm 3 (depth first, best first): pop the most promising node; if it cannot
 //!    beat the best leaf so far, drop it; a leaf becomes the best; an inner node is
 //!    split into its (up to) four children at level `h - 1`, which are scored and
-//!    pushed so that the most promising is popped next.
+//!    pushed so that the most promising is popped next. The best leaf so far starts as
+//!    the one a climb from the initial guess reaches (`seed.rs`): a real leaf, so the
+//!    result is the same, but pruning starts from a good bound.
 //! 5. Pruning keeps exactness with ties: a node is kept if its bound is greater than
 //!    the best score, or equal to it while some leaf below could still win the
 //!    tie-break (its `(|k|, min dx² + dy² over its box)` is not worse than the best's).
@@ -261,6 +263,20 @@ impl ScanMatcher for BranchAndBoundMatcher {
         scan: &[[f64; 2]],
         initial: &Pose2,
     ) -> Result<MatchResult> {
+        self.search(target, scan, initial, true)
+    }
+}
+
+impl BranchAndBoundMatcher {
+    /// [`ScanMatcher::match_scan`], with or without the seed of step 4 (the tests compare
+    /// the two).
+    fn search(
+        &self,
+        target: &BranchAndBoundTarget,
+        scan: &[[f64; 2]],
+        initial: &Pose2,
+        seeded: bool,
+    ) -> Result<MatchResult> {
         let min_score = search::check_min_score(self.options.min_score)?;
         let (space, scans) = search::prepare(&target.grid, scan, initial, &self.options.window)?;
         let w = space.linear_steps;
@@ -345,6 +361,14 @@ impl ScanMatcher for BranchAndBoundMatcher {
         } else {
             f64::NEG_INFINITY
         };
+        if seeded {
+            let (leaf, scored) = seed::climb(&grid_view, &scans, w, cost);
+            evaluated += scored;
+            // Below the floor the search would not keep it (and reports no optimum).
+            if leaf.score >= prune_floor {
+                best = Some(leaf);
+            }
+        }
         let mut popped = 0u32;
         while let Some(node) = stack.pop() {
             // A stop request is honoured every 1024 nodes (well under a millisecond).
@@ -408,5 +432,6 @@ impl ScanMatcher for BranchAndBoundMatcher {
     }
 }
 
+mod seed;
 #[cfg(test)]
 mod tests;

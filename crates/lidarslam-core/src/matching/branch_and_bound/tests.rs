@@ -458,3 +458,75 @@ fn a_search_with_too_many_roots_is_refused_before_it_starts() {
         "{err}"
     );
 }
+
+#[test]
+fn the_seed_changes_the_work_not_the_result() {
+    // Step 4's seed (`seed.rs`): with and without it, the same optimum from every guess,
+    // with and without pruning below `min_score` (a floor above the seed's score, too).
+    // The scene is a loop closure's: a map seen from two places with clutter in it, a
+    // scan with noise and stray returns scoring well below 1, guesses near the truth (as
+    // an estimate is once loops are closed) in a window of ±1 m, ±30 degrees. There the
+    // first leaf depth first is sometimes a poor one, and then the seed saves most of
+    // the work (three times fewer nodes in two of these cases).
+    let world = room();
+    let res = 20.0;
+    let mut rng = Rng(1607);
+    let mut map = Vec::new();
+    for p in [Pose2::new(0.0, 0.0, 0.0), Pose2::new(-2.5, -2.0, 2.0)] {
+        map.extend(p.transform_points(&scan(&world, &p, 360, 20.0)));
+    }
+    map.extend((0..150).map(|_| [rng.uniform(-5.0, 5.0), rng.uniform(-4.0, 4.0)]));
+    let grid = ProbabilityGrid::from_points(&map, res, ProbabilityOptions::default()).unwrap();
+    let target = BranchAndBoundTarget::new(grid, DEFAULT_DEPTH).unwrap();
+    let (mut seeded, mut plain) = (0, 0);
+    for case in 0..24 {
+        let truth = Pose2::new(
+            rng.uniform(-1.0, 1.0),
+            rng.uniform(-1.0, 1.0),
+            rng.uniform(-0.5, 0.5),
+        );
+        let points: Vec<[f64; 2]> = scan(&world, &truth, 180, 20.0)
+            .into_iter()
+            .map(|p| {
+                if rng.next() < 0.25 {
+                    [rng.uniform(-4.0, 4.0), rng.uniform(-4.0, 4.0)]
+                } else {
+                    [p[0] + rng.uniform(-0.03, 0.03), p[1] + rng.uniform(-0.03, 0.03)]
+                }
+            })
+            .collect();
+        let near = case % 4 != 3;
+        let off = if near { 0.1 } else { 0.8 };
+        let initial = Pose2::new(
+            truth.x + rng.uniform(-off, off),
+            truth.y + rng.uniform(-off, off),
+            truth.theta + rng.uniform(-off, off) / 4.0,
+        );
+        let matcher = BranchAndBoundMatcher {
+            options: BranchAndBoundOptions {
+                window: SearchWindow {
+                    linear: 1.0,
+                    angular: 30f64.to_radians(),
+                },
+                min_score: [0.5, 0.5, 0.99][case % 3],
+                prune_below_min_score: case % 2 == 0,
+                prior: None,
+            },
+        };
+        let a = matcher.search(&target, &points, &initial, true).unwrap();
+        let b = matcher.search(&target, &points, &initial, false).unwrap();
+        assert_eq!(
+            (a.pose, a.score, a.converged),
+            (b.pose, b.score, b.converged),
+            "case {case}"
+        );
+        if near {
+            seeded += a.iterations;
+            plain += b.iterations;
+        }
+    }
+    assert!(
+        (seeded as f64) < 0.9 * plain as f64,
+        "seeded {seeded} nodes, unseeded {plain}"
+    );
+}
