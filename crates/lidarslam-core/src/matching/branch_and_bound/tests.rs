@@ -491,7 +491,10 @@ fn the_seed_changes_the_work_not_the_result() {
                 if rng.next() < 0.25 {
                     [rng.uniform(-4.0, 4.0), rng.uniform(-4.0, 4.0)]
                 } else {
-                    [p[0] + rng.uniform(-0.03, 0.03), p[1] + rng.uniform(-0.03, 0.03)]
+                    [
+                        p[0] + rng.uniform(-0.03, 0.03),
+                        p[1] + rng.uniform(-0.03, 0.03),
+                    ]
                 }
             })
             .collect();
