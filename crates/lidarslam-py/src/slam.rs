@@ -122,6 +122,7 @@ impl Slam {
         d.set_item("nodes", s.nodes)?;
         d.set_item("submaps", s.submaps)?;
         d.set_item("loop_searches", s.loop_searches)?;
+        d.set_item("loop_searches_spared", s.loop_searches_spared)?;
         d.set_item("loop_closures", s.loop_closures)?;
         d.set_item("closures_removed", s.closures_removed)?;
         d.set_item("global_searches", s.global_searches)?;

@@ -81,11 +81,11 @@ impl LoopCloser {
             }
             let anchor = submaps[s].anchor;
             let checked = window.is_none_or(|w| lc.is_grown(&w)) || lc.confirm_all;
-            if !global
-                && (!checked
-                    || lc.confirm_within == 0
-                    || self.agrees_with_estimate(estimate, anchor, node, &c.pose))
-            {
+            let agreed = self.agrees_with_estimate(estimate, anchor, node, &c.pose);
+            if !global && (!checked || lc.confirm_within == 0 || agreed) {
+                if agreed {
+                    self.tie(anchor, node);
+                }
                 self.accept(&mut accepted, anchor, node, c.pose);
                 continue;
             }

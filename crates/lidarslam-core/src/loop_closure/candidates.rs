@@ -109,16 +109,22 @@ impl LoopCloser {
         // than `candidate_spacing` apart in time are near-duplicates of each other, and
         // the nearest few are usually all from the pass just made, while a revisit after
         // a long tour (and its drift) lies in a much older one.
+        // A submap the last stretch of path already tied (`budget.rs`) keeps its slot
+        // among the nearest, unsearched.
+        let tied = self.tied_anchors(map, node);
+        let mut slots: Vec<usize> = Vec::with_capacity(lc.max_candidates);
         let mut jobs: Vec<(usize, Option<SearchWindow>)> = Vec::with_capacity(lc.max_candidates);
         for (_, s, window) in candidates {
-            if jobs.len() >= lc.max_candidates {
+            if slots.len() >= lc.max_candidates {
                 break;
             }
-            if jobs
-                .iter()
-                .all(|&(t, _)| t.abs_diff(s) >= lc.candidate_spacing)
-            {
-                jobs.push((s, Some(window)));
+            if slots.iter().all(|&t| t.abs_diff(s) >= lc.candidate_spacing) {
+                slots.push(s);
+                if tied.contains(&submaps[s].anchor) {
+                    self.stats.loop_searches_spared += 1;
+                } else {
+                    jobs.push((s, Some(window)));
+                }
             }
         }
         let mut heres = vec![here; jobs.len()];

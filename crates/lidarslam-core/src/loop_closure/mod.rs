@@ -36,7 +36,8 @@
 //! place candidates),
 //! `consistency.rs` (which closures agree: the largest consistent set),
 //! `candidates.rs` (which submaps a node is searched against, and in which windows:
-//! [`LoopCloser::plan`]), `acceptance.rs` (step 4: [`LoopCloser::decide`]).
+//! [`LoopCloser::plan`]), `budget.rs` (the submaps the last stretch of path already
+//! tied, not searched again), `acceptance.rs` (step 4: [`LoopCloser::decide`]).
 //!
 //! [`LoopCloser`] owns everything loop closure remembers between nodes (the
 //! branch-and-bound cache, the accepted closures, those waiting for confirmation). The
@@ -44,6 +45,7 @@
 //! asks it to decide on what they found; it adds the accepted closures to the graph.
 
 mod acceptance;
+mod budget;
 mod candidates;
 mod consistency;
 mod global;
@@ -93,6 +95,9 @@ pub struct LoopStats {
     /// Local searches (one node against one submap) and global ones.
     pub loop_searches: usize,
     pub global_searches: usize,
+    /// Candidate submaps not searched: the last stretch of path had tied them
+    /// (`budget.rs`).
+    pub loop_searches_spared: usize,
     /// Global closures accepted (see [`GlobalSearchOptions`]).
     pub global_closures: usize,
     /// Global closures dropped because another from the same node put it elsewhere.
@@ -133,6 +138,9 @@ pub struct LoopCloser {
     bnb_cache: Vec<(usize, BnbCell)>,
     /// Accepted closures as (submap anchor node, node), in the order found.
     closure_log: Vec<(usize, usize)>,
+    /// Accepted closures that agreed with the estimate, as (anchor, node): they tie
+    /// their places (`budget.rs`).
+    agreed: Vec<(usize, usize)>,
     /// Closures awaiting (or having had) confirmation.
     tentative: Vec<Tentative>,
     /// The anchor of the last submap the global search took in turn.
@@ -163,6 +171,7 @@ impl LoopCloser {
             scans_per_submap: frontend.scans_per_submap,
             bnb_cache: Vec::new(),
             closure_log: Vec::new(),
+            agreed: Vec::new(),
             tentative: Vec::new(),
             global_cursor: 0,
             places: Vec::new(),

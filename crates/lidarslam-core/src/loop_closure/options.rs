@@ -56,6 +56,10 @@ crate::options! {
         internal min_node_gap: usize = 60;
         /// At most this many (the nearest) submaps are searched per node...
         internal max_candidates: usize = 3 => count_within(0, 100);
+        /// ...but one where a closure of a node less than this many metres of path back
+        /// agreed with the estimate is not searched: its slot is spent, the search skipped
+        /// (`budget.rs`; 0 = search every candidate).
+        internal tied_path_m: f64 = 3.0 => within(0.0, 1000.0);
         /// ...no two of them fewer than this many submaps apart (1 = the nearest, whatever
         /// their age).
         internal candidate_spacing: usize = 1;

@@ -432,6 +432,7 @@ impl Slam {
             held_scans: frontend.held_scans,
             lost: frontend.lost,
             loop_searches: lc.loop_searches,
+            loop_searches_spared: lc.loop_searches_spared,
             global_searches: lc.global_searches,
             global_closures: lc.global_closures,
             global_ambiguous: lc.global_ambiguous,

@@ -7,6 +7,8 @@ pub struct SlamStats {
     pub nodes: usize,
     pub submaps: usize,
     pub loop_searches: usize,
+    /// Candidate submaps not searched: the last stretch of path had tied them.
+    pub loop_searches_spared: usize,
     pub loop_closures: usize,
     /// Global searches (one node against one far submap) and the closures they found
     /// that were accepted (see [`crate::loop_closure::GlobalSearchOptions`]).

@@ -304,3 +304,38 @@ fn optimize_mid_run_corrects_the_map_so_far_and_the_run_goes_on() {
     );
     assert!(worst_error_of_two_laps(&one) < 0.1, "{stats:?}");
 }
+
+/// The closure budget (`loop_closure/budget.rs`): a submap that an agreeing closure tied
+/// within the last few metres of path is not searched again. On the two laps it spares
+/// most searches of the second lap, and the laps close as well as with every candidate
+/// searched.
+#[test]
+fn a_place_just_tied_is_not_searched_again() {
+    let mut options = SlamOptions::default();
+    options.loop_closure.tied_path_m = 0.0;
+    let (all, every) = two_laps(options);
+    let (budget, stats) = two_laps(SlamOptions::default());
+    let (e_all, e_budget) = (
+        worst_error_of_two_laps(&all),
+        worst_error_of_two_laps(&budget),
+    );
+    assert_eq!(every.loop_searches_spared, 0);
+    assert!(
+        (stats.loop_searches as f64) < 0.8 * every.loop_searches as f64,
+        "{} searches with the budget, {} without",
+        stats.loop_searches,
+        every.loop_searches
+    );
+    // A spared search keeps its slot: the searches planned are about as many.
+    let planned = (stats.loop_searches + stats.loop_searches_spared) as f64;
+    assert!(
+        (planned - every.loop_searches as f64).abs() <= 0.05 * every.loop_searches as f64,
+        "{planned} planned with the budget, {} without: {stats:?}",
+        every.loop_searches
+    );
+    assert!(stats.loop_closures > 5, "{stats:?}");
+    assert!(
+        e_budget < 0.05,
+        "worst error {e_budget} m (every candidate: {e_all} m)"
+    );
+}
