@@ -9,7 +9,10 @@
 //! tolerance), its submap keeps its slot among the nearest but is not searched. Only
 //! agreeing closures tie: one that moved its node says the estimate there is still being
 //! corrected (a drifted loop closing), and the closures after it are what confirms and
-//! completes the correction. Cartographer bounds the same work by sampling the
+//! completes the correction. For the same reason nothing is spared while a closure that
+//! disagreed with the estimate waits for confirmation: the place is contested, and the
+//! closures that agree with the estimate are what a false pair must outnumber
+//! (`acceptance.rs`, pairwise consistency). Cartographer bounds the same work by sampling the
 //! constraint searches at a fixed ratio (Hess et al. 2016, Sec. V); this spends it where
 //! the place is not yet tied instead. The budget is per metre, not per node, so a sparse
 //! log (a node a metre) searches nearly as before. Measured in BENCHMARKS.md, "A closure
@@ -30,7 +33,14 @@ impl LoopCloser {
     /// The anchors of the submaps that an agreeing closure tied to a node less than
     /// `tied_path_m` of path before `node` (none with 0).
     pub(super) fn tied_anchors(&self, map: &MapStore, node: usize) -> BTreeSet<usize> {
-        let budget = self.options.tied_path_m;
+        // While a closure that disagreed with the estimate waits for confirmation, the
+        // place is contested, and every search is evidence for or against it.
+        let within = self.options.confirm_within;
+        let contested = self
+            .tentative
+            .iter()
+            .any(|t| !t.accepted && t.node < node && t.node + within >= node);
+        let budget = if contested { 0.0 } else { self.options.tied_path_m };
         let here = map.path_to(node).unwrap_or(0.0);
         // Closures are decided in node order, so the recent ones are at the end.
         self.agreed
