@@ -82,22 +82,11 @@ impl LoopCloser {
             let anchor = submaps[s].anchor;
             let checked = window.is_none_or(|w| lc.is_grown(&w)) || lc.confirm_all;
             let agreed = self.agrees_with_estimate(estimate, anchor, node, &c.pose);
-            self.tentative
-                .retain(|t| t.node + 2 * lc.confirm_within >= node);
             if !global && (!checked || lc.confirm_within == 0 || agreed) {
                 if agreed {
                     self.tie(anchor, node);
                 }
                 self.accept(&mut accepted, anchor, node, c.pose);
-                // Accepted, it is evidence like any other: a later set of closures that
-                // contradicts it must be the larger to enter (`consistent_set`).
-                self.tentative.push(Tentative {
-                    node,
-                    anchor,
-                    pose: c.pose,
-                    accepted: true,
-                    global,
-                });
                 continue;
             }
             // A closure that moves the node (one found in a grown window, or any with
@@ -107,6 +96,8 @@ impl LoopCloser {
             // Then it and the closures agreeing with it enter the graph together, if no
             // larger consistent set of accepted closures nearby contradicts them
             // (`consistency.rs`).
+            self.tentative
+                .retain(|t| t.node + 2 * lc.confirm_within >= node);
             let candidate = Tentative {
                 node,
                 anchor,

@@ -1,7 +1,7 @@
 //! A budget of loop-closure searches per stretch of path: a submap the last few metres
 //! already tied to the estimate is not searched again.
 //!
-//! Along a revisit every search node (one in `node_stride`) is searched against the same
+//! Along a revisit every search node (one in `every`) is searched against the same
 //! nearest submaps, and each search finds what the last one found: the same place, where
 //! the estimate already puts it. The searches are the costliest work of the system, and
 //! these add nothing the last closure did not. So once a closure of a node less than
@@ -10,13 +10,12 @@
 //! agreeing closures tie: one that moved its node says the estimate there is still being
 //! corrected (a drifted loop closing), and the closures after it are what confirms and
 //! completes the correction. For the same reason nothing is spared while a closure that
-//! disagreed with the estimate waits for confirmation: the place is contested, and the
-//! closures that agree with the estimate are what a false pair must outnumber
-//! (`acceptance.rs`, pairwise consistency). Cartographer bounds the same work by sampling the
-//! constraint searches at a fixed ratio (Hess et al. 2016, Sec. V); this spends it where
-//! the place is not yet tied instead. The budget is per metre, not per node, so a sparse
-//! log (a node a metre) searches nearly as before. Measured in BENCHMARKS.md, "A closure
-//! budget".
+//! disagreed with the estimate waits for confirmation (or was contradicted) within
+//! `confirm_within` nodes: the place is contested, and what the next nodes find there
+//! decides it. Cartographer bounds the same work by sampling the constraint searches at a
+//! fixed ratio (Hess et al. 2016, Sec. V); this spends it where the place is not yet tied
+//! instead. The budget is per metre, not per node, so a sparse log (a node a metre)
+//! searches nearly as before. Measured in BENCHMARKS.md, "A closure budget".
 
 use std::collections::BTreeSet;
 
@@ -40,7 +39,11 @@ impl LoopCloser {
             .tentative
             .iter()
             .any(|t| !t.accepted && t.node < node && t.node + within >= node);
-        let budget = if contested { 0.0 } else { self.options.tied_path_m };
+        let budget = if contested {
+            0.0
+        } else {
+            self.options.tied_path_m
+        };
         let here = map.path_to(node).unwrap_or(0.0);
         // Closures are decided in node order, so the recent ones are at the end.
         self.agreed
