@@ -183,12 +183,14 @@ def test_demo_writes_everything(tmp_path):
     assert "ATE RMSE" in p.stdout and "ΔE" in p.stdout
     for f in ("trajectory.tum", "ground_truth.tum", "map.pgm", "map.yaml", "map.png", "metrics.json"):
         assert (tmp_path / "d" / f).exists(), f
-    # The demo is deterministic: 5.9 mm here with the ICP prior faded where the scan
-    # observes the position (46.7 mm with the prior at full weight everywhere, which is
-    # what 94fd711 brought in unnoticed; BENCHMARKS.md). A bound at 5x that, so that
-    # another machine's last bits of sin/cos do not fail it but a loss like that one does.
+    # The demo is deterministic: 7.2 mm here (46.7 mm with the ICP prior at full weight
+    # everywhere, which is what 94fd711 brought in unnoticed; BENCHMARKS.md). A bound at
+    # about 4x that, so that another machine's last bits of sin/cos do not fail it but a
+    # loss like that one does. It closes 41 loops (88 before the closure budget of
+    # `loop_closure/budget.rs`, which skips searches that would repeat a closure just
+    # found); at least 20 says loop closure ran and found its places.
     m = json.loads((tmp_path / "d" / "metrics.json").read_text())
-    assert m["ate_rmse"] < 0.03 and m["slam"]["loop_closures"] >= 50
+    assert m["ate_rmse"] < 0.03 and m["slam"]["loop_closures"] >= 20
 
 
 def test_sweep_small(tmp_path):
