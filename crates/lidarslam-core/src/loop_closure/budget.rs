@@ -34,24 +34,16 @@ impl LoopCloser {
     pub(super) fn tied_anchors(&self, map: &MapStore, node: usize) -> BTreeSet<usize> {
         // While a closure that disagreed with the estimate waits for confirmation, the
         // place is contested, and every search is evidence for or against it.
-        let within = self.options.confirm_within;
-        let contested = self
-            .tentative
-            .iter()
-            .any(|t| !t.accepted && t.node < node && t.node + within >= node);
-        let budget = if contested {
-            0.0
-        } else {
-            self.options.tied_path_m
-        };
+        let budget = self.options.tied_path_m;
+        if budget <= 0.0 || self.waiting(node).next().is_some() {
+            return BTreeSet::new();
+        }
         let here = map.path_to(node).unwrap_or(0.0);
         // Closures are decided in node order, so the recent ones are at the end.
         self.agreed
             .iter()
             .rev()
-            .take_while(|&&(_, n)| {
-                budget > 0.0 && map.path_to(n).is_some_and(|p| here - p < budget)
-            })
+            .take_while(|&&(_, n)| map.path_to(n).is_some_and(|p| here - p < budget))
             .map(|&(anchor, _)| anchor)
             .collect()
     }

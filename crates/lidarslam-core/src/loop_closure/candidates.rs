@@ -454,13 +454,18 @@ impl LoopCloser {
         submap.is_finished() && submap.anchor + self.options.min_node_gap <= node
     }
 
-    /// The global closures from nodes before `node` still waiting for confirmation
-    /// (within `confirm_within` nodes of it).
-    fn waiting_global(&self, node: usize) -> impl Iterator<Item = &Tentative> {
+    /// The closures from nodes before `node` still waiting for confirmation, or
+    /// contradicted (within `confirm_within` nodes of it).
+    pub(super) fn waiting(&self, node: usize) -> impl Iterator<Item = &Tentative> {
         let within = self.options.confirm_within;
         self.tentative
             .iter()
-            .filter(move |t| t.global && !t.accepted && t.node < node && t.node + within >= node)
+            .filter(move |t| !t.accepted && t.node < node && t.node + within >= node)
+    }
+
+    /// The global ones among [`Self::waiting`].
+    fn waiting_global(&self, node: usize) -> impl Iterator<Item = &Tentative> {
+        self.waiting(node).filter(|t| t.global)
     }
 
     /// The global poses of node `node` that the global closures waiting for confirmation
