@@ -84,9 +84,10 @@ impl LoopCloser {
             let agreed = self.agrees_with_estimate(estimate, anchor, node, &c.pose);
             if !global && (!checked || lc.confirm_within == 0 || agreed) {
                 if agreed {
-                    self.tie(anchor, node);
+                    self.accept_agreeing(&mut accepted, anchor, node, c.pose);
+                } else {
+                    self.accept(&mut accepted, anchor, node, c.pose);
                 }
-                self.accept(&mut accepted, anchor, node, c.pose);
                 continue;
             }
             // A closure that moves the node (one found in a grown window, or any with
@@ -104,6 +105,7 @@ impl LoopCloser {
                 pose: c.pose,
                 accepted: false,
                 global,
+                agreed: false,
             };
             let confirmed = match self.consistent_set(state, &candidate) {
                 Decision::Accept(members, rivals) => {
@@ -138,6 +140,7 @@ impl LoopCloser {
                 pose: c.pose,
                 accepted: confirmed,
                 global,
+                agreed: false,
             });
         }
         Ok(accepted)
@@ -160,7 +163,9 @@ impl LoopCloser {
             .filter(others)
             .filter(|&k| {
                 let t = &self.tentative[k];
-                t.node + within >= c.node && self.agrees(state, t, c.anchor, c.node, &c.pose)
+                !t.agreed
+                    && t.node + within >= c.node
+                    && self.agrees(state, t, c.anchor, c.node, &c.pose)
             })
             .collect();
         let Some(earliest) = partners.iter().map(|&k| self.tentative[k].node).min() else {
@@ -246,6 +251,32 @@ impl LoopCloser {
     }
 
     /// Records an accepted closure (later decisions measure the unclosed path from it).
+    /// A closure that agrees with the estimate enters the graph at once, ties its place
+    /// (`budget.rs`) and is kept as evidence: a later set of closures that contradicts it
+    /// must be the larger to enter (`consistent_set`), as in pairwise consistency
+    /// maximization (Mangelson et al., ICRA 2018), where every accepted measurement
+    /// counts. It is a rival only: moving nothing, it confirms no correction.
+    fn accept_agreeing(
+        &mut self,
+        out: &mut Vec<Accepted>,
+        anchor: usize,
+        node: usize,
+        pose: Pose2,
+    ) {
+        self.tie(anchor, node);
+        self.accept(out, anchor, node, pose);
+        let keep = 2 * self.options.confirm_within;
+        self.tentative.retain(|t| t.node + keep >= node);
+        self.tentative.push(Tentative {
+            node,
+            anchor,
+            pose,
+            accepted: true,
+            global: false,
+            agreed: true,
+        });
+    }
+
     fn accept(&mut self, out: &mut Vec<Accepted>, anchor: usize, node: usize, pose: Pose2) {
         if self
             .untied_from

@@ -25,7 +25,9 @@
 //!    closures that agree enter together only if no larger mutually consistent set of
 //!    accepted closures nearby contradicts them (pairwise consistency maximization,
 //!    Mangelson et al. 2018; `consistency.rs`): a look-alike place gives a consistent
-//!    pair of wrong closures, but the closures around it put the robot elsewhere.
+//!    pair of wrong closures, but the closures around it put the robot elsewhere. The
+//!    closures that agreed with the estimate count among those accepted ones (as
+//!    rivals only: they moved nothing, so they confirm no correction).
 //! 5. The constraint enters the pose graph with a robust (Huber) kernel
 //!    (`[slam.pose_graph] closure_kernel`), so that a false closure that passed 2-4 has bounded
 //!    influence instead of bending the map.
@@ -120,6 +122,9 @@ struct Tentative {
     accepted: bool,
     /// Found by the global search.
     global: bool,
+    /// Accepted because it agreed with the estimate: a rival of the closures that
+    /// contradict it, never a partner (it moved nothing, so it confirms no correction).
+    agreed: bool,
 }
 
 /// Branch-and-bound targets kept at once (each a grid and its pyramid), at least

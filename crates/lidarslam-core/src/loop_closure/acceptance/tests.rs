@@ -66,6 +66,7 @@ fn closures_agree_through_the_tracking_between_them() {
         pose: truth[0].between(&truth[2]),
         accepted: false,
         global: false,
+        agreed: false,
     };
     assert!(lc.agrees(state, &t, 1, 3, &truth[1].between(&truth[3])));
     let off = truth[1]
@@ -88,6 +89,7 @@ fn to_start(map: &MapStore, n: usize, wrong: Option<Pose2>, accepted: bool) -> T
         pose: wrong.map_or(truth, |w| w.compose(&truth)),
         accepted,
         global: true,
+        agreed: false,
     }
 }
 
@@ -177,4 +179,38 @@ fn a_closure_correcting_drift_is_no_contradiction_of_closures_tied_only_by_track
     );
     lc.estimate_reflects(1);
     assert_eq!(lc.consistent_set(state, &c), Decision::Contradicted);
+}
+
+#[test]
+fn closures_that_agreed_with_the_estimate_outvote_a_pair_that_contradicts_them() {
+    let (map, estimate) = straight(300);
+    let state = State {
+        estimate: &estimate,
+        map: &map,
+    };
+    let wrong = Some(Pose2::new(10.0, 0.0, 1.0));
+    let mut lc = closer();
+    lc.tentative.push(to_start(&map, 255, wrong, false));
+    let c = to_start(&map, 260, wrong, false);
+    // Closures of nodes 200 and 205 that agreed with the estimate, accepted as `decide`
+    // accepts them: in the graph at once, and kept as evidence.
+    let mut out = Vec::new();
+    for n in [200, 205] {
+        let t = to_start(&map, n, None, true);
+        lc.accept_agreeing(&mut out, t.anchor, t.node, t.pose);
+    }
+    assert_eq!(out.len(), 2);
+    assert_eq!(lc.consistent_set(state, &c), Decision::Contradicted);
+    // They confirm nothing: a closure waiting near them still waits for a partner.
+    assert_eq!(
+        lc.consistent_set(state, &to_start(&map, 210, None, false)),
+        Decision::Wait
+    );
+    // Against one of them the pair is the larger set, and the closure it contradicts
+    // is to leave the graph.
+    lc.tentative.pop();
+    assert_eq!(
+        lc.consistent_set(state, &c),
+        Decision::Accept(vec![0], vec![1])
+    );
 }
