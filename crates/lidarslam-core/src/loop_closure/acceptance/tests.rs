@@ -93,6 +93,15 @@ fn to_start(map: &MapStore, n: usize, wrong: Option<Pose2>, accepted: bool) -> T
     }
 }
 
+/// A closer holding node 255's wrong closure to node 0 (a look-alike 10 m and 1 rad
+/// off), waiting, and node 260's: a pair that agrees through the tracking between them.
+fn a_wrong_pair(map: &MapStore) -> (LoopCloser, Tentative) {
+    let wrong = Some(Pose2::new(10.0, 0.0, 1.0));
+    let mut lc = closer();
+    lc.tentative.push(to_start(map, 255, wrong, false));
+    (lc, to_start(map, 260, wrong, false))
+}
+
 #[test]
 fn a_consistent_pair_loses_to_a_larger_set_of_accepted_closures_it_contradicts() {
     let (map, estimate) = straight(300);
@@ -100,11 +109,7 @@ fn a_consistent_pair_loses_to_a_larger_set_of_accepted_closures_it_contradicts()
         estimate: &estimate,
         map: &map,
     };
-    let wrong = Some(Pose2::new(10.0, 0.0, 1.0));
-    let mut lc = closer();
-    // A pair of wrong closures agree with each other through the tracking between them.
-    lc.tentative.push(to_start(&map, 255, wrong, false));
-    let c = to_start(&map, 260, wrong, false);
+    let (mut lc, c) = a_wrong_pair(&map);
     assert_eq!(
         lc.consistent_set(state, &c),
         Decision::Accept(vec![0], vec![])
@@ -188,10 +193,7 @@ fn closures_that_agreed_with_the_estimate_outvote_a_pair_that_contradicts_them()
         estimate: &estimate,
         map: &map,
     };
-    let wrong = Some(Pose2::new(10.0, 0.0, 1.0));
-    let mut lc = closer();
-    lc.tentative.push(to_start(&map, 255, wrong, false));
-    let c = to_start(&map, 260, wrong, false);
+    let (mut lc, c) = a_wrong_pair(&map);
     // Closures of nodes 200 and 205 that agreed with the estimate, accepted as `decide`
     // accepts them: in the graph at once, and kept as evidence.
     let mut out = Vec::new();
