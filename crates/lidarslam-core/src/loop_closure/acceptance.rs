@@ -97,8 +97,7 @@ impl LoopCloser {
             // Then it and the closures agreeing with it enter the graph together, if no
             // larger consistent set of accepted closures nearby contradicts them
             // (`consistency.rs`).
-            self.tentative
-                .retain(|t| t.node + 2 * lc.confirm_within >= node);
+            self.forget_before(node);
             let candidate = Tentative {
                 node,
                 anchor,
@@ -250,7 +249,14 @@ impl LoopCloser {
             .collect()
     }
 
-    /// Records an accepted closure (later decisions measure the unclosed path from it).
+    /// Drops the closures too old to matter to node `node`: a candidate's partners lie
+    /// within `confirm_within` nodes of it, and its rivals within `confirm_within` of the
+    /// earliest partner.
+    fn forget_before(&mut self, node: usize) {
+        let keep = 2 * self.options.confirm_within;
+        self.tentative.retain(|t| t.node + keep >= node);
+    }
+
     /// A closure that agrees with the estimate enters the graph at once, ties its place
     /// (`budget.rs`) and is kept as evidence: a later set of closures that contradicts it
     /// must be the larger to enter (`consistent_set`), as in pairwise consistency
@@ -265,8 +271,7 @@ impl LoopCloser {
     ) {
         self.tie(anchor, node);
         self.accept(out, anchor, node, pose);
-        let keep = 2 * self.options.confirm_within;
-        self.tentative.retain(|t| t.node + keep >= node);
+        self.forget_before(node);
         self.tentative.push(Tentative {
             node,
             anchor,
@@ -277,6 +282,7 @@ impl LoopCloser {
         });
     }
 
+    /// Records an accepted closure (later decisions measure the unclosed path from it).
     fn accept(&mut self, out: &mut Vec<Accepted>, anchor: usize, node: usize, pose: Pose2) {
         if self
             .untied_from
